@@ -1,0 +1,3 @@
+from pvfx_mcp.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""`pvfx-mcp` console script: one sub-command per module in pvfx_mcp.commands.
+
+Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+``run(args) -> int``. User errors (PvfxError) print one line, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from pvfx_mcp.errors import PvfxError
+
+COMMAND_MODULES = [
+    "pvfx_mcp.commands.info",
+    "pvfx_mcp.commands.render",
+    "pvfx_mcp.commands.check_field",
+    "pvfx_mcp.commands.candidates",
+    "pvfx_mcp.commands.serve",
+    "pvfx_mcp.commands.demo",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pvfx-mcp",
+        description="Animate 3D Gaussian Splatting scenes from text (MCP server and tools).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a command still being built
+            if exc.name == name:
+                continue
+            raise
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except PvfxError as exc:
+        print(f"pvfx-mcp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
