@@ -1,0 +1,36 @@
+"""Scenes: the GaussianCloud contract, PLY/.splat I/O, the canonical frame, the default scene.
+
+    cloud = load_ply(path)                                   # file frame
+    scene = load_scene_file(path, up=None, center=False)     # canonical frame + CanonicalFrame
+    scene = load_default_scene("tabletop")                   # built-in, labelled
+    scene = load_scene("tabletop" | "builtin:tabletop" | path)
+"""
+
+from pvfx_mcp.scene.default_scene import DEFAULT_SCENE_NAMES, LABEL_NAMES, load_default_scene
+from pvfx_mcp.scene.frame import AXES, CanonicalFrame
+from pvfx_mcp.scene.model import SH_C0, GaussianCloud
+from pvfx_mcp.scene.ply_io import load_ply, read_ply, save_ply
+from pvfx_mcp.scene.scene import Scene, load_scene, load_scene_file, scene_from_cloud
+from pvfx_mcp.scene.splat_io import load_splat, save_splat
+from pvfx_mcp.scene.up_detect import UpDetection, detect_up
+
+__all__ = [
+    "AXES",
+    "DEFAULT_SCENE_NAMES",
+    "LABEL_NAMES",
+    "SH_C0",
+    "CanonicalFrame",
+    "GaussianCloud",
+    "Scene",
+    "UpDetection",
+    "detect_up",
+    "load_default_scene",
+    "load_ply",
+    "load_scene",
+    "load_scene_file",
+    "load_splat",
+    "read_ply",
+    "save_ply",
+    "save_splat",
+    "scene_from_cloud",
+]

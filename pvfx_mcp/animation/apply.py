@@ -1,0 +1,235 @@
+"""Turn field results into per-frame Gaussian clouds the renderer can draw.
+
+The fields always see the selection's *rest pose* (never the previous frame)
+in the canonical frame. Each frame is written into a copy of the whole scene;
+unselected Gaussians are untouched.
+
+Faithful motion: a Gaussian's covariance follows the local deformation of the
+centres field, Sigma' = J Sigma J^T, with J the field's Jacobian at the
+Gaussian's rest centre, measured by forward finite differences (3 extra
+``centers`` evaluations per batch of times, step h = 1e-3 x the selection's
+largest extent or its distance from the origin, whichever is larger;
+``ctx_xyz`` = the rest pose so ``ctx`` is unchanged). The new
+covariance is turned back into quats + linear scales (SVD of J R S), so frames
+stay plain ``GaussianCloud``s that also export as PLY.
+
+Guards (documented behaviour, see ``stabilise_jacobians``):
+- non-finite J -> identity;
+- J ~ 0 (the field ignores ``xyz``, e.g. it moves ``ctx.xyz``) -> identity:
+  the splats keep their rest shape, as with ``faithful=False``;
+- otherwise J's singular values are clamped to [1/20, 20], the nearest
+  well-conditioned map: a squash to a plane (det 0) becomes a 20x flattening,
+  a discontinuity in the field cannot blow a splat up by more than 20x.
+Known limit: a field that uses population statistics of ``xyz`` (e.g.
+``xyz.mean(axis=0)``) sees the whole selection shifted by h and yields the
+Jacobian of a translation (identity) there.
+
+Colours on scenes with SH degree > 0: the field's colour c' replaces the
+view-independent colour (f_dc' = (c' - 0.5) / SH_C0, only where the colour
+changed, so untouched splats keep their exact DC even when it saturates), and
+the view-dependent bands are damped by k = clip(1 - mean_rgb|c' - c| / 0.25, 0, 1)
+so a recoloured object loses its old highlights in proportion to the change
+(a change of 0.25 or more in mean channel value removes them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pvfx_mcp.scene.model import SH_C0, GaussianCloud
+
+FD_STEP_REL = 1e-3  # finite-difference step, relative to the selection's largest extent
+J_SINGULAR_MIN = 1.0 / 20.0
+J_SINGULAR_MAX = 20.0
+J_ZERO_NORM = 1e-4
+J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the rest covariance  # ||J||_F below this: the field does not depend on xyz
+SH_DAMP_FULL_CHANGE = 0.25  # mean channel change that removes the view-dependent bands
+COLOR_CHANGED_EPS = 1e-6
+DEFAULT_BATCH = 8  # times per executor call
+
+
+def selection_index(mask: np.ndarray, n: int) -> np.ndarray:
+    """Integer indices for a boolean mask (length n) or an index array."""
+    mask = np.asarray(mask)
+    if mask.dtype == bool:
+        if mask.shape != (n,):
+            raise ValueError(f"mask has shape {mask.shape}, expected ({n},)")
+        return np.flatnonzero(mask)
+    return mask.astype(np.int64, copy=False)
+
+
+def fd_step(rest_xyz: np.ndarray) -> float:
+    """1e-3 x the larger of the selection's extent and its distance from the origin.
+
+    The field's output is float32: a step relative to the coordinates' magnitude
+    keeps the rounding error of J near 1e-4 even for a small object far from the origin.
+    """
+    if not len(rest_xyz):
+        return FD_STEP_REL
+    extent = float(np.max(rest_xyz.max(axis=0) - rest_xyz.min(axis=0)))
+    size = max(extent, float(np.abs(rest_xyz).max()))
+    return FD_STEP_REL * (size if size > 0 else 1.0)
+
+
+def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray], h: float) -> np.ndarray:
+    """(N,3,3) J[:, :, k] = (f(x + h e_k) - f(x)) / h."""
+    cols = [(np.asarray(d, np.float64) - base) / h for d in displaced]
+    return np.stack(cols, axis=2)
+
+
+def stabilise_jacobians(J: np.ndarray) -> np.ndarray:
+    """Replace wild or degenerate Jacobians (see module doc); returns float64 (N,3,3)."""
+    J = np.array(J, dtype=np.float64)
+    eye = np.eye(3)
+    finite = np.isfinite(J).all(axis=(1, 2))
+    J[~finite] = eye
+    zero = np.linalg.norm(J, axis=(1, 2)) < J_ZERO_NORM
+    J[zero] = eye
+    U, s, Vt = np.linalg.svd(J)
+    s = np.clip(s, J_SINGULAR_MIN, J_SINGULAR_MAX)
+    return np.einsum("nij,nj,njk->nik", U, s, Vt)
+
+
+def transform_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """New (quats wxyz, linear scales) with covariance J R S^2 R^T J^T."""
+    R = Rotation.from_quat(np.asarray(quats, np.float64), scalar_first=True).as_matrix()
+    M = J @ (R * np.asarray(scales, np.float64)[:, None, :])  # J R S
+    U, s, _ = np.linalg.svd(M)  # M M^T = U s^2 U^T
+    flip = np.linalg.det(U) < 0
+    U[flip, :, 2] *= -1.0  # a proper rotation spans the same ellipsoid
+    q = Rotation.from_matrix(U).as_quat(scalar_first=True)
+    return q.astype(np.float32), s.astype(np.float32)
+
+
+def recolour_sh(sh: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray) -> np.ndarray:
+    """SH block (M,K,3) with base colour new_rgb and damped view-dependent bands."""
+    out = np.array(sh, dtype=np.float32, copy=True)
+    new_rgb = np.asarray(new_rgb, np.float32)
+    delta = np.abs(new_rgb - rest_rgb)
+    changed = delta > COLOR_CHANGED_EPS
+    out[:, 0, :] = np.where(changed, (new_rgb - 0.5) / SH_C0, out[:, 0, :])
+    if out.shape[1] > 1:
+        k = np.clip(1.0 - delta.mean(axis=1) / SH_DAMP_FULL_CHANGE, 0.0, 1.0).astype(np.float32)
+        out[:, 1:, :] *= k[:, None, None]
+    return out
+
+
+def _shared(a: np.ndarray) -> np.ndarray:
+    """A read-only view: frames share unchanged arrays with the rest cloud without copying."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def apply_frame(
+    rest_cloud: GaussianCloud,
+    mask: np.ndarray,
+    frame_fields: dict,
+    jacobians: np.ndarray | None = None,
+    rest_rgb: np.ndarray | None = None,
+) -> GaussianCloud:
+    """One frame: ``rest_cloud`` with the selection's fields replaced.
+
+    ``frame_fields`` holds any of "centers" (M,3), "colors" (M,3), "opacities" (M,)
+    for the M selected Gaussians (missing = unchanged). ``jacobians`` (M,3,3),
+    when given, transforms the selected covariances. Arrays the frame does not
+    change are shared read-only with ``rest_cloud``.
+    """
+    idx = selection_index(mask, rest_cloud.n)
+    means, quats, scales = rest_cloud.means, rest_cloud.quats, rest_cloud.scales
+    opac, sh = rest_cloud.opacities, rest_cloud.sh
+    if "centers" in frame_fields:
+        means = means.copy()
+        means[idx] = frame_fields["centers"]
+    if jacobians is not None:
+        J = stabilise_jacobians(jacobians)
+        # Near-identity J (translations, up to finite-difference noise) keeps the rest shape bit for bit.
+        moved = np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
+        if moved.any():
+            sub = idx[moved]
+            q, s = transform_covariances(quats[sub], scales[sub], J[moved])
+            quats, scales = quats.copy(), scales.copy()
+            quats[sub], scales[sub] = q, s
+    if "opacities" in frame_fields:
+        opac = opac.copy()
+        opac[idx] = np.clip(frame_fields["opacities"], 0.0, 1.0)
+    if "colors" in frame_fields:
+        if rest_rgb is None:
+            rest_rgb = np.clip(SH_C0 * sh[idx, 0, :] + 0.5, 0.0, 1.0)
+        sh = sh.copy()
+        sh[idx] = recolour_sh(sh[idx], rest_rgb, np.clip(frame_fields["colors"], 0.0, 1.0))
+    return GaussianCloud(
+        means=means if means is not rest_cloud.means else _shared(means),
+        quats=quats if quats is not rest_cloud.quats else _shared(quats),
+        scales=scales if scales is not rest_cloud.scales else _shared(scales),
+        opacities=opac if opac is not rest_cloud.opacities else _shared(opac),
+        sh=sh if sh is not rest_cloud.sh else _shared(sh),
+        extra={k: _shared(v) for k, v in rest_cloud.extra.items()},
+    )
+
+
+def _batches(times: Sequence[float], size: int) -> Iterable[list[float]]:
+    times = [float(t) for t in times]
+    for i in range(0, len(times), size):
+        yield times[i : i + size]
+
+
+def iter_frames(
+    cloud: GaussianCloud,
+    mask: np.ndarray,
+    program,
+    executor,
+    times: Sequence[float],
+    duration: float,
+    seed: int,
+    faithful: bool = True,
+    batch: int = DEFAULT_BATCH,
+) -> Iterator[GaussianCloud]:
+    """Per-frame clouds for ``times`` (a generator: one batch of field results in memory at a time).
+
+    ``cloud`` is the whole scene in the canonical frame, ``mask`` the selection.
+    Raises whatever the executor raises (FieldFailure / FieldRefused).
+    """
+    idx = selection_index(mask, cloud.n)
+    rest = cloud.subset(idx)
+    xyz = np.ascontiguousarray(rest.means, dtype=np.float32)
+    rgb = rest.base_rgb()
+    alpha = np.ascontiguousarray(rest.opacities, dtype=np.float32)
+    moves = "centers" in program.functions
+    h = fd_step(xyz)
+    for ts in _batches(times, batch):
+        frames = executor.evaluate(program, xyz, rgb, alpha, ts, duration, seed)
+        displaced = None
+        if faithful and moves and len(xyz):
+            displaced = []
+            for k in range(3):
+                shifted = xyz.copy()
+                shifted[:, k] += h
+                displaced.append(
+                    executor.evaluate(
+                        program, shifted, rgb, alpha, ts, duration, seed, functions=["centers"], ctx_xyz=xyz
+                    )
+                )
+        for j, fields in enumerate(frames):
+            J = None
+            if displaced is not None and "centers" in fields:
+                base = np.asarray(fields["centers"], np.float64)
+                J = jacobians_from_differences(base, [displaced[k][j].get("centers", base) for k in range(3)], h)
+            yield apply_frame(cloud, idx, fields, J, rest_rgb=rgb)
+
+
+def animate_frames(
+    cloud: GaussianCloud,
+    mask: np.ndarray,
+    program,
+    executor,
+    times: Sequence[float],
+    duration: float,
+    seed: int,
+    faithful: bool = True,
+) -> list[GaussianCloud]:
+    """All frames as a list (see ``iter_frames`` for the streaming form)."""
+    return list(iter_frames(cloud, mask, program, executor, times, duration, seed, faithful=faithful))

@@ -1,0 +1,205 @@
+"""Numbers a model can check, per phase and overall, from the field results at sampled times.
+
+Per window (each phase, then the whole clip), from the samples inside it:
+- centres: centroid at start/end, centroid path length and speed (scene
+  units/s, between consecutive samples), bounding box at the window's end,
+  distance of the points from their rest centres (mean and max, at the end and
+  the max over the window), points below the floor (z < floor - tolerance,
+  floor = the caller's ``floor_z`` (scene support height) else the selection's
+  lowest rest z; tolerance 1% of the largest extent);
+- colours: mean colour at the end and how far colours are from rest (mean abs
+  difference over channels);
+- opacities: mean opacity start/end/min and the share of Gaussians visible
+  (opacity >= 0.05).
+Plus the plan's constraint results and the flicker report.
+
+``summarise_samples`` is the pure-array core; ``compute_diagnostics`` runs a
+program through the executor first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .constraints import FLOOR_TOL_REL, ConstraintResult, centroid_speeds, check_constraints, constraint_times
+from .flicker import AttributeFlicker, measure_flicker
+from .sampling import MAX_POINTS, VISIBLE_ALPHA, FieldSamples, evaluate_samples, sample_times, subsample_index
+
+
+def _r(x, nd=3):
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_r(v, nd) for v in np.asarray(x).tolist()]
+    return round(float(x), nd)
+
+
+def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: float) -> dict:
+    """Statistics over the samples idx (sorted by time); see module doc."""
+    if not len(idx):
+        return {"samples": 0}
+    i0, i1 = int(idx[0]), int(idx[-1])
+    rest_centroid = s.rest_xyz.mean(axis=0)
+    cen = s.centers[idx].mean(axis=1)  # (k, 3)
+    speeds, _ = centroid_speeds(s, idx)
+    disp = np.linalg.norm(s.centers[idx] - s.rest_xyz[None], axis=2)  # (k, M)
+    below = (s.centers[idx, :, 2] < floor - floor_tol).sum(axis=1)
+    col_dev = np.abs(s.colors[idx] - s.rest_rgb[None]).mean(axis=2).mean(axis=1)
+    op_mean = s.opacities[idx].mean(axis=1)
+    vis = (s.opacities[idx] >= VISIBLE_ALPHA).mean(axis=1)
+    end_pts = s.centers[i1]
+    return {
+        "samples": int(len(idx)),
+        "centers": {
+            "centroid_start": _r(cen[0]),
+            "centroid_end": _r(cen[-1]),
+            "centroid_shift_from_rest_end": _r(cen[-1] - rest_centroid),
+            "centroid_path_length": _r(float(np.linalg.norm(np.diff(cen, axis=0), axis=1).sum()) if len(cen) > 1 else 0.0),
+            "centroid_speed_mean": _r(speeds.mean() if len(speeds) else 0.0),
+            "centroid_speed_max": _r(speeds.max() if len(speeds) else 0.0),
+            "bbox_end_min": _r(end_pts.min(axis=0)),
+            "bbox_end_max": _r(end_pts.max(axis=0)),
+            "moved_from_rest_mean_end": _r(disp[-1].mean()),
+            "moved_from_rest_max_end": _r(disp[-1].max()),
+            "moved_from_rest_max": _r(disp.max()),
+            "below_floor_max": int(below.max()),
+            "below_floor_first_time": _r(s.times[idx[int(np.argmax(below > 0))]]) if (below > 0).any() else None,
+        },
+        "colors": {
+            "mean_start": _r(s.colors[i0].mean(axis=0)),
+            "mean_end": _r(s.colors[i1].mean(axis=0)),
+            "change_from_rest_end": _r(col_dev[-1]),
+            "change_from_rest_max": _r(col_dev.max()),
+        },
+        "opacities": {
+            "mean_start": _r(op_mean[0]),
+            "mean_end": _r(op_mean[-1]),
+            "mean_min": _r(op_mean.min()),
+            "visible_share_start": _r(vis[0]),
+            "visible_share_end": _r(vis[-1]),
+            "visible_share_min": _r(vis.min()),
+        },
+    }
+
+
+@dataclass
+class Diagnostics:
+    duration: float
+    n_points: int  # Gaussians the statistics are computed on
+    n_selected: int
+    floor_z: float
+    changed: tuple[str, ...]
+    overall: dict
+    phases: list[dict] = field(default_factory=list)  # {"index", "start", "end", "title", **window_stats}
+    constraints: list[ConstraintResult] = field(default_factory=list)
+    flicker: dict[str, AttributeFlicker] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return all(c.passed for c in self.constraints) and not any(f.flagged for f in self.flicker.values())
+
+    def to_dict(self) -> dict:
+        return {
+            "duration": self.duration,
+            "n_points": self.n_points,
+            "n_selected": self.n_selected,
+            "floor_z": _r(self.floor_z, 4),
+            "visible_alpha": VISIBLE_ALPHA,
+            "changed": list(self.changed),
+            "overall": self.overall,
+            "phases": self.phases,
+            "constraints": [c.to_dict() for c in self.constraints],
+            "flicker": {k: v.to_dict() for k, v in self.flicker.items()},
+            "ok": self.ok,
+        }
+
+    def summary(self) -> str:
+        """A few lines per phase, numbers rounded, for a model to read."""
+        def fmt(v):
+            return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"
+
+        def block(name: str, st: dict) -> list[str]:
+            if not st.get("samples"):
+                return [f"{name}: no samples"]
+            c, col, op = st["centers"], st["colors"], st["opacities"]
+            lines = [f"{name}:"]
+            if "centers" in self.changed:
+                lines.append(
+                    f"  centres: centroid {fmt(c['centroid_start'])} -> {fmt(c['centroid_end'])}, path {c['centroid_path_length']:.3f},"
+                    f" speed mean {c['centroid_speed_mean']:.3f} max {c['centroid_speed_max']:.3f} u/s;"
+                    f" points moved mean {c['moved_from_rest_mean_end']:.3f} max {c['moved_from_rest_max']:.3f};"
+                    f" bbox end {fmt(c['bbox_end_min'])}..{fmt(c['bbox_end_max'])}"
+                )
+                if c["below_floor_max"]:
+                    lines.append(f"  BELOW FLOOR: up to {c['below_floor_max']} points (from t={c['below_floor_first_time']} s)")
+            if "colors" in self.changed:
+                lines.append(
+                    f"  colours: mean {fmt(col['mean_start'])} -> {fmt(col['mean_end'])}, change from rest end {col['change_from_rest_end']:.3f} max {col['change_from_rest_max']:.3f}"
+                )
+            if "opacities" in self.changed:
+                lines.append(
+                    f"  opacity: mean {op['mean_start']:.2f} -> {op['mean_end']:.2f} (min {op['mean_min']:.2f}),"
+                    f" visible {op['visible_share_start']:.0%} -> {op['visible_share_end']:.0%} (min {op['visible_share_min']:.0%})"
+                )
+            return lines
+
+        out = [f"{self.n_selected} Gaussians selected (statistics on {self.n_points}), {self.duration:g} s, "
+               f"fields: {', '.join(self.changed) or 'none changed anything'}; floor z={self.floor_z:.3f}"]
+        for p in self.phases:
+            out += block(f"phase {p['index']} {p['start']:g}-{p['end']:g} s '{p['title']}'", p)
+        out += block("overall", self.overall)
+        for c in self.constraints:
+            out.append(f"constraint {c.kind} [{c.description}]: {c.message}")
+        for f in self.flicker.values():
+            if f.flagged:
+                ts = ", ".join(f"{t:.2f}" for t in f.times[:6])
+                out.append(f"FLICKER in {f.attribute}: {f.score:.0%} of points jump between frames (t = {ts} s); "
+                           "use ctx.rng or a fixed seeded_rng key for per-point randomness, not one keyed on the frame or t")
+            else:
+                out.append(f"flicker {f.attribute}: none")
+        return "\n".join(out)
+
+
+def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, n_selected: int | None = None,
+                      flicker: dict | None = None) -> Diagnostics:
+    """Diagnostics from sampled arrays (no executor)."""
+    floor = float(floor_z) if floor_z is not None else (float(s.rest_xyz[:, 2].min()) if len(s.rest_xyz) else 0.0)
+    tol = FLOOR_TOL_REL * s.scale
+    phases = []
+    if plan is not None:
+        for i, p in enumerate(plan.phases, 1):
+            phases.append({"index": i, "start": p.start, "end": p.end, "title": p.title,
+                           **window_stats(s, s.in_window(p.start, p.end), floor, tol)})
+    overall = window_stats(s, np.arange(len(s.times)), floor, tol)
+    results = check_constraints(plan.constraints, s, floor_z=floor_z) if plan is not None else []
+    return Diagnostics(
+        duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
+        floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},
+    )
+
+
+def compute_diagnostics(
+    cloud, mask, program, executor, plan, seed: int, duration: float | None = None, floor_z: float | None = None,
+    max_points: int = MAX_POINTS, flicker: bool = True,
+) -> Diagnostics:
+    """Run ``program`` on the selection at sampled times and summarise (see module doc).
+
+    ``duration`` defaults to the plan's; ``floor_z`` is the scene's support height if known.
+    """
+    from .apply import selection_index
+
+    if duration is None:
+        if plan is None:
+            raise ValueError("give a plan or a duration")
+        duration = plan.duration
+    idx = selection_index(mask, cloud.n)
+    sub = idx[subsample_index(len(idx), max_points)]
+    part = cloud.subset(sub)
+    xyz = np.ascontiguousarray(part.means, np.float32)
+    rgb = part.base_rgb()
+    alpha = np.ascontiguousarray(part.opacities, np.float32)
+    extra = constraint_times(plan.constraints, duration) if plan is not None else []
+    times = sample_times(duration, plan.phases if plan is not None else None, extra=extra)
+    samples = evaluate_samples(program, executor, xyz, rgb, alpha, times, duration, seed)
+    fl = measure_flicker(program, executor, xyz, rgb, alpha, duration, seed) if flicker else {}
+    return summarise_samples(samples, plan, floor_z=floor_z, n_selected=len(idx), flicker=fl)

@@ -1,0 +1,494 @@
+"""The animation record: plans (timed phases), constraints, hypotheses, versions, scores.
+
+Everything here is a pydantic v2 model that round-trips through JSON
+(``Animation.model_dump_json()`` / ``Animation.model_validate_json()``); the
+workspace persists it. The methods only mutate the in-memory record (no IO), so
+the Studio decides when to save.
+
+Numbering: version numbers are 1-based and per hypothesis; plan revisions are
+1-based (revision r is ``plans[r - 1]``) and 0 means "no plan yet".
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import re
+from datetime import datetime, timezone
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from pvfx_mcp.errors import InvalidArgument, NotFoundError
+
+MAX_DURATION_S = 60.0
+FIELD_NAMES = ("centers", "colors", "opacities")
+HYPOTHESIS_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+# Two phases may touch (end == next start) up to this rounding slack.
+_TIME_EPS = 1e-6
+
+
+def _now() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+def _fmt_s(x: float) -> str:
+    return f"{x:g}"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=False)
+
+
+# --------------------------------------------------------------------------- plan
+
+
+class Phase(_Model):
+    """One timed step of the design, with the intended behaviour per attribute."""
+
+    start: float = Field(description="seconds since the clip started")
+    end: float = Field(description="seconds; must be > start")
+    title: str = Field(min_length=1, max_length=200)
+    centers: str = Field("unchanged", max_length=2000)
+    colors: str = Field("unchanged", max_length=2000)
+    opacities: str = Field("unchanged", max_length=2000)
+
+    def contains(self, t: float) -> bool:
+        return self.start - _TIME_EPS <= t <= self.end + _TIME_EPS
+
+    def label(self) -> str:
+        return f"{_fmt_s(self.start)}-{_fmt_s(self.end)} s {self.title}"
+
+
+class _ConstraintBase(_Model):
+    # Optional time window; None = the whole clip (or the clip's end for end-only checks).
+    start: float | None = Field(None, description="window start in seconds (default: 0)")
+    end: float | None = Field(None, description="window end in seconds (default: the duration)")
+
+    def window(self, duration: float) -> tuple[float, float]:
+        return (0.0 if self.start is None else self.start, duration if self.end is None else self.end)
+
+    def _window_text(self) -> str:
+        if self.start is None and self.end is None:
+            return ""
+        a = "0" if self.start is None else _fmt_s(self.start)
+        b = "end" if self.end is None else _fmt_s(self.end)
+        return f" (during {a}-{b} s)"
+
+
+class FloorConstraint(_ConstraintBase):
+    """No centre goes below the floor: the scene's support height, else the selection's lowest rest z."""
+
+    kind: Literal["floor"] = "floor"
+    height: float | None = Field(None, description="floor z; default: the selection's lowest rest z")
+    tolerance: float | None = Field(None, ge=0, description="scene units; default 1% of the selection's largest extent")
+    max_share: float = Field(0.0, ge=0, le=1, description="share of Gaussians allowed below")
+
+    def describe(self) -> str:
+        where = "the lowest original z" if self.height is None else f"z = {self.height:g}"
+        return f"centres never go below {where}{self._window_text()}"
+
+
+class StayWithinConstraint(_ConstraintBase):
+    """Centres stay inside a box (or its xy footprint), e.g. the table top or the rest bounding box."""
+
+    kind: Literal["stay_within"] = "stay_within"
+    box: Literal["rest_bbox"] | tuple[tuple[float, float, float], tuple[float, float, float]] = Field(
+        "rest_bbox", description='"rest_bbox" or [[xmin, ymin, zmin], [xmax, ymax, zmax]]'
+    )
+    axes: Literal["xy", "xyz"] = "xy"
+    margin: float = Field(0.0, ge=0, description="scene units added on every side")
+    max_share: float = Field(0.0, ge=0, le=1, description="share of Gaussians allowed outside")
+
+    @field_validator("box")
+    @classmethod
+    def _box_ordered(cls, v):
+        if isinstance(v, tuple):
+            lo, hi = v
+            bad = [ax for ax, a, b in zip("xyz", lo, hi) if a > b]
+            if bad:
+                raise ValueError(f"box min must be <= max on every axis; swap the {'/'.join(bad)} bounds")
+        return v
+
+    def describe(self) -> str:
+        box = "the rest bounding box" if self.box == "rest_bbox" else f"the box {list(map(list, self.box))}"
+        foot = " (xy footprint)" if self.axes == "xy" else ""
+        m = f" + {self.margin:g} margin" if self.margin else ""
+        return f"centres stay within {box}{foot}{m}{self._window_text()}"
+
+
+class ReturnToRestConstraint(_ConstraintBase):
+    """At the end (or at ``end``) the attributes are back to their rest values."""
+
+    kind: Literal["return_to_rest"] = "return_to_rest"
+    attributes: list[Literal["centers", "colors", "opacities"]] = Field(default_factory=lambda: list(FIELD_NAMES))
+    tolerance: float | None = Field(
+        None, ge=0, description="mean deviation allowed: centres 1% of the extent, colours/opacities 0.03 by default"
+    )
+
+    @field_validator("attributes")
+    @classmethod
+    def _non_empty(cls, v):
+        if not v:
+            raise ValueError("name at least one of centers, colors, opacities")
+        return list(dict.fromkeys(v))
+
+    def describe(self) -> str:
+        at = "the end" if self.end is None else f"t = {self.end:g} s"
+        return f"{', '.join(self.attributes)} return to their original values at {at}"
+
+
+class StationaryConstraint(_ConstraintBase):
+    """Centres do not move (e.g. "shift through the colours of the rainbow")."""
+
+    kind: Literal["stationary"] = "stationary"
+    tolerance: float | None = Field(None, ge=0, description="max displacement; default 0.5% of the largest extent")
+
+    def describe(self) -> str:
+        return f"the object stays in place (centres do not move){self._window_text()}"
+
+
+class MaxSpeedConstraint(_ConstraintBase):
+    """The selection's centroid moves no faster than ``speed`` scene units per second."""
+
+    kind: Literal["max_speed"] = "max_speed"
+    speed: float = Field(gt=0, description="scene units per second")
+
+    def describe(self) -> str:
+        return f"the centroid moves at most {self.speed:g} units/s{self._window_text()}"
+
+
+class VisibleAtEndConstraint(_ConstraintBase):
+    """At the end, at least ``min_share`` of the Gaussians are visible (opacity >= 0.05)."""
+
+    kind: Literal["visible_at_end"] = "visible_at_end"
+    min_share: float = Field(0.9, ge=0, le=1)
+
+    def describe(self) -> str:
+        return f"at least {self.min_share:.0%} of the object is visible at the end"
+
+
+class HiddenAtEndConstraint(_ConstraintBase):
+    """At the end, at most ``max_share`` of the Gaussians are visible (fade out, dissolve)."""
+
+    kind: Literal["hidden_at_end"] = "hidden_at_end"
+    max_share: float = Field(0.05, ge=0, le=1)
+
+    def describe(self) -> str:
+        return f"at most {self.max_share:.0%} of the object is still visible at the end"
+
+
+Constraint = Annotated[
+    Union[
+        FloorConstraint,
+        StayWithinConstraint,
+        ReturnToRestConstraint,
+        StationaryConstraint,
+        MaxSpeedConstraint,
+        VisibleAtEndConstraint,
+        HiddenAtEndConstraint,
+    ],
+    Field(discriminator="kind"),
+]
+CONSTRAINT_KINDS = (
+    "floor",
+    "stay_within",
+    "return_to_rest",
+    "stationary",
+    "max_speed",
+    "visible_at_end",
+    "hidden_at_end",
+)
+
+
+class Plan(_Model):
+    """The design stage's output: timed phases with per-attribute behaviour, plus checkable constraints."""
+
+    description: str = Field(min_length=1, max_length=4000)
+    duration: float
+    phases: list[Phase] = Field(min_length=1, max_length=32)
+    constraints: list[Constraint] = Field(default_factory=list, max_length=16)
+    notes: str = Field("", max_length=4000)
+
+    @model_validator(mode="after")
+    def _check_timing(self) -> "Plan":
+        problems = plan_timing_problems(self.duration, self.phases)
+        for i, c in enumerate(self.constraints, 1):
+            a, b = c.window(self.duration)
+            if not (0 - _TIME_EPS <= a <= b <= self.duration + _TIME_EPS):
+                problems.append(
+                    f"constraint {i} ({c.kind}) window {_fmt_s(a)}-{_fmt_s(b)} s must satisfy 0 <= start <= end <= duration ({_fmt_s(self.duration)} s)"
+                )
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+    def phase_at(self, t: float) -> int | None:
+        """0-based index of the phase containing t (the later one on a shared boundary), or None in a gap."""
+        found = None
+        for i, p in enumerate(self.phases):
+            if p.contains(t):
+                found = i
+        return found
+
+
+def plan_timing_problems(duration: float, phases: list[Phase]) -> list[str]:
+    """Every timing problem of a plan, each phrased as what to fix (phases numbered from 1)."""
+    problems: list[str] = []
+    if not (duration > 0):
+        problems.append(f"duration must be > 0 s (got {_fmt_s(duration)})")
+    elif duration > MAX_DURATION_S:
+        problems.append(f"duration {_fmt_s(duration)} s is over the {MAX_DURATION_S:g} s limit; shorten it")
+    for i, p in enumerate(phases, 1):
+        span = f"phase {i} ({_fmt_s(p.start)}-{_fmt_s(p.end)} s)"
+        if p.end <= p.start:
+            problems.append(f"{span} ends before it starts; make end > start")
+        if p.start < -_TIME_EPS:
+            problems.append(f"{span} starts before 0 s")
+        if duration > 0 and p.end > duration + _TIME_EPS:
+            problems.append(f"{span} ends after the duration ({_fmt_s(duration)} s); end it by {_fmt_s(duration)} s or lengthen the duration")
+    for i in range(1, len(phases)):
+        a, b = phases[i - 1], phases[i]
+        if b.start < a.start - _TIME_EPS:
+            problems.append(f"phase {i + 1} starts at {_fmt_s(b.start)} s, before phase {i} ({_fmt_s(a.start)} s); list phases in time order")
+        elif b.start < a.end - _TIME_EPS:
+            problems.append(
+                f"phase {i + 1} ({_fmt_s(b.start)}-{_fmt_s(b.end)} s) overlaps phase {i} ({_fmt_s(a.start)}-{_fmt_s(a.end)} s); start it at {_fmt_s(a.end)} s or later"
+            )
+    return problems
+
+
+# ------------------------------------------------------------------- versions
+
+
+Origin = Literal["initial", "auto_refine", "feedback", "revert"]
+
+
+class Version(_Model):
+    number: int = Field(ge=1)
+    parent: int | None = None
+    code: str
+    plan_revision: int = Field(0, ge=0, description="1-based plan revision the code was written for; 0 = no plan")
+    origin: Origin
+    feedback: str | None = None
+    created_at: datetime = Field(default_factory=_now)
+    diagnostics: dict | None = None
+    functions: list[str] = Field(default_factory=list)
+
+
+class Score(_Model):
+    score: int = Field(ge=0, le=100)
+    critique: str = Field("", max_length=8000)
+    by: Literal["model", "user"] = "model"
+    version: int = Field(ge=1)
+    created_at: datetime = Field(default_factory=_now)
+
+
+class Hypothesis(_Model):
+    name: str
+    versions: list[Version] = Field(default_factory=list)
+    scores: list[Score] = Field(default_factory=list)
+    current: int = Field(0, ge=0, description="current version number; 0 = none yet")
+
+    @field_validator("name")
+    @classmethod
+    def _name_ok(cls, v: str) -> str:
+        if not HYPOTHESIS_NAME.match(v):
+            raise ValueError(
+                f"hypothesis name {v!r} must be 1-32 characters of letters, digits, '_' or '-', starting with a letter or digit"
+            )
+        return v
+
+    def version(self, number: int) -> Version:
+        for v in self.versions:
+            if v.number == number:
+                return v
+        have = ", ".join(str(v.number) for v in self.versions) or "none"
+        raise NotFoundError(f"hypothesis {self.name!r} has no version {number} (versions: {have})")
+
+    def current_version(self) -> Version | None:
+        return self.version(self.current) if self.current else None
+
+    def latest_score(self, version: int | None = None) -> Score | None:
+        """The most recent score of ``version`` (default: the current version)."""
+        number = self.current if version is None else version
+        for s in reversed(self.scores):
+            if s.version == number:
+                return s
+        return None
+
+
+def defined_functions(code: str) -> list[str]:
+    """Which of centers/colors/opacities a source defines at top level (empty if it does not parse)."""
+    try:
+        tree = ast.parse(code)
+    except (SyntaxError, ValueError):
+        return []
+    names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    return [f for f in FIELD_NAMES if f in names]
+
+
+class Animation(_Model):
+    id: str
+    scene_id: str
+    selection_id: str
+    selection_count: int = Field(ge=0)
+    description: str
+    duration: float
+    seed: int = 0
+    plans: list[Plan] = Field(default_factory=list)
+    hypotheses: dict[str, Hypothesis] = Field(default_factory=dict)
+    created_at: datetime = Field(default_factory=_now)
+
+    @field_validator("duration")
+    @classmethod
+    def _duration_ok(cls, v: float) -> float:
+        if not (0 < v <= MAX_DURATION_S):
+            raise ValueError(f"duration must be in (0, {MAX_DURATION_S:g}] s (got {v:g})")
+        return v
+
+    # ---- plans
+    @property
+    def current_plan(self) -> Plan | None:
+        return self.plans[-1] if self.plans else None
+
+    @property
+    def plan_revision(self) -> int:
+        return len(self.plans)
+
+    def add_plan(self, plan: Plan) -> int:
+        """Append a plan revision (its duration becomes the animation's); returns the 1-based revision."""
+        self.plans.append(plan)
+        self.duration = plan.duration
+        return len(self.plans)
+
+    # ---- hypotheses and versions
+    def hypothesis(self, name: str) -> Hypothesis:
+        try:
+            return self.hypotheses[name]
+        except KeyError:
+            have = ", ".join(sorted(self.hypotheses)) or "none yet"
+            raise NotFoundError(f"animation {self.id!r} has no hypothesis {name!r} (hypotheses: {have})") from None
+
+    def add_version(
+        self,
+        hypothesis: str,
+        code: str,
+        origin: Origin,
+        parent: int | None = None,
+        feedback: str | None = None,
+        functions: list[str] | None = None,
+    ) -> Version:
+        """Add a version to ``hypothesis`` (created if new) and make it current.
+
+        ``parent`` defaults to the hypothesis's current version (None for its first).
+        """
+        hyp = self.hypotheses.get(hypothesis)
+        if hyp is None:
+            if not HYPOTHESIS_NAME.match(str(hypothesis)):
+                raise InvalidArgument(
+                    f"hypothesis name {hypothesis!r} must be 1-32 characters of letters, digits, '_' or '-', starting with a letter or digit"
+                )
+            hyp = Hypothesis(name=hypothesis)
+            self.hypotheses[hypothesis] = hyp
+        if parent is None and hyp.current:
+            parent = hyp.current
+        if parent is not None:
+            hyp.version(parent)  # raises NotFoundError with the list of versions
+        number = max((v.number for v in hyp.versions), default=0) + 1
+        version = Version(
+            number=number,
+            parent=parent,
+            code=code,
+            plan_revision=self.plan_revision,
+            origin=origin,
+            feedback=feedback,
+            functions=list(functions) if functions is not None else defined_functions(code),
+        )
+        hyp.versions.append(version)
+        hyp.current = number
+        return version
+
+    def revert(self, hypothesis: str, number: int) -> Version:
+        """A new current version copying version ``number``'s code (history is never rewritten)."""
+        old = self.hypothesis(hypothesis).version(number)
+        return self.add_version(hypothesis, old.code, "revert", parent=number, functions=old.functions)
+
+    def set_diagnostics(self, hypothesis: str, number: int, diagnostics: dict) -> None:
+        self.hypothesis(hypothesis).version(number).diagnostics = diagnostics
+
+    def record_score(
+        self, hypothesis: str, score: int, critique: str = "", by: Literal["model", "user"] = "model", version: int | None = None
+    ) -> Score:
+        hyp = self.hypothesis(hypothesis)
+        number = hyp.current if version is None else version
+        if not number:
+            raise InvalidArgument(f"hypothesis {hypothesis!r} has no version to score yet; set its field code first")
+        hyp.version(number)
+        if not (isinstance(score, int) and 0 <= score <= 100):
+            raise InvalidArgument(f"score must be an integer from 0 to 100 (got {score!r})")
+        s = Score(score=score, critique=critique, by=by, version=number)
+        hyp.scores.append(s)
+        return s
+
+    def ranking(self) -> list[Hypothesis]:
+        """Hypotheses by the latest score of their current version, best first; unscored last (by name)."""
+        def key(h: Hypothesis):
+            s = h.latest_score()
+            return (0, -s.score, h.name) if s is not None else (1, 0, h.name)
+
+        return sorted(self.hypotheses.values(), key=key)
+
+    def best(self) -> Hypothesis | None:
+        """The top-ranked hypothesis whose current version is scored, or None if none is."""
+        ranked = self.ranking()
+        if ranked and ranked[0].latest_score() is not None:
+            return ranked[0]
+        return None
+
+
+# ------------------------------------------------------------------- helpers
+
+
+def version_diff(a_code: str, b_code: str, a_label: str = "a", b_label: str = "b") -> str:
+    """Unified diff of two field sources ('' when identical)."""
+    return "".join(
+        difflib.unified_diff(
+            a_code.splitlines(keepends=True), b_code.splitlines(keepends=True), fromfile=a_label, tofile=b_label
+        )
+    )
+
+
+def format_validation_error(e: ValidationError, root: str = "") -> str:
+    """One line per problem, naming where it is ("phases[2].end: ...") and what to fix."""
+    lines = []
+    for err in e.errors(include_url=False):
+        loc = ""
+        for part in err.get("loc", ()):
+            if isinstance(part, int):
+                loc += f"[{part}]"
+            elif part in CONSTRAINT_KINDS:
+                continue  # the discriminator tag pydantic adds inside a union: noise for the reader
+            else:
+                loc += f".{part}" if loc else str(part)
+        if root:
+            loc = f"{root}.{loc}" if loc else root
+        msg = err.get("msg", "invalid")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        if err.get("type") == "union_tag_invalid":
+            msg = f"unknown constraint kind; use one of {', '.join(CONSTRAINT_KINDS)}"
+        elif err.get("type") == "union_tag_not_found":
+            msg = f"each constraint needs a 'kind': one of {', '.join(CONSTRAINT_KINDS)}"
+        lines.append(f"{loc}: {msg}" if loc else msg)
+    return "\n".join(lines)
+
+
+def parse_plan(data: dict | str) -> Plan:
+    """A Plan from a dict or JSON text; raises InvalidArgument with what to fix."""
+    try:
+        if isinstance(data, str):
+            return Plan.model_validate_json(data)
+        return Plan.model_validate(data)
+    except ValidationError as e:
+        raise InvalidArgument("invalid plan:\n" + format_validation_error(e)) from None

@@ -1,0 +1,362 @@
+"""FieldExecutor: evaluates field programs in worker processes (parent side).
+
+Inputs go through sealed-size memfd segments that the worker maps read-only;
+results come back through an output segment. Thread-safe: each call takes a
+worker from a small pool; a killed or dead worker is replaced by a warm spare.
+
+Deadline: ``timeout_s`` applies **per time sample** (the worker reports each
+finished sample; the clock restarts then), so one call may take up to
+``timeout_s * len(times)``. The first sample's budget also covers compiling
+the source and module-level constants in the worker.
+"""
+
+from __future__ import annotations
+
+import atexit
+import mmap
+import os
+import queue
+import signal
+import threading
+import time
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.executor import contract as C
+from pvfx_mcp.executor.outcomes import FieldFailure, FieldRefused, Outcome
+from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone
+from pvfx_mcp.executor.namespace import context_bounds
+from pvfx_mcp.executor.program import FieldProgram
+
+_OUTPUT_CHUNK_BYTES = 256 << 20
+_RECYCLE_AFTER_JOBS = 1000
+_WIDTH = {"centers": 3, "colors": 3, "opacities": 1}
+
+
+class _Segment:
+    """A memfd the parent maps read-write; workers map it (read-only for inputs)."""
+
+    _next_gen = 0
+    _gen_lock = threading.Lock()
+
+    def __init__(self, name: str, nbytes: int):
+        self.name = name
+        self.nbytes = max(int(nbytes), mmap.PAGESIZE)
+        self.fd = os.memfd_create(f"pvfx-{name}", os.MFD_CLOEXEC)
+        os.ftruncate(self.fd, self.nbytes)
+        self.map = mmap.mmap(self.fd, self.nbytes, flags=mmap.MAP_SHARED,
+                             prot=mmap.PROT_READ | mmap.PROT_WRITE)
+        with _Segment._gen_lock:
+            _Segment._next_gen += 1
+            self.gen = _Segment._next_gen
+
+    def view(self, offset: int, shape) -> np.ndarray:
+        count = int(np.prod(shape))
+        return np.frombuffer(self.map, dtype=np.float32, count=count, offset=offset).reshape(shape)
+
+    def close(self) -> None:
+        try:
+            self.map.close()
+        except BufferError:  # a view is still alive; the GC will unmap it
+            pass
+        os.close(self.fd)
+
+
+def _as_f32(name: str, a, n_cols: int | None) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype.kind not in "biuf":
+        raise InvalidArgument(f"{name} must be a numeric array")
+    if n_cols is None:
+        arr = arr.reshape(-1)
+    elif arr.ndim != 2 or arr.shape[1] != n_cols:
+        raise InvalidArgument(f"{name} must have shape (N, {n_cols}); got {arr.shape}")
+    return arr
+
+
+class FieldExecutor:
+    """Runs validated field programs in sandboxed worker processes.
+
+    ``timeout_s`` is per time sample (see the module docstring);
+    ``memory_limit_bytes`` is each worker's RLIMIT_AS; ``workers`` is the pool
+    size (concurrent evaluate calls beyond it wait).
+    """
+
+    def __init__(self, timeout_s: float = C.DEFAULT_TIMEOUT_S,
+                 memory_limit_bytes: int = C.DEFAULT_MEMORY_LIMIT_BYTES, workers: int = 1):
+        self.timeout_s = float(timeout_s)
+        self.memory_limit_bytes = int(memory_limit_bytes)
+        self._spare = SpareWorker(self.memory_limit_bytes)
+        self._idle: "queue.Queue[Worker | None]" = queue.Queue()
+        self._size = max(1, int(workers))
+        for _ in range(self._size):
+            self._idle.put(None)  # started lazily
+        self._seg_lock = threading.Lock()
+        self._closed = False
+        self.last_killed_pid: int | None = None
+        self.last_kill_time: float | None = None
+        self._spare.refill()
+
+    # ---- lifecycle -------------------------------------------------------
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        while True:
+            try:
+                w = self._idle.get_nowait()
+            except queue.Empty:
+                break
+            if w is not None:
+                w.close()
+        self._spare.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def landlock_abi(self) -> int:
+        """The Landlock ABI workers applied (0: none, rlimits only). Starts a worker if needed."""
+        w = self._acquire()
+        try:
+            return w.landlock_abi
+        finally:
+            self._release(w)
+
+    def _acquire(self) -> Worker:
+        if self._closed:
+            raise InvalidArgument("the executor is closed")
+        w = self._idle.get()
+        if w is None or not w.alive() or w.jobs >= _RECYCLE_AFTER_JOBS:
+            if w is not None:
+                w.close()
+            try:
+                w = self._spare.take()
+            except BaseException:
+                self._idle.put(None)
+                raise
+        return w
+
+    def _release(self, w: Worker | None) -> None:
+        if self._closed and w is not None:
+            w.close()
+            w = None
+        self._idle.put(w)
+
+    # ---- evaluation ------------------------------------------------------
+    def evaluate(self, program: FieldProgram, xyz, rgb, alpha, times: Sequence[float] | float,
+                 duration: float, seed: int, functions: Iterable[str] | None = None,
+                 ctx_xyz=None) -> list[dict]:
+        """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32."""
+        if not isinstance(program, FieldProgram):
+            raise InvalidArgument("evaluate() needs a FieldProgram from compile_field()")
+        times = [float(times)] if np.ndim(times) == 0 else [float(t) for t in times]
+        if any(not np.isfinite(t) for t in times):
+            raise InvalidArgument("times must be finite")
+        if not (float(duration) > 0):
+            raise InvalidArgument("duration must be > 0")
+        wanted = program.functions if functions is None else frozenset(functions)
+        unknown = wanted - set(_WIDTH)
+        if unknown:
+            raise InvalidArgument(f"unknown field function(s): {sorted(unknown)}")
+        run = [f for f in ("centers", "colors", "opacities") if f in wanted and f in program.functions]
+        if not times or not run:
+            return [{} for _ in times]
+        xyz = _as_f32("xyz", xyz, 3)
+        n = xyz.shape[0]
+        rgb = _as_f32("rgb", rgb, 3)
+        alpha = _as_f32("alpha", alpha, None)
+        ctx = xyz if ctx_xyz is None else _as_f32("ctx_xyz", ctx_xyz, 3)
+        if rgb.shape[0] != n or alpha.shape[0] != n or ctx.shape[0] != n:
+            raise InvalidArgument("xyz, rgb, alpha and ctx_xyz must have the same number of points")
+        w = self._acquire()
+        try:
+            return self._evaluate_on(w, program, xyz, rgb, alpha, ctx, ctx_xyz is None, times, float(duration),
+                                     int(seed), run)
+        except _Replace as r:
+            w = None
+            raise r.failure from None
+        finally:
+            self._release(w)
+
+    def _evaluate_on(self, w, program, xyz, rgb, alpha, ctx, ctx_is_xyz, times, duration, seed, run):
+        n = xyz.shape[0]
+        frame_floats = n * sum(_WIDTH[f] for f in run)
+        per_chunk = max(1, _OUTPUT_CHUNK_BYTES // max(1, frame_floats * 4))
+        # only the inputs the requested functions read, plus the rest centres ctx is built from
+        in_layout = []
+        if "centers" in run or ctx_is_xyz:
+            in_layout.append(("xyz", xyz, 3))
+        if "colors" in run:
+            in_layout.append(("rgb", rgb, 3))
+        if "opacities" in run:
+            in_layout.append(("alpha", alpha, None))
+        if not ctx_is_xyz:
+            in_layout.append(("ctx_xyz", ctx, 3))
+        in_floats = sum(a.size for _, a, _ in in_layout)
+        with self._seg_lock:  # one set of segments per worker
+            segs = w.__dict__.setdefault("pvfx_segments", {})
+            seg_in = self._ensure(w, segs, "in", in_floats * 4)
+            out_floats = frame_floats * min(per_chunk, len(times))
+            seg_out = self._ensure(w, segs, "out", out_floats * 4)
+        # the same read-only arrays as last time on this worker: nothing to copy
+        key = tuple((k, id(a), a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
+                    for k, a, _ in in_layout)
+        last = w.__dict__.get("pvfx_last_inputs")
+        reuse = (last is not None and last[0] == key and last[2] == seg_in.gen
+                 and not any(a.flags.writeable for _, a, _ in in_layout))
+        refs, off = {}, 0
+        for k, a, cols in in_layout:
+            shape = (n, cols) if cols else (n,)
+            if not reuse:
+                np.copyto(seg_in.view(off, shape), a.reshape(shape), casting="unsafe")
+            refs[k] = {"seg": "in", "offset": off, "count": a.size, "shape": list(shape)}
+            off += a.size * 4
+        if ctx_is_xyz:
+            refs["ctx_xyz"] = refs["xyz"]
+        if reuse:
+            bounds = last[1]
+        else:
+            rest = seg_in.view(refs["ctx_xyz"]["offset"], (n, 3))
+            bounds = {k: [float(x) for x in v] for k, v in context_bounds(rest).items()}
+            w.__dict__["pvfx_last_inputs"] = (key, bounds, seg_in.gen, [a for _, a, _ in in_layout])
+        frames: list[dict] = []
+        for start in range(0, len(times), per_chunk):
+            chunk = times[start:start + per_chunk]
+            outputs, off = [], 0
+            for _t in chunk:
+                o = {}
+                for f in run:
+                    shape = (n, 3) if _WIDTH[f] == 3 else (n,)
+                    o[f] = {"seg": "out", "offset": off, "count": n * _WIDTH[f], "shape": list(shape)}
+                    off += n * _WIDTH[f] * 4
+                outputs.append(o)
+            msg = {"type": "run", "source": program.source, "inputs": refs, "outputs": outputs,
+                   "times": chunk, "bounds": bounds, "duration": duration, "seed": seed, "functions": run}
+            self._run_chunk(w, msg, chunk)
+            for o in outputs:
+                frames.append({f: np.array(seg_out.view(r["offset"], tuple(r["shape"]))) for f, r in o.items()})
+        w.jobs += 1
+        return frames
+
+    def _ensure(self, w: Worker, segs: dict, sid: str, nbytes: int) -> "_Segment":
+        seg = segs.get(sid)
+        if seg is None or seg.nbytes < nbytes:
+            if seg is not None:
+                seg.close()
+            seg = _Segment(sid, max(nbytes, 2 * (seg.nbytes if seg else 0)) if seg else nbytes)
+            segs[sid] = seg
+        if w.segments_known.get(sid) != seg.gen:
+            w.send({"type": "segments", "specs": [{"id": sid, "nbytes": seg.nbytes, "writable": sid == "out"}]},
+                   fds=[seg.fd])
+            self._expect_ok(w)
+            w.segments_known[sid] = seg.gen
+        return seg
+
+    def _expect_ok(self, w: Worker) -> None:
+        try:
+            msg, _ = w.recv(time.monotonic() + 10.0)
+        except (TimeoutError, WorkerGone):
+            self._kill(w)
+            raise _Replace(FieldFailure(Outcome.ERROR, "the worker did not answer; try again")) from None
+        if msg.get("type") != "ok":
+            self._kill(w)
+            raise _Replace(FieldFailure(Outcome.ERROR, "the worker answered out of turn; try again"))
+
+    def _kill(self, w: Worker) -> None:
+        w.kill()
+        self.last_killed_pid = w.pid
+        self.last_kill_time = time.monotonic()
+        for seg in getattr(w, "pvfx_segments", {}).values():
+            seg.close()
+
+    def _run_chunk(self, w: Worker, msg: dict, chunk: list) -> None:
+        w.send(msg)
+        index = 0
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                reply, fds = w.recv(deadline)
+            except TimeoutError:
+                self._kill(w)
+                raise _Replace(FieldFailure(
+                    Outcome.TIMEOUT, f"the field ran longer than {self.timeout_s:g} s for one time sample and was "
+                    "stopped; vectorise loops with numpy and avoid huge intermediate arrays",
+                    t=chunk[index])) from None
+            except WorkerGone:
+                sig = w.exit_signal()
+                self._kill(w)
+                if sig == signal.SIGKILL:
+                    raise _Replace(FieldFailure(Outcome.MEMORY, "the worker was killed (out of memory?); use "
+                                                "fewer or smaller arrays", t=chunk[index])) from None
+                raise _Replace(FieldFailure(Outcome.ERROR, "the worker process crashed"
+                                            + (f" (signal {sig})" if sig else "")
+                                            + "; simplify the numpy calls", t=chunk[index])) from None
+            for fd in fds:
+                os.close(fd)
+            kind = reply.get("type")
+            if kind == "progress":
+                index = int(reply.get("index", index)) + 1
+                deadline = time.monotonic() + self.timeout_s
+                continue
+            if kind == "done":
+                return
+            if kind == "failed":
+                outcome = reply.get("outcome")
+                message = str(reply.get("message", ""))[:2000]
+                if outcome == "REFUSE":
+                    raise FieldRefused(message, line=_int(reply.get("line")), col=_int(reply.get("col")),
+                                       rule=str(reply.get("rule", "")))
+                if outcome not in ("ERROR", "MEMORY", "REJECT"):
+                    outcome = "ERROR"
+                t = reply.get("t")
+                raise FieldFailure(Outcome(outcome), message, line=_int(reply.get("line")),
+                                   function=_str(reply.get("function")),
+                                   t=float(t) if isinstance(t, (int, float)) else None)
+            self._kill(w)
+            raise _Replace(FieldFailure(Outcome.ERROR, "the worker answered out of turn; try again"))
+
+
+class _Replace(Exception):
+    """Internal: the worker was killed; carry the failure out and drop the worker."""
+
+    def __init__(self, failure: FieldFailure):
+        super().__init__(str(failure))
+        self.failure = failure
+
+
+def _int(v):
+    return int(v) if isinstance(v, int) and not isinstance(v, bool) else None
+
+
+def _str(v):
+    return v[:100] if isinstance(v, str) else None
+
+
+_DEFAULT: FieldExecutor | None = None
+_DEFAULT_LOCK = threading.Lock()
+
+
+def get_default_executor() -> FieldExecutor:
+    """A process-wide executor (2 s per time sample, 3 GiB), closed at exit."""
+    global _DEFAULT
+    with _DEFAULT_LOCK:
+        if _DEFAULT is None or _DEFAULT._closed:
+            _DEFAULT = FieldExecutor()
+        return _DEFAULT
+
+
+@atexit.register
+def _close_default() -> None:
+    if _DEFAULT is not None:
+        _DEFAULT.close()

@@ -1,0 +1,164 @@
+"""Worker processes: start (a fresh interpreter, never fork), talk, kill.
+
+A worker is ``python -s -P -m pvfx_mcp.executor.worker_main`` with a minimal
+environment (no server configuration or secrets), a Unix socket for control
+messages and shared-memory file descriptors, stdout/stderr to /dev/null.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from pvfx_mcp.executor import ipc
+
+_PKG_PARENT = str(Path(__file__).resolve().parents[2])
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+                "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
+READY_TIMEOUT_S = 60.0
+
+
+class WorkerGone(Exception):
+    """The worker died or closed its channel."""
+
+
+def _worker_env() -> dict:
+    env = {"PYTHONPATH": _PKG_PARENT, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONHASHSEED": "0",
+           "LC_ALL": "C.UTF-8", "PATH": "/usr/bin:/bin"}
+    env.update({v: "1" for v in _THREAD_VARS})
+    return env
+
+
+class Worker:
+    """One worker process and its channel."""
+
+    def __init__(self, memory_limit_bytes: int):
+        parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock = parent_sock
+        self.segments_known: dict = {}  # segment id -> generation mapped by this worker
+        self.jobs = 0
+        self.ready = False
+        self.landlock_abi = 0
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-s", "-P", "-m", "pvfx_mcp.executor.worker_main",
+                 str(child_sock.fileno()), str(int(memory_limit_bytes))],
+                pass_fds=(child_sock.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL, env=_worker_env(), cwd="/", close_fds=True, start_new_session=True)
+        finally:
+            child_sock.close()
+        self.pid = self.proc.pid
+
+    def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> None:
+        if self.ready:
+            return
+        msg, _ = self.recv(time.monotonic() + timeout)
+        if msg.get("type") != "ready":
+            raise WorkerGone("worker did not start")
+        self.landlock_abi = int(msg.get("landlock_abi", 0))
+        self.ready = True
+
+    def send(self, msg: dict, fds=()) -> None:
+        try:
+            ipc.send(self.sock, msg, fds)
+        except OSError as e:
+            raise WorkerGone(str(e)) from None
+
+    def recv(self, deadline: float | None):
+        """Next message, or TimeoutError at the deadline (monotonic), or WorkerGone."""
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError
+            r, _, _ = select.select([self.sock], [], [], left)
+            if not r:
+                raise TimeoutError
+        try:
+            return ipc.recv(self.sock)
+        except (ipc.ChannelClosed, OSError) as e:
+            raise WorkerGone(str(e)) from None
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def exit_signal(self) -> int | None:
+        rc = self.proc.poll()
+        return -rc if rc is not None and rc < 0 else None
+
+    def kill(self) -> None:
+        """SIGKILL and reap (returns once the process is gone)."""
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        try:
+            self.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        self.sock.close()
+
+    def close(self) -> None:
+        if self.alive():
+            try:
+                ipc.send(self.sock, {"type": "exit"})
+                self.proc.wait(timeout=0.5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        self.kill()
+
+
+class SpareWorker:
+    """Keeps one started worker in reserve so a replacement after a kill is instant."""
+
+    def __init__(self, memory_limit_bytes: int):
+        self.memory_limit_bytes = memory_limit_bytes
+        self._lock = threading.Lock()
+        self._spare: Worker | None = None
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    def _start(self) -> None:
+        try:
+            w = Worker(self.memory_limit_bytes)
+            w.wait_ready()
+        except (WorkerGone, TimeoutError, OSError):
+            return
+        with self._lock:
+            if self._closed or self._spare is not None:
+                w.close()
+            else:
+                self._spare = w
+
+    def refill(self) -> None:
+        with self._lock:
+            if self._closed or self._spare is not None or (self._thread and self._thread.is_alive()):
+                return
+            self._thread = threading.Thread(target=self._start, name="pvfx-spare-worker", daemon=True)
+            self._thread.start()
+
+    def take(self) -> Worker:
+        """A ready worker: the spare if it is (or soon is) ready, else a fresh one; then refill."""
+        t = self._thread
+        if t is not None and t.is_alive():
+            t.join(timeout=READY_TIMEOUT_S)
+        with self._lock:
+            w, self._spare = self._spare, None
+        if w is None or not w.alive():
+            w = Worker(self.memory_limit_bytes)
+            w.wait_ready()
+        self.refill()
+        return w
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            w, self._spare = self._spare, None
+        if w is not None:
+            w.close()

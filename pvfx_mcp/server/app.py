@@ -1,0 +1,408 @@
+"""The MCP server: tools, prompts and resources over a ``Studio``.
+
+Thin by design: each tool parses its arguments (pydantic does the schema),
+calls one Studio method in a worker thread, and formats the result. Image
+tools return content blocks only (JSON text + JPEG), no output schema, since
+several clients drop text or images when structured content is present.
+"""
+
+from __future__ import annotations
+
+import json
+from contextlib import asynccontextmanager
+from typing import Annotated, Any, Literal
+
+from mcp.server import MCPServer
+from mcp.server.mcpserver import Context
+from mcp.server.mcpserver.exceptions import ResourceNotFoundError
+from mcp.types import ImageContent, TextContent, ToolAnnotations
+from pydantic import Field
+
+import prompts
+from pvfx_mcp import __version__
+from pvfx_mcp.animation import Constraint, Phase
+from pvfx_mcp.errors import PvfxError
+from pvfx_mcp.server.results import content_blocks, owner_of, run_blocking, to_json_text, tool_errors
+from pvfx_mcp.studio import Studio
+
+INSTRUCTIONS = """\
+pvfx animates 3D Gaussian Splatting scenes from a text description.
+Workflow: load_scene (a .ply/.splat path, or 'tabletop' for the built-in scene) -> find_objects and/or
+select_gaussians (pick the object) -> propose_phases without phases (get the design instructions and the
+object's facts) -> propose_phases with timed phases -> set_field with Python field code (hypothesis 'A', then
+a variant 'B') -> render_snapshots (look at the frames) -> score each hypothesis -> refine (automatic or with the
+user's feedback) -> export_animation (MP4/GIF/PLY frames, runs as a job; poll job_status).
+Frame: +z up, +x forward, +y left. Field code is restricted Python (no imports; `np` is a curated numpy).
+Errors say what to fix; a failed call changes nothing."""
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3, description="[x, y, z] in the canonical frame")]
+Text = Annotated[str, Field(max_length=4000)]
+READ = ToolAnnotations(read_only_hint=True, idempotent_hint=True, open_world_hint=False)
+WRITE = ToolAnnotations(read_only_hint=False, destructive_hint=False, open_world_hint=False)
+ViewName = Literal["front", "front-left", "left", "back-left", "back", "back-right", "right", "front-right", "top"]
+ImageResult = list[TextContent | ImageContent]
+
+
+def build_server(studio_factory) -> MCPServer:
+    """An MCPServer whose lifespan creates one Studio (workspace, executor) per process."""
+
+    holder: dict[str, Studio] = {}
+
+    @asynccontextmanager
+    async def lifespan(server: MCPServer):
+        studio = studio_factory()
+        holder["studio"] = studio
+        try:
+            yield {"studio": studio}
+        finally:
+            holder.pop("studio", None)
+            studio.close()
+
+    mcp = MCPServer("pvfx", version=__version__, instructions=INSTRUCTIONS, lifespan=lifespan,
+                    log_level="WARNING")
+
+    def studio_of(ctx: Context) -> Studio:
+        return ctx.request_context.lifespan_context["studio"]
+
+    # ------------------------------------------------------------------ scenes
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def load_scene(
+        ctx: Context,
+        path: Annotated[str, Field(max_length=4096, description="a .ply or .splat file below the allowed roots, "
+                                   "or 'tabletop' for the built-in procedural tabletop scene")],
+        up: Annotated[Literal["+x", "-x", "+y", "-y", "+z", "-z"] | None,
+                      Field(description="the file's up axis; omit to detect it")] = None,
+        name: Annotated[str | None, Field(max_length=80)] = None,
+        center: Annotated[bool, Field(description="move the scene's centre to the origin")] = False,
+    ) -> ImageResult:
+        """Load a 3DGS scene (PLY or .splat, or the built-in 'tabletop').
+
+        Call this first. Returns the scene_id, Gaussian count, SH degree, bounding box in the canonical frame
+        (+z up, +x forward), the detected up axis with its confidence, object labels if the file has them, and an
+        overview image."""
+        info, images = await run_blocking(ctx, studio_of(ctx).load_scene, path, up=up, name=name, center=center,
+                                          owner=owner_of(ctx))
+        return content_blocks(info, images)
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def list_scenes(ctx: Context) -> dict[str, Any]:
+        """List the scenes loaded in this session with their selections and animations."""
+        return {"scenes": studio_of(ctx).list_scenes(owner_of(ctx))}
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def describe_scene(ctx: Context, scene_id: str) -> dict[str, Any]:
+        """A scene's facts (count, bounds, up axis, labels), its selections and its animations."""
+        return await run_blocking(ctx, studio_of(ctx).describe_scene, scene_id, owner_of(ctx))
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def share_scene(ctx: Context, scene_id: str, shared: bool = True) -> dict[str, Any]:
+        """Let other clients of this server (other HTTP sessions) see and use a scene you loaded, with its
+        selections and animations; shared=false makes it private again."""
+        return studio_of(ctx).share_scene(scene_id, shared, owner=owner_of(ctx))
+
+    # ------------------------------------------------------------------ selection
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def find_objects(
+        ctx: Context, scene_id: str,
+        size: Annotated[int, Field(ge=128, le=512)] = 320,
+    ) -> ImageResult:
+        """Split the scene into candidate objects (support surfaces removed, the rest clustered).
+
+        Returns each candidate's number, size, bounding box and mean colour, and a 'set of marks' image: the
+        scene from several views with every candidate tinted and numbered. Pick one with
+        select_gaussians(scene_id, candidate=N)."""
+        info, images = await run_blocking(ctx, studio_of(ctx).find_objects, scene_id, size=size,
+                                          owner=owner_of(ctx))
+        return content_blocks(info, images)
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def select_gaussians(
+        ctx: Context, scene_id: str,
+        all: Annotated[bool, Field(description="select every Gaussian")] = False,
+        label: Annotated[str | None, Field(max_length=80, description="an object label of the scene")] = None,
+        candidate: Annotated[int | None, Field(ge=1, description="a number from find_objects")] = None,
+        box_min: Vec3 | None = None,
+        box_max: Vec3 | None = None,
+        sphere_center: Vec3 | None = None,
+        sphere_radius: Annotated[float | None, Field(gt=0)] = None,
+        ids: Annotated[list[int] | None, Field(max_length=2_000_000, description="Gaussian ids")] = None,
+        op: Annotated[Literal["new", "union", "intersect", "subtract"],
+                      Field(description="combine with `base`: union/intersect/subtract; 'new' ignores base")] = "new",
+        base: Annotated[str | None, Field(description="an earlier selection_id (or name) for op")] = None,
+        name: Annotated[str | None, Field(max_length=80, description="name the selection")] = None,
+        preview: bool = True,
+    ) -> ImageResult:
+        """Select Gaussians: all, by label, by find_objects candidate, by box or sphere (canonical frame: +z up),
+        or by ids; combine with an earlier selection (union / intersect / subtract).
+
+        Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
+        the rest dimmed. Boxes may leave a coordinate open by using a very large number."""
+        info, images = await run_blocking(
+            ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
+            box_max=box_max, sphere_center=sphere_center, sphere_radius=sphere_radius, ids=ids, op=op, base=base,
+            name=name, preview=preview, owner=owner_of(ctx))
+        return content_blocks(info, images)
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def refine_selection(
+        ctx: Context, selection_id: str,
+        action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
+                                  "add_similar_color", "remove_similar_color", "pick_pixel"],
+                          Field(description="how to change the selection")],
+        distance: Annotated[float | None, Field(gt=0, description="grow/shrink distance (scene units)")] = None,
+        box_min: Vec3 | None = None,
+        box_max: Vec3 | None = None,
+        gaussian_id: Annotated[int | None, Field(ge=0, description="colour reference for *_similar_color")] = None,
+        tolerance: Annotated[float | None, Field(gt=0, le=1, description="colour distance (0-1)")] = None,
+        view: ViewName | None = None,
+        pixel: Annotated[list[float] | None, Field(min_length=2, max_length=2,
+                                                   description="[u, v] in a render_snapshots image of this "
+                                                               "scene from `view` at `size`")] = None,
+        size: Annotated[int, Field(ge=64, le=1024)] = 320,
+        name: Annotated[str | None, Field(max_length=80)] = None,
+    ) -> ImageResult:
+        """Refine a selection into a new one: grow/shrink by distance, drop outliers, keep the largest connected
+        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel picked on a
+        rendered view. Returns the new selection with a preview."""
+        info, images = await run_blocking(
+            ctx, studio_of(ctx).refine_selection, selection_id, action, distance=distance, box_min=box_min,
+            box_max=box_max, gaussian_id=gaussian_id, tolerance=tolerance, view=view, pixel=pixel, size=size,
+            name=name, owner=owner_of(ctx))
+        return content_blocks(info, images)
+
+    # ------------------------------------------------------------------ animation
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def propose_phases(
+        ctx: Context,
+        description: Annotated[str, Field(max_length=2000, description="what the user asked for")],
+        scene_id: str | None = None,
+        selection_id: Annotated[str | None, Field(description="the object; omit for the whole scene")] = None,
+        duration: Annotated[float, Field(gt=0, le=60, description="seconds")] = 4.0,
+        phases: Annotated[list[Phase] | None, Field(max_length=32)] = None,
+        constraints: Annotated[list[Constraint] | None, Field(max_length=16, description=
+            "checked on sampled frames: floor, stay_within, return_to_rest, stationary, max_speed, visible_at_end, "
+            "hidden_at_end")] = None,
+        animation_id: Annotated[str | None, Field(description="update this animation's plan")] = None,
+    ) -> dict[str, Any]:
+        """Start or update an animation with a timed phase plan.
+
+        Without `phases`: returns the design-stage instructions and the object's facts (size, bounds, floor, up
+        axis, views) so you can write the phases. With `phases` (ordered, non-overlapping, inside [0, duration]):
+        validates and stores the plan and returns the animation_id plus how to write the field code (the
+        contract, this selection's ctx values, the helpers)."""
+        out = await run_blocking(
+            ctx, studio_of(ctx).propose_phases, scene_id, description, duration=duration,
+            phases=[p.model_dump(mode="json") for p in phases] if phases else None,
+            constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
+            selection_id=selection_id, animation_id=animation_id, owner=owner_of(ctx))
+        return out
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def set_field(
+        ctx: Context, animation_id: str,
+        code: Annotated[str, Field(max_length=20000, description="Python source defining centers(t, xyz, ctx), "
+                                   "colors(t, rgb, ctx) and/or opacities(t, alpha, ctx)")],
+        hypothesis: Annotated[str, Field(max_length=32, description="variant name, e.g. 'A', 'B'")] = "A",
+        parent_version: Annotated[int | None, Field(ge=1, description="the version this refines")] = None,
+        feedback: Annotated[str | None, Field(max_length=4000, description="the user's feedback it answers")] = None,
+    ) -> dict[str, Any]:
+        """Validate field code, dry-run it at the phase boundaries, and store it as a new version of a hypothesis.
+
+        Returns what each function does in numbers per phase (centroid path and speed, bounding box, how far points
+        moved, mean colour and opacity, share still visible, points below the floor), the plan's constraint checks
+        and a flicker check — or an error naming the rule and line to fix."""
+        out = await run_blocking(ctx, studio_of(ctx).set_field, animation_id, code, hypothesis=hypothesis,
+                                 parent_version=parent_version, feedback=feedback, owner=owner_of(ctx))
+        return out
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def render_snapshots(
+        ctx: Context,
+        animation_id: str | None = None,
+        scene_id: Annotated[str | None, Field(description="render a scene (no animation)")] = None,
+        hypotheses: Annotated[list[str] | None, Field(max_length=8, description="default: all (up to 4)")] = None,
+        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: phase bounds")] = None,
+        views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
+        size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
+        version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,
+        selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection")] = None,
+    ) -> ImageResult:
+        """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
+        sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
+        info, images = await run_blocking(
+            ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
+            hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
+            owner=owner_of(ctx), progress=None)
+        return content_blocks(info, images)
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def score(
+        ctx: Context, animation_id: str, hypothesis: str,
+        score: Annotated[int, Field(ge=0, le=100)],
+        critique: Annotated[str, Field(max_length=4000)] = "",
+        by: Literal["model", "user"] = "model",
+        version: Annotated[int | None, Field(ge=1)] = None,
+    ) -> dict[str, Any]:
+        """Record a 0-100 score and critique for a hypothesis' current version (or `version`). Returns the ranking
+        and the current best hypothesis."""
+        return studio_of(ctx).score(animation_id, hypothesis, score, critique, by=by, version=version,
+                                                 owner=owner_of(ctx))
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def refine(
+        ctx: Context, animation_id: str,
+        hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
+        feedback: Annotated[str | None, Field(max_length=4000, description="the user's words, for "
+                                                                           "conversational refinement")] = None,
+        views: Annotated[list[ViewName] | None, Field(max_length=4)] = None,
+    ) -> ImageResult:
+        """Everything needed to improve a hypothesis: description, plan, current code, diagnostics, fresh frames
+        and the refinement instructions (automatic, or following the user's `feedback`). Submit the rewrite with
+        set_field(..., parent_version=N) so it becomes a child version."""
+        out, images = await run_blocking(ctx, studio_of(ctx).refine, animation_id, hypothesis=hypothesis,
+                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None)
+        return content_blocks(out, images)
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def diagnose(ctx: Context, animation_id: str, hypothesis: str = "A",
+                       version: Annotated[int | None, Field(ge=1)] = None) -> dict[str, Any]:
+        """The diagnostics of a version: per phase numbers, constraint checks, flicker."""
+        return await run_blocking(ctx, studio_of(ctx).diagnose, animation_id, hypothesis,
+                                               version=version, owner=owner_of(ctx))
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def list_animations(ctx: Context) -> dict[str, Any]:
+        """The animations of this session with their hypotheses."""
+        return {"animations": studio_of(ctx).list_animations(owner_of(ctx))}
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def describe_animation(ctx: Context, animation_id: str) -> dict[str, Any]:
+        """An animation's plan, hypotheses (versions, latest scores) and ranking."""
+        return studio_of(ctx).describe_animation(animation_id, owner_of(ctx))
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def list_versions(ctx: Context, animation_id: str, hypothesis: str = "A") -> dict[str, Any]:
+        """The versions of a hypothesis: number, parent, origin (initial/auto_refine/feedback/revert), scores."""
+        return studio_of(ctx).versions(animation_id, hypothesis, owner_of(ctx))
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def compare_versions(ctx: Context, animation_id: str, hypothesis: str,
+                               a: Annotated[int, Field(ge=1)], b: Annotated[int, Field(ge=1)]) -> dict[str, Any]:
+        """Code diff and diagnostics side by side for two versions of a hypothesis."""
+        return studio_of(ctx).compare_versions(animation_id, hypothesis, a, b, owner_of(ctx))
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def revert_version(ctx: Context, animation_id: str, hypothesis: str,
+                             version: Annotated[int, Field(ge=1)]) -> dict[str, Any]:
+        """Make an earlier version current again (stored as a new version copying its code)."""
+        return studio_of(ctx).revert(animation_id, hypothesis, version, owner_of(ctx))
+
+    # ------------------------------------------------------------------ exports and jobs
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def export_animation(
+        ctx: Context, animation_id: str,
+        format: Literal["mp4", "gif", "ply_frames", "bundle"] = "mp4",
+        hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
+        fps: Annotated[int, Field(ge=1, le=60)] = 24,
+        width: Annotated[int, Field(ge=64, le=1920)] = 512,
+        height: Annotated[int, Field(ge=64, le=1920)] = 512,
+        camera: Annotated[Literal["fixed", "orbit"], Field(description="fixed view or one orbit")] = "fixed",
+        view: ViewName = "front",
+    ) -> dict[str, Any]:
+        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame), or
+        a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle). Runs as a background job:
+        returns a job_id at once; poll job_status."""
+        return studio_of(ctx).export(animation_id, format=format, hypothesis=hypothesis, fps=fps,
+                                                  width=width, height=height, camera=camera, view=view,
+                                                  owner=owner_of(ctx))
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def job_status(ctx: Context, job_id: str) -> dict[str, Any]:
+        """State (queued/running/done/failed/cancelled), progress and result paths of an export job."""
+        return studio_of(ctx).job_status(job_id, owner_of(ctx))
+
+    @mcp.tool(annotations=WRITE)
+    @tool_errors
+    async def import_bundle(ctx: Context, path: Annotated[str, Field(max_length=4096)]) -> dict[str, Any]:
+        """Load an animation bundle written by export_animation(format='bundle'): its scene, selection, plan,
+        every version and score come back as a new animation."""
+        return await run_blocking(ctx, studio_of(ctx).import_bundle, path, owner=owner_of(ctx))
+
+    # ------------------------------------------------------------------ prompts
+    def _stage_prompt(stage: str):
+        def fn(description: str = "") -> str:
+            text = prompts.render(stage, contract=_contract())
+            return text + (f"\n\nThe user's description: {description}" if description else "")
+
+        fn.__name__ = stage
+        return fn
+
+    for stage, summary in prompts.STAGES.items():
+        mcp.prompt(name=stage, description=summary)(_stage_prompt(stage))
+
+    # ------------------------------------------------------------------ resources
+    @mcp.resource("pvfx://scenes", mime_type="application/json", description="Scenes loaded in this workspace")
+    def scenes_resource() -> str:
+        studio = _current_studio(mcp)
+        return to_json_text(studio.list_scenes() if studio else [])
+
+    @mcp.resource("pvfx://scene/{scene_id}", mime_type="application/json", description="A scene's facts")
+    def scene_resource(scene_id: str) -> str:
+        return to_json_text(_resource_call(mcp, "describe_scene", scene_id))
+
+    @mcp.resource("pvfx://animation/{animation_id}", mime_type="application/json",
+                  description="An animation: plan, hypotheses, versions, scores")
+    def animation_resource(animation_id: str) -> str:
+        return to_json_text(_resource_call(mcp, "describe_animation", animation_id))
+
+    @mcp.resource("pvfx://render/{object_id}/latest", mime_type="image/jpeg",
+                  description="The latest contact sheet rendered for a scene or animation")
+    def render_resource(object_id: str) -> bytes:
+        studio = _current_studio(mcp)
+        data = studio.latest_render(object_id) if studio else None
+        if data is None:
+            raise ResourceNotFoundError(f"no render for {object_id} yet")
+        return data
+
+    mcp._pvfx_studio_holder = holder  # resources have no request context: they read the process's Studio
+    return mcp
+
+
+def _contract() -> str:
+    from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
+
+    return CONTRACT_MARKDOWN
+
+
+def _current_studio(mcp) -> Studio | None:
+    return mcp._pvfx_studio_holder.get("studio")
+
+
+def _resource_call(mcp, method: str, object_id: str) -> Any:
+    studio = _current_studio(mcp)
+    if studio is None:
+        raise ResourceNotFoundError(object_id)
+    try:
+        return getattr(studio, method)(object_id)
+    except PvfxError as exc:
+        raise ResourceNotFoundError(str(exc)) from None

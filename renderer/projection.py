@@ -1,0 +1,119 @@
+"""EWA projection of 3D Gaussians to screen-space ellipses (float32 torch).
+
+Conventions (see ../shared/notes/rendering.md): quaternions w,x,y,z are
+normalised here, the Jacobian clamps x/z and y/z like gsplat, 0.3 px^2 is
+added to the 2D covariance (low-pass dilation), near plane z > 0.01.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+NEAR_PLANE = 0.01
+EPS2D = 0.3
+MIN_ALPHA = 1.0 / 255.0
+
+
+def quat_scale_to_covar(quats: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+    """(N,4) w,x,y,z + (N,3) linear scales -> (N,3,3) covariance R S S R^T."""
+    q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    w, x, y, z = q.unbind(-1)
+    rot = torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    ).reshape(-1, 3, 3)
+    m = rot * scales[:, None, :]
+    return m @ m.transpose(1, 2)
+
+
+@dataclass
+class Projected:
+    """Screen-space Gaussians, one row per kept input Gaussian."""
+
+    index: torch.Tensor  # (V,) int64 index into the input arrays
+    means2d: torch.Tensor  # (V, 2) pixels
+    cov2d: torch.Tensor  # (V, 3) dilated covariance xx, xy, yy
+    conic: torch.Tensor  # (V, 3) inverse of cov2d: a, b, c  (q = a dx^2 + 2 b dx dy + c dy^2)
+    depth: torch.Tensor  # (V,) camera z
+    opacity: torch.Tensor  # (V,)
+    # Visible where q <= q_max (o * exp(-q/2) >= 1/255): the opacity-aware footprint.
+    q_max: torch.Tensor  # (V,)
+
+
+def camera_space(means: torch.Tensor, viewmat: torch.Tensor) -> torch.Tensor:
+    return means @ viewmat[:3, :3].T + viewmat[:3, 3]
+
+
+def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
+    """Perspective EWA: camera-space means/covariances -> 2D means (N,2) and undilated covariances (N,2,2)."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    tx, ty, tz = means_c.unbind(-1)
+    tan_fovx = 0.5 * width / fx
+    tan_fovy = 0.5 * height / fy
+    lim_x_pos = (width - cx) / fx + 0.3 * tan_fovx
+    lim_x_neg = cx / fx + 0.3 * tan_fovx
+    lim_y_pos = (height - cy) / fy + 0.3 * tan_fovy
+    lim_y_neg = cy / fy + 0.3 * tan_fovy
+    inv_z = 1.0 / tz
+    # Clamp in the Jacobian only: keeps far off-screen Gaussians from exploding.
+    jx = torch.clamp(tx * inv_z, -lim_x_neg, lim_x_pos)
+    jy = torch.clamp(ty * inv_z, -lim_y_neg, lim_y_pos)
+    zeros = torch.zeros_like(tz)
+    J = torch.stack([fx * inv_z, zeros, -fx * jx * inv_z, zeros, fy * inv_z, -fy * jy * inv_z], -1).reshape(-1, 2, 3)
+    cov2d = J @ covars_c @ J.transpose(1, 2)
+    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
+    return means2d, cov2d
+
+
+def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
+            width: int, height: int, quats=None, scales=None, covars=None) -> Projected:
+    """Cull (near plane, opacity, conservative frustum), then EWA-project the survivors."""
+    means_c = camera_space(means, camera_viewmat)
+    z = means_c[:, 2]
+    keep = (z > NEAR_PLANE) & (opacities >= MIN_ALPHA)
+    # Conservative frustum test before the covariance work: a Gaussian's 3.33-sigma
+    # ball (largest axis) must reach the image. sqrt(trace) bounds the largest sigma.
+    if covars is not None:
+        sigma_max = torch.diagonal(covars, dim1=1, dim2=2).sum(-1).clamp_min(0).sqrt()
+    else:
+        sigma_max = scales.abs().amax(-1)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    zc = z.clamp_min(NEAR_PLANE)
+    r3 = 3.4 * sigma_max + 1e-6
+    # Image-plane half extents grow like (|x| + r) / (z - r) for a sphere of radius r.
+    denom = (zc - r3).clamp_min(NEAR_PLANE)
+    px_lo = fx * (means_c[:, 0] - r3) / torch.where(means_c[:, 0] - r3 > 0, zc + r3, denom) + cx
+    px_hi = fx * (means_c[:, 0] + r3) / torch.where(means_c[:, 0] + r3 > 0, denom, zc + r3) + cx
+    py_lo = fy * (means_c[:, 1] - r3) / torch.where(means_c[:, 1] - r3 > 0, zc + r3, denom) + cy
+    py_hi = fy * (means_c[:, 1] + r3) / torch.where(means_c[:, 1] + r3 > 0, denom, zc + r3) + cy
+    keep &= (px_hi > -2) & (px_lo < width + 2) & (py_hi > -2) & (py_lo < height + 2)
+    index = keep.nonzero().squeeze(1)
+
+    means_c = means_c[index]
+    rot = camera_viewmat[:3, :3]
+    if covars is not None:
+        cov_w = covars[index]
+    else:
+        cov_w = quat_scale_to_covar(quats[index], scales[index])
+    cov_c = rot @ cov_w @ rot.T
+    means2d, cov2d = project_covariances(means_c, cov_c, K, width, height)
+    sxx = cov2d[:, 0, 0] + EPS2D
+    syy = cov2d[:, 1, 1] + EPS2D
+    sxy = 0.5 * (cov2d[:, 0, 1] + cov2d[:, 1, 0])
+    det = (sxx * syy - sxy * sxy).clamp_min(1e-10)
+    conic = torch.stack([syy / det, -sxy / det, sxx / det], -1)
+    op = opacities[index]
+    q_max = 2.0 * torch.log(op * 255.0)
+    ok = (det > 1e-10) & (q_max > 0)
+    if not bool(ok.all()):
+        sel = ok.nonzero().squeeze(1)
+        index, means2d, conic, op, q_max, means_c = index[sel], means2d[sel], conic[sel], op[sel], q_max[sel], means_c[sel]
+        sxx, sxy, syy = sxx[sel], sxy[sel], syy[sel]
+    return Projected(index=index, means2d=means2d, cov2d=torch.stack([sxx, sxy, syy], -1), conic=conic,
+                     depth=means_c[:, 2], opacity=op, q_max=q_max)

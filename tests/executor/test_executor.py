@@ -1,0 +1,153 @@
+"""The worker: results, determinism, ctx_xyz, paper style, threads, isolation."""
+
+import subprocess
+import sys
+import textwrap
+import threading
+
+import numpy as np
+import pytest
+
+from pvfx_mcp.executor import FieldFailure, Outcome, compile_field
+from pvfx_mcp.executor.runtime import evaluate_frame, make_inputs
+
+from .conftest import synthetic_points
+
+N = 5000
+
+
+def test_matches_in_process_and_is_bitwise_deterministic(executor, corpus_dir):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field((corpus_dir / "benign" / "b04_powder_keg.py").read_bytes())
+    a = executor.evaluate(prog, xyz, rgb, alpha, [0.5, 2.0, 3.5], 4.0, 7)
+    b = executor.evaluate(prog, xyz, rgb, alpha, [3.5], 4.0, 7)
+    assert np.array_equal(a[2]["centers"], b[0]["centers"])
+    inp = make_inputs(xyz, rgb, alpha)
+    ref = evaluate_frame(prog, inp, 2.0, 4.0, 7, ["centers", "opacities"])
+    assert np.array_equal(a[1]["centers"], ref["centers"])
+    assert np.array_equal(a[1]["opacities"], ref["opacities"])
+    # a different seed changes the draws
+    c = executor.evaluate(prog, xyz, rgb, alpha, [3.5], 4.0, 8)
+    assert not np.array_equal(c[0]["centers"], b[0]["centers"])
+
+
+def test_functions_filter_and_clipping(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def colors(t, rgb, ctx):\n    return rgb * 5.0 - 1.0\n"
+                         "def opacities(t, alpha, ctx):\n    return alpha + 3\n")
+    [fr] = executor.evaluate(prog, xyz, rgb, alpha, [1.0], 4.0, 7, functions=["colors"])
+    assert set(fr) == {"colors"}
+    assert fr["colors"].min() == 0.0 and fr["colors"].max() == 1.0
+    np.testing.assert_array_equal(fr["colors"], np.clip(rgb * 5.0 - 1.0, 0, 1).astype(np.float32))
+
+
+def test_ctx_stays_the_rest_pose_with_ctx_xyz(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz + ctx.center + 0.0 * ctx.xyz\n")
+    shifted = xyz + np.float32(1e-3)
+    [fr] = executor.evaluate(prog, shifted, rgb, alpha, [0.0], 4.0, 7, ctx_xyz=xyz)
+    center = (xyz.min(0) + xyz.max(0)) / 2
+    np.testing.assert_allclose(fr["centers"], shifted + center, rtol=0, atol=1e-6)
+
+
+def test_paper_style_phase_chaining_and_opacity_shape(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    src = textwrap.dedent("""
+        def compute_centers(t, centers):
+            if t <= 1.0:
+                out = centers.copy()
+                out[:, 2] += t
+                return out
+            out = compute_centers(1.0, centers)
+            out[:, 0] += t - 1.0
+            return out
+
+        def compute_opacities(t, opacities):
+            return opacities * 0.5
+    """)
+    prog = compile_field(src)
+    assert prog.style == "paper" and prog.functions == {"centers", "opacities"}
+    [fr] = executor.evaluate(prog, xyz, rgb, alpha, [3.0], 4.0, 7)
+    np.testing.assert_allclose(fr["centers"][:, 2], xyz[:, 2] + 1.0, atol=1e-6)
+    np.testing.assert_allclose(fr["centers"][:, 0], xyz[:, 0] + 2.0, atol=1e-6)
+    assert fr["opacities"].shape == (N,)
+    bad = compile_field("def compute_centers(t, centers):\n    return compute_centers(t, centers)\n")
+    with pytest.raises(FieldFailure) as info:
+        executor.evaluate(bad, xyz, rgb, alpha, [1.0], 4.0, 7)
+    assert info.value.outcome is Outcome.ERROR and "earlier time" in info.value.message
+    deep = compile_field("def compute_centers(t, centers):\n    if t < 1.0:\n        return centers.copy()\n"
+                         "    return compute_centers(t - 0.01, centers)\n")
+    with pytest.raises(FieldFailure) as info:
+        executor.evaluate(deep, xyz, rgb, alpha, [2.0], 4.0, 7)
+    assert "nested" in info.value.message
+
+
+def test_runtime_error_reports_user_line_function_and_t(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def helper(a):\n    return a.reshape(7, 7)\n\ndef centers(t, xyz, ctx):\n"
+                         "    return helper(xyz)\n")
+    with pytest.raises(FieldFailure) as info:
+        executor.evaluate(prog, xyz, rgb, alpha, [0.0, 1.5], 4.0, 7)
+    e = info.value
+    assert (e.outcome, e.line, e.function, e.t) == (Outcome.ERROR, 2, "helper", 0.0)
+    assert "Traceback" not in str(e) and "site-packages" not in str(e)
+
+
+def test_many_threads_share_one_executor(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz * (1.0 + t)\n")
+    errors, results = [], {}
+
+    def work(i):
+        try:
+            results[i] = executor.evaluate(prog, xyz, rgb, alpha, [float(i)], 4.0, 7)[0]["centers"]
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(6)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors
+    for i, arr in results.items():
+        np.testing.assert_allclose(arr, xyz * (1.0 + i), rtol=1e-6)
+
+
+def test_landlock_denies_file_access_after_restrict():
+    from pvfx_mcp.executor import landlock
+
+    if landlock.abi_version() == 0:
+        pytest.skip("kernel without Landlock: workers rely on rlimits only")
+    code = ("from pvfx_mcp.executor import landlock\nassert landlock.restrict_self() > 0\n"
+            "try:\n    open('/etc/hostname').read()\nexcept PermissionError:\n    print('denied')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "denied", out.stderr
+
+
+def test_memory_limit_is_enforced(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    big = [0.0] * 1000000000\n    return xyz.copy()\n")
+    with pytest.raises(FieldFailure) as info:
+        executor.evaluate(prog, xyz, rgb, alpha, [0.0], 4.0, 7)
+    assert info.value.outcome is Outcome.MEMORY and info.value.line == 2
+
+
+def test_input_reuse_only_for_the_same_read_only_arrays(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz + ctx.center\n")
+    xyz.setflags(write=False)
+    first = executor.evaluate(prog, xyz, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    again = executor.evaluate(prog, xyz, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    other = (xyz * 2.0).astype(np.float32)
+    other.setflags(write=False)
+    moved = executor.evaluate(prog, other, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    assert np.array_equal(first, again)
+    center2 = (other.min(0) + other.max(0)) / 2
+    np.testing.assert_allclose(moved, other + center2, atol=1e-6)
+    writable = xyz.copy()
+    writable[:, 0] += 1.0  # same object mutated between calls must be re-copied
+    a = executor.evaluate(prog, writable, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    writable[:, 0] += 1.0
+    b = executor.evaluate(prog, writable, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    assert not np.array_equal(a, b)

@@ -1,0 +1,138 @@
+"""The whole PromptVFX workflow through the SDK's in-memory client, in both protocol eras."""
+
+from __future__ import annotations
+
+import base64
+import io
+
+import numpy as np
+import pytest
+from mcp import Client
+from PIL import Image
+from plyfile import PlyData
+
+from tests.server.common import PHASES, RISE_AND_FADE, SPIN, error_text, result_json
+
+
+@pytest.fixture(params=["auto", "legacy"])
+def mode(request):
+    return request.param
+
+
+def images_of(result):
+    return [Image.open(io.BytesIO(base64.b64decode(b.data))) for b in result.content if b.type == "image"]
+
+
+def result_bytes(result) -> int:
+    return sum(len(b.data) if b.type == "image" else len(b.text) for b in result.content)
+
+
+@pytest.mark.anyio
+async def test_workflow_on_real_capture(make_server, scenes_dir, mode):
+    path = scenes_dir / "academic_tarot_cards.ply"
+    async with Client(make_server(), mode=mode) as c:
+        tools = {t.name: t for t in (await c.list_tools()).tools}
+        for name in ("load_scene", "select_gaussians", "propose_phases", "set_field", "render_snapshots", "score",
+                     "find_objects", "refine", "export_animation", "job_status"):
+            assert name in tools, name
+        # Image tools carry no output schema (clients drop images next to structured content).
+        assert tools["render_snapshots"].output_schema is None
+        assert tools["load_scene"].output_schema is None
+
+        r = await c.call_tool("load_scene", {"path": str(path)})
+        assert not r.is_error, r.content[0].text
+        info = result_json(r)
+        assert info["count"] == 114865 and info["up_axis_in_file"] == "-y"
+        assert images_of(r), "load_scene returns an overview image"
+        scene_id = info["scene_id"]
+
+        # The card box alone: y < 0.44 in the file's frame is z > -0.44 in the canonical frame (up = -y).
+        y = np.asarray(PlyData.read(str(path))["vertex"]["y"])
+        r = await c.call_tool("select_gaussians", {"scene_id": scene_id, "box_min": [-10, -10, -0.44],
+                                                   "box_max": [10, 10, 10], "name": "box"})
+        sel = result_json(r)
+        assert sel["count"] == int((y < 0.44).sum())
+        assert images_of(r)
+
+        r = await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel["selection_id"],
+                                                 "description": "rise, then fade out"})
+        design = result_json(r)
+        assert "phases" in design["instructions"].lower() and design["object"]["count"] == sel["count"]
+
+        r = await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel["selection_id"],
+                                                 "description": "rise, then fade out", "duration": 4.0,
+                                                 "phases": PHASES, "constraints": [{"kind": "floor"}]})
+        plan = result_json(r)
+        anim = plan["animation_id"]
+        assert plan["ctx"]["n"] == sel["count"] and "centers(t, xyz, ctx)" in plan["instructions"]
+
+        r = await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE, "hypothesis": "A"})
+        assert not r.is_error, r.content[0].text
+        a1 = result_json(r)
+        assert a1["version"] == 1 and set(a1["functions"]) == {"centers", "opacities"}
+        r = await c.call_tool("set_field", {"animation_id": anim, "code": SPIN, "hypothesis": "B"})
+        assert not r.is_error, r.content[0].text
+
+        r = await c.call_tool("render_snapshots", {"animation_id": anim, "times": [0.0, 2.0, 3.5],
+                                                   "views": ["front", "left"]})
+        assert not r.is_error, r.content[0].text
+        imgs = images_of(r)
+        assert len(imgs) == 1 and imgs[0].format == "JPEG" and max(imgs[0].size) <= 1568
+        assert result_bytes(r) < 1_000_000
+        snap = result_json(r)
+        assert snap["times"] == [0.0, 2.0, 3.5] and len(snap["hypotheses"]) == 2
+
+        r = await c.call_tool("score", {"animation_id": anim, "hypothesis": "A", "score": 82,
+                                        "critique": "rises and fades as asked"})
+        r = await c.call_tool("score", {"animation_id": anim, "hypothesis": "B", "score": 35,
+                                        "critique": "spins instead of rising"})
+        ranking = result_json(r)
+        assert ranking["best"] == "A" and [h["hypothesis"] for h in ranking["ranking"]][:2] == ["A", "B"]
+
+        r = await c.call_tool("refine", {"animation_id": anim})
+        ref = result_json(r)
+        assert ref["hypothesis"] == "A" and ref["code"] == RISE_AND_FADE and images_of(r)
+        r = await c.call_tool("set_field", {"animation_id": anim, "hypothesis": "A", "parent_version": 1,
+                                            "code": RISE_AND_FADE.replace("0.5 *", "0.8 *")})
+        v2 = result_json(r)
+        assert v2["version"] == 2 and v2["parent"] == 1 and v2["origin"] == "auto_refine"
+        r = await c.call_tool("compare_versions", {"animation_id": anim, "hypothesis": "A", "a": 1, "b": 2})
+        assert "0.8 *" in result_json(r)["diff"]
+        r = await c.call_tool("list_versions", {"animation_id": anim, "hypothesis": "A"})
+        assert [v["version"] for v in result_json(r)["versions"]] == [1, 2]
+
+
+@pytest.mark.anyio
+async def test_errors_are_actionable_and_change_nothing(make_server, scenes_dir, mode, tmp_path):
+    async with Client(make_server(), mode=mode) as c:
+        text = error_text(await c.call_tool("load_scene", {"path": str(scenes_dir / "nope.ply")}))
+        assert "nope.ply" in text
+        text = error_text(await c.call_tool("load_scene", {"path": "/etc/hostname"}))
+        assert "allowed roots" in text
+        r = await c.call_tool("load_scene", {"path": "tabletop"})
+        scene_id = result_json(r)["scene_id"]
+        text = error_text(await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "unicorn"}))
+        assert "unicorn" in text and "vase" in text  # lists the labels that exist
+        r = await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "vase"})
+        sel_id = result_json(r)["selection_id"]
+        bad_phases = [{"start": 0, "end": 2, "title": "a"}, {"start": 1.5, "end": 3, "title": "b"}]
+        text = error_text(await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel_id,
+                                                               "description": "x", "phases": bad_phases}))
+        assert "overlap" in text.lower()
+        r = await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel_id, "description": "x",
+                                                 "phases": PHASES})
+        anim = result_json(r)["animation_id"]
+        text = error_text(await c.call_tool("set_field", {"animation_id": anim,
+                                                          "code": "import os\ndef centers(t, xyz, ctx):\n    return xyz\n"}))
+        assert "import" in text and "line 1" in text
+        text = error_text(await c.call_tool("set_field", {"animation_id": anim, "code":
+                                                          "def centers(t, xyz, ctx):\n    return xyz[:10]\n"}))
+        assert "shape" in text.lower()
+        text = error_text(await c.call_tool("render_snapshots", {"animation_id": anim}))
+        assert "set_field" in text  # no code yet: says what to call
+        text = error_text(await c.call_tool("score", {"animation_id": "anim_nope", "hypothesis": "A", "score": 5}))
+        assert "anim_nope" in text
+        # Nothing above was stored.
+        r = result_json(await c.call_tool("describe_animation", {"animation_id": anim}))
+        assert r["hypotheses"] == {}
+        assert len(result_json(await c.call_tool("list_scenes", {}))["scenes"]) == 1
