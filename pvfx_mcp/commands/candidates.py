@@ -69,7 +69,7 @@ def run(args) -> int:
         print(f"support {s.id}: {s.count:,} Gaussians, {s.color}, top at z = {s.height:+.3f}, "
               f"extent {_fmt(s.bbox_min)} .. {_fmt(s.bbox_max)}")
     if not cands.candidates:
-        print("warning: no candidate objects found")
+        print("warning: no candidate objects found (is the up axis right? see --up)")
     if out_path is not None:
         print(f"set-of-marks image: {out_path} (views: {', '.join(views)})")
     return 0

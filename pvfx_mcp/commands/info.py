@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "scene", help=f"a .ply / .splat path, or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, builtin:NAME)"
     )
-    parser.add_argument("--up", choices=AXES, help="the file's up axis (detected when omitted)")
+    parser.add_argument("--up", choices=AXES, help="the file's up axis, detected when omitted (write --up=-y: a bare -y reads as an option)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

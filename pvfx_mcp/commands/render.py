@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=None, help="image width in pixels (default 512)")
     parser.add_argument("--height", type=int, default=None, help="image height in pixels (default 512)")
     parser.add_argument("--fov", type=float, default=40.0, help="vertical field of view in degrees (default 40)")
-    parser.add_argument("--up", choices=AXES, help="the file's up axis (detected when omitted)")
+    parser.add_argument("--up", choices=AXES, help="the file's up axis, detected when omitted (write --up=-y: a bare -y reads as an option)")
     parser.add_argument("--background", default="0,0,0", help="R,G,B in 0..1 (or 0..255 integers), default 0,0,0")
     parser.add_argument("--out", required=True, help="output image (.png or .jpg)")
 

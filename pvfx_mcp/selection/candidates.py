@@ -16,6 +16,12 @@
    fails that test and stays whole.
 
 Everything works in the canonical frame (+z up) on a numpy ``GaussianCloud``.
+
+Parts of one candidate (the pot and the plant of plant.ply come out as one,
+because they touch and the colour test sees soil and terracotta between
+them): take the candidate and cut it with ``masks.select_box`` (e.g. below
+the soil's height) or ``refine.select_color(..., within=candidate.mask)``.
+``CandidateParams(split_by_color=False)`` keeps touching objects together.
 """
 
 from __future__ import annotations
@@ -112,6 +118,11 @@ class CandidateSet:
 # --- public entry ---------------------------------------------------------------------------
 
 def find_candidates(cloud: GaussianCloud, params: CandidateParams | None = None) -> CandidateSet:
+    """Support surfaces and candidate objects (ids 1..K, largest first) of a canonical cloud.
+
+    Never raises on degenerate input: an empty cloud gives no candidates, NaN
+    centres end up in ``floaters``, a cloud collapsed to one point is one candidate.
+    """
     p = params or CandidateParams()
     n = cloud.n
     if n == 0:
@@ -330,7 +341,6 @@ def _relabel_by_size(comp: np.ndarray) -> np.ndarray:
     rank[order] = np.arange(1, len(order) + 1)
     out = np.zeros(len(comp), np.int32)
     out[valid] = rank[comp[valid]]
-    out[valid & (counts[np.maximum(comp, 0)] == 0)] = 0
     return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import hashlib
 import functools
 import json
 import logging
@@ -25,37 +26,27 @@ SESSION_HEADER = "x-pvfx-session"
 def owner_of(ctx: Context | None) -> str:
     """The namespace a request works in: one per HTTP session, one for stdio.
 
-    Handshake-era HTTP clients get a transport session id; stateless
-    (2026-07-28) HTTP clients may send an ``X-Pvfx-Session`` header to keep
-    their objects apart. Everything else (stdio, in-memory) is one local user.
+    Handshake-era HTTP clients carry a transport session id (``Mcp-Session-Id``);
+    stateless (2026-07-28) HTTP clients may send ``X-Pvfx-Session`` to keep
+    their objects apart (else they share one namespace per bearer token).
+    stdio and in-memory connections are one local user.
     """
-    if ctx is None:
-        return LOCAL_OWNER
-    try:
-        sid = ctx.request_context.session_id if hasattr(ctx.request_context, "session_id") else None
-    except Exception:
-        sid = None
-    if sid is None:
-        try:
-            sid = getattr(getattr(ctx, "connection", None), "session_id", None)
-        except Exception:
-            sid = None
-    if sid:
-        return f"http:{sid}"
     headers = None
-    try:
-        headers = ctx.headers
-    except Exception:
-        headers = None
-    if headers:
-        key = headers.get(SESSION_HEADER)
-        if key:
-            return f"hdr:{key[:128]}"
-        auth = headers.get("authorization")
-        if auth:
-            return "token:" + str(abs(hash(auth)))
-        return "http:anonymous"
-    return LOCAL_OWNER
+    if ctx is not None:
+        try:
+            headers = ctx.headers
+        except Exception:  # no transport headers (stdio, in-memory)
+            headers = None
+    if not headers:
+        return LOCAL_OWNER
+    for name, prefix in ((SESSION_HEADER, "hdr"), ("mcp-session-id", "http")):
+        value = headers.get(name)
+        if value:
+            return f"{prefix}:{value[:128]}"
+    auth = headers.get("authorization")
+    if auth:
+        return "token:" + hashlib.sha256(auth.encode()).hexdigest()[:16]
+    return "http:anonymous"
 
 
 def _plain(o: Any) -> Any:

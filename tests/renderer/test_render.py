@@ -8,7 +8,11 @@ import os
 import numpy as np
 import pytest
 import torch
-from renderer_oracle import brute_force_render, gsplat_colors, gsplat_project
+
+try:  # tests/renderer is a package in this repo; keep working if it is collected as a plain directory too
+    from .renderer_oracle import brute_force_render, gsplat_colors, gsplat_project
+except ImportError:
+    from renderer_oracle import brute_force_render, gsplat_colors, gsplat_project
 
 from renderer import Camera, look_at, orbit_camera, render, to_uint8
 from renderer.projection import project, quat_scale_to_covar

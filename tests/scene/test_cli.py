@@ -107,3 +107,11 @@ def test_render_bad_output_and_scene(tmp_path, capsys):
     assert "missing" in capsys.readouterr().err
     assert main(["info", str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def test_info_up_written_with_equals_sign(capsys):
+    assert main(["info", "builtin:tabletop", "--up=-y", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["up"]["axis"] == "-y" and info["up"]["method"] == "user"
+    # The generated z extent (0 .. 1.23 m) is now along canonical y.
+    assert info["bbox_canonical"]["min"][1] == 0.0 and info["bbox_canonical"]["max"][1] > 1.2

@@ -48,9 +48,9 @@ async def test_http_clients_are_isolated_and_token_required(http_server, scenes_
     r = httpx.post(url, json={"jsonrpc": "2.0", "id": 1, "method": "tools/list"}, timeout=10)
     assert r.status_code == 401
     # Two clients, two sessions: neither sees the other's scenes.
-    def client():
-        return Client(streamable_http_client(url, http_client=httpx.AsyncClient(headers=headers, timeout=120)),
-                      mode="legacy")
+    def client(mode="legacy", extra=None):
+        http = httpx.AsyncClient(headers={**headers, **(extra or {})}, timeout=120)
+        return Client(streamable_http_client(url, http_client=http), mode=mode)
 
     async with client() as a, client() as b:
         ra = await a.call_tool("load_scene", {"path": "tabletop"})
@@ -60,6 +60,16 @@ async def test_http_clients_are_isolated_and_token_required(http_server, scenes_
         rb = await b.call_tool("describe_scene", {"scene_id": scene_a})
         assert rb.is_error and scene_a in rb.content[0].text
         assert [s["scene_id"] for s in result_json(await a.call_tool("list_scenes", {}))["scenes"]] == [scene_a]
+    # Stateless 2026-07-28 clients: apart by X-Pvfx-Session, together on purpose with the same key.
+    async with client("auto", {"X-Pvfx-Session": "alice"}) as a, client("auto", {"X-Pvfx-Session": "bob"}) as b:
+        ra = await a.call_tool("load_scene", {"path": "tabletop"})
+        assert not ra.is_error, ra.content[0].text
+        scene_a = result_json(ra)["scene_id"]
+        assert result_json(await b.call_tool("list_scenes", {}))["scenes"] == []
+        assert (await b.call_tool("describe_scene", {"scene_id": scene_a})).is_error
+        r = await a.call_tool("share_scene", {"scene_id": scene_a})
+        assert result_json(r)["shared"] is True
+        assert not (await b.call_tool("describe_scene", {"scene_id": scene_a})).is_error
 
 
 def _inspector():
@@ -78,17 +88,17 @@ def test_mcp_inspector_cli(workspace_dir, scenes_dir, tmp_path):
     env = {**os.environ, "HOME": str(tmp_path)}
 
     def call(*args):
-        p = subprocess.run([insp, "--cli", "-q", "--format", "json", *args, *target], capture_output=True,
+        p = subprocess.run([insp, "--cli", "-q", "--format", "json", *args, "--", *target], capture_output=True,
                            text=True, timeout=180, env=env)
         return p.returncode, p.stdout
 
     rc, out = call("--method", "tools/list")
     assert rc == 0, out
-    names = {t["name"] for t in json.loads(out)["tools"]}
+    names = {t["name"] for t in json.loads(out)["result"]["tools"]}
     assert {"load_scene", "select_gaussians", "propose_phases", "set_field", "render_snapshots", "score"} <= names
     rc, out = call("--method", "tools/call", "--tool-name", "load_scene", "--tool-arg", "path=tabletop")
     assert rc == 0, out
-    res = json.loads(out)
+    res = json.loads(out)["result"]
     assert res["content"][0]["type"] == "text" and json.loads(res["content"][0]["text"])["count"] > 50000
     assert any(c["type"] == "image" and c["mimeType"] == "image/jpeg" for c in res["content"])
     rc, out = call("--method", "tools/call", "--tool-name", "load_scene", "--tool-arg", "path=/nonexistent.ply")
