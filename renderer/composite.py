@@ -3,9 +3,9 @@
 Work proceeds in rounds: each round takes the next K entries of every
 still-active tile's list (K grows from round to round), in groups of tiles
 sized to stay cache-friendly. Inside a chunk, log-alpha for every
-(Gaussian, pixel) pair is ONE matrix product: the exponent of a 2D Gaussian
+(pixel, Gaussian) pair is ONE matrix product: the exponent of a 2D Gaussian
 is a quadratic polynomial in the pixel's tile-local coordinates, so
-``coef (G,K,6) @ feats (6,256)`` with feats = [u^2, uv, v^2, u, v, 1].
+``feats (P,6) @ coef (G,6,K)`` with feats = [u^2, uv, v^2, u, v, 1].
 Transmittance is a cumulative product along the chunk; a pixel stops (and the
 Gaussian that would take it below 1e-4 is not added, as in Inria's kernel)
 and a tile leaves the active set once all its pixels are done or its list is
@@ -44,22 +44,36 @@ def _pixel_features(device) -> torch.Tensor:
     return torch.stack([u * u, u * v, v * v, u, v, torch.ones_like(u)])  # (6, PIX)
 
 
-def composite_chunk(coef, col5, t_in, feats):
-    """One chunk: coef (G,K,6), col5 (G,K,5) = rgb, depth, 1; t_in (G,P) (0 = pixel done).
+_ID_BITS = 7  # low mantissa bits of a weight that carry its chunk position (K <= 128) for the argmax
+_ID_MASK = (1 << _ID_BITS) - 1
+# exp() of very negative numbers hits a slow subnormal path (~20x); every power below this gives alpha < 1/255.
+_LOG_ALPHA_FLOOR = -8.0
 
-    Returns (sums (G,P,5) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P)).
-    The weight sum (last column) gives the new transmittance t_in - sum.
+
+def composite_chunk(coef, col5, t_in, feats):
+    """One chunk: coef (G,6,K), col5 (G,K,5) = rgb, depth, 1; t_in (G,P) (0 = pixel done); feats (P,6).
+
+    Returns (sums (G,P,5) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P) position in the chunk).
+    The weight sum (last column) gives the new transmittance t_in - sum. Layout (G,P,K): the scan and
+    reductions run along the contiguous last axis, which is ~2x faster than along a middle one.
     """
-    alpha = torch.matmul(coef, feats)  # (G, K, P) log alpha
-    alpha = F.threshold_(alpha.clamp_(max=LOG_MAX_ALPHA).exp_(), MIN_ALPHA, 0.0)
-    one_m = 1.0 - alpha
+    alpha = torch.matmul(feats, coef)  # (G, P, K) log alpha
+    alpha = F.threshold_(alpha.clamp_(_LOG_ALPHA_FLOOR, LOG_MAX_ALPHA).exp_(), MIN_ALPHA, 0.0)
+    one_m = torch.rsub(alpha, 1.0)
     odds = alpha.div_(one_m)  # alpha / (1 - alpha): w = T_after * odds = alpha * T_before
-    t_after = torch.cumprod(one_m, dim=1).mul_(t_in[:, None, :])
-    stopped = t_after[:, -1, :] < T_EPS
+    t_after = one_m.cumprod_(dim=2).mul_(t_in[:, :, None])
+    stopped = t_after[:, :, -1] < T_EPS
     # T is non-increasing along the list, so "T_after >= 1e-4" keeps exactly the prefix Inria adds.
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)
-    sums = torch.bmm(w.transpose(1, 2), col5)
-    wmax, warg = w.max(dim=1)
+    sums = torch.bmm(w, col5)
+    # Argmax without max(dim) (10x slower than amax): non-negative floats order like their int32 bits,
+    # so put the position in the low bits and take one amax.
+    k = w.shape[2]
+    bits = w.view(torch.int32).bitwise_and_(~_ID_MASK).bitwise_or_(torch.arange(k, dtype=torch.int32,
+                                                                                    device=w.device))
+    best = bits.amax(dim=2)
+    warg = (best & _ID_MASK).long()
+    wmax = (best & ~_ID_MASK).view(torch.float32)
     return sums, stopped, wmax, warg
 
 
@@ -92,7 +106,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     """-> rgb (H,W,3) unblended with background, T_final (H,W), depth_sum (H,W), top (H,W) row or -1."""
     device = means2d.device
     n_tiles = bins.tiles_x * bins.tiles_y
-    feats = _pixel_features(device)
+    feats = _pixel_features(device).T.contiguous()  # (PIX, 6)
     trans = torch.ones(n_tiles, PIX, device=device)
     done = torch.zeros(n_tiles, PIX, dtype=torch.bool, device=device)
     acc = torch.zeros(n_tiles, PIX, 4, device=device)
@@ -106,11 +120,12 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     pv = torch.arange(PIX, device=device) // TILE
     done |= (tx_all[:, None] * TILE + pu[None] >= width) | (ty_all[:, None] * TILE + pv[None] >= height)
 
-    # Per-Gaussian data gathered per chunk: colour + depth, and the conic/mean/log-opacity.
-    col5 = torch.cat([colors, depth[:, None], torch.ones_like(depth)[:, None]], 1)
-    log_op = torch.log(opacity)
-    conic64 = conic.double()
-    m = bins.pair_gauss.numel()
+    # Per-pair data gathered once, in (tile, depth) order, so each chunk reads contiguous rows:
+    # colour + depth + 1 (col5) and the float64 mean / conic / log-opacity for the exponent.
+    pg = bins.pair_gauss
+    m = pg.numel()
+    col5 = torch.cat([colors, depth[:, None], torch.ones_like(depth)[:, None]], 1)[pg]
+    geo = torch.cat([means2d, conic, torch.log(opacity)[:, None]], 1)[pg]  # (M, 6): mx, my, a, b, c, log o
     cursor = bins.tile_start.clone()
     active = ((bins.tile_end > bins.tile_start)).nonzero().squeeze(1)
     kernel = _kernel(use_compile)
@@ -118,6 +133,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     while active.numel():
         k = _K_SCHEDULE[min(rnd, len(_K_SCHEDULE) - 1)]
         group = max(1, _GROUP_EVALS // (k * PIX))
+        ar = torch.arange(k, device=device)
         for g0 in range(0, active.numel(), group):
             tiles = active[g0:g0 + group]
             n_g = tiles.numel()
@@ -125,34 +141,35 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
                 tiles_k = torch.cat([tiles, tiles[:1].expand(group - n_g)])
             else:
                 tiles_k = tiles
-            idx = cursor[tiles_k, None] + torch.arange(k, device=device)
+            idx = cursor[tiles_k, None] + ar
             valid = idx < bins.tile_end[tiles_k, None]
-            gi = bins.pair_gauss[idx.clamp_(max=m - 1)]  # (G, K) rows
+            idx.clamp_(max=m - 1)
+            gg = geo[idx]  # (G, K, 6)
             # Gaussian offsets from the tile centre; the constant term in float64 (it cancels).
-            cx = (tiles_k % bins.tiles_x) * TILE + TILE / 2
-            cy = (tiles_k // bins.tiles_x) * TILE + TILE / 2
-            mu = means2d[gi]
-            dx = mu[..., 0] - cx[:, None]
-            dy = mu[..., 1] - cy[:, None]
-            a, b, c = conic[gi].unbind(-1)
-            c64 = conic64[gi]
+            cx = ((tiles_k % bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
+            cy = ((tiles_k // bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
+            dx = gg[..., 0] - cx[:, None]
+            dy = gg[..., 1] - cy[:, None]
+            a, b, c = gg[..., 2], gg[..., 3], gg[..., 4]
             dx64, dy64 = dx.double(), dy.double()
-            q0 = (c64[..., 0] * dx64 * dx64 + 2 * c64[..., 1] * dx64 * dy64 + c64[..., 2] * dy64 * dy64)
-            const = (log_op[gi].double() - 0.5 * q0).float()
+            q0 = a.double() * dx64 * dx64 + 2 * b.double() * dx64 * dy64 + c.double() * dy64 * dy64
+            const = (gg[..., 5].double() - 0.5 * q0).float()
             const = torch.where(valid, const, -1e4)  # padding never contributes
-            coef = torch.stack([-0.5 * a, -b, -0.5 * c, a * dx + b * dy, b * dx + c * dy, const], -1)
+            coef = torch.stack([-0.5 * a, -b, -0.5 * c, a * dx + b * dy, b * dx + c * dy, const], 1)  # (G,6,K)
             t_in = torch.where(done[tiles_k], 0.0, trans[tiles_k])
-            sums, stopped, wmax, warg = kernel(coef, col5[gi], t_in, feats)
+            sums, stopped, wmax, warg = kernel(coef, col5[idx], t_in, feats)
             if n_g < tiles_k.numel():
-                sums, stopped, wmax, warg = (x[:n_g] for x in (sums, stopped, wmax, warg))
-                gi = gi[:n_g]
-            d_old = done[tiles]
+                sums, stopped, wmax, warg, t_in = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in))
+                idx = idx[:n_g]
             acc[tiles] += sums[..., :4]
-            trans[tiles] = torch.where(d_old, trans[tiles], (t_in[:n_g] - sums[..., 4]).clamp_min(0.0))
+            # Done pixels had t_in = 0 and get no weight: their stored T is kept.
+            d_old = done[tiles]
+            trans[tiles] = torch.where(d_old, trans[tiles], (t_in - sums[..., 4]).clamp_min(0.0))
             done[tiles] = d_old | stopped
-            better = wmax > best_w[tiles]
-            best_w[tiles] = torch.where(better, wmax, best_w[tiles])
-            best_id[tiles] = torch.where(better, torch.gather(gi, 1, warg), best_id[tiles])
+            bw = best_w[tiles]
+            better = wmax > bw
+            best_w[tiles] = torch.where(better, wmax, bw)
+            best_id[tiles] = torch.where(better, pg[torch.gather(idx, 1, warg)], best_id[tiles])
         cursor[active] += k
         still = (cursor[active] < bins.tile_end[active]) & ~done[active].all(1)
         active = active[still]

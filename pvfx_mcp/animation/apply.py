@@ -20,6 +20,15 @@ Guards (documented behaviour, see ``stabilise_jacobians``):
 - otherwise J's singular values are clamped to [1/20, 20], the nearest
   well-conditioned map: a squash to a plane (det 0) becomes a 20x flattening,
   a discontinuity in the field cannot blow a splat up by more than 20x.
+Tearing: J describes the motion of an infinitesimal neighbourhood. Where the
+field tears the object apart (an explosion with per-Gaussian random speeds,
+scattering), J of one Gaussian does not predict where its neighbours went,
+and applying it would inflate each splat into a balloon. So each Gaussian's
+J is checked against its k nearest rest neighbours: the median mismatch
+between their actual and J-predicted offsets, relative to the offsets, gives
+a coherence weight in [0, 1] (1 below TEAR_RATIO_LOW, 0 above
+TEAR_RATIO_HIGH) and J is blended toward identity by it: a torn-off piece
+keeps its rest shape, a spinning or breathing object stays solid.
 Known limit: a field that uses population statistics of ``xyz`` (e.g.
 ``xyz.mean(axis=0)``) sees the whole selection shifted by h and yields the
 Jacobian of a translation (identity) there.
@@ -49,6 +58,9 @@ J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the
 SH_DAMP_FULL_CHANGE = 0.25  # mean channel change that removes the view-dependent bands
 COLOR_CHANGED_EPS = 1e-6
 DEFAULT_BATCH = 8  # times per executor call
+TEAR_NEIGHBOURS = 8
+TEAR_RATIO_LOW = 0.25  # median neighbour mismatch (relative) below this: J is trusted fully
+TEAR_RATIO_HIGH = 0.6  # ... above this: the motion tears the object here, keep the rest shape
 
 
 def selection_index(mask: np.ndarray, n: int) -> np.ndarray:
@@ -78,6 +90,31 @@ def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray]
     """(N,3,3) J[:, :, k] = (f(x + h e_k) - f(x)) / h."""
     cols = [(np.asarray(d, np.float64) - base) / h for d in displaced]
     return np.stack(cols, axis=2)
+
+
+def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarray | None:
+    """(M, k) indices of each rest centre's nearest neighbours (None when too few points)."""
+    if len(rest_xyz) <= k:
+        return None
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(rest_xyz).query(rest_xyz, k=k + 1)
+    return idx[:, 1:]
+
+
+def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+    """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears."""
+    d_rest = rest_xyz[nbr] - rest_xyz[:, None, :]  # (M, k, 3)
+    d_new = moved_xyz[nbr] - moved_xyz[:, None, :]
+    pred = np.einsum("mij,mkj->mki", J, d_rest)
+    err = np.linalg.norm(d_new - pred, axis=2)
+    ref = np.linalg.norm(pred, axis=2) + np.linalg.norm(d_rest, axis=2) + 1e-12
+    ratio = np.median(err / ref, axis=1)
+    return np.clip((TEAR_RATIO_HIGH - ratio) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
+
+
+def blend_to_identity(J: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return w[:, None, None] * J + (1.0 - w)[:, None, None] * np.eye(3)
 
 
 def stabilise_jacobians(J: np.ndarray) -> np.ndarray:
@@ -200,6 +237,7 @@ def iter_frames(
     alpha = np.ascontiguousarray(rest.opacities, dtype=np.float32)
     moves = "centers" in program.functions
     h = fd_step(xyz)
+    nbr = rest_neighbours(xyz.astype(np.float64)) if faithful and moves else None
     for ts in _batches(times, batch):
         frames = executor.evaluate(program, xyz, rgb, alpha, ts, duration, seed)
         displaced = None
@@ -218,6 +256,8 @@ def iter_frames(
             if displaced is not None and "centers" in fields:
                 base = np.asarray(fields["centers"], np.float64)
                 J = jacobians_from_differences(base, [displaced[k][j].get("centers", base) for k in range(3)], h)
+                if nbr is not None:
+                    J = blend_to_identity(J, coherence_weights(J, xyz.astype(np.float64), base, nbr))
             yield apply_frame(cloud, idx, fields, J, rest_rgb=rgb)
 
 

@@ -18,50 +18,58 @@ def _extent(facts: dict) -> float:
     return max(facts.get("extent") or [1.0])
 
 
-def signature(key: str, d: dict, facts: dict) -> list[tuple[bool, int, str]]:
-    """(passed, points, what) checks that say 'this looks like the prompt'."""
+def _frac(value: float, target: float) -> float:
+    """How fully a 'more is better' criterion is met, in [0, 1]."""
+    return float(max(0.0, min(1.0, value / target))) if target > 0 else 0.0
+
+
+def signature(key: str, d: dict, facts: dict) -> list[tuple[float, int, str]]:
+    """(how fully met 0..1, points, what) checks that say 'this looks like the prompt'."""
     o = _overall(d)
     c, col, op = o.get("centers", {}), o.get("colors", {}), o.get("opacities", {})
     ext = _extent(facts)
+    size = facts.get("extent") or [1.0, 1.0, 1.0]
     shift = c.get("centroid_shift_from_rest_end") or [0.0, 0.0, 0.0]
-    height = (facts.get("extent") or [1, 1, 1])[2]
+    lo, hi = c.get("bbox_end_min") or [0, 0, 0], c.get("bbox_end_max") or [0, 0, 0]
+    spread = max(hi[0] - lo[0], hi[1] - lo[1]) / max(size[0], size[1], 1e-9)
     if key == "lava":
-        return [(col.get("change_from_rest_end", 0) > 0.15, 15, "colours turn to lava"),
-                (shift[2] < -0.2 * height, 15, "the mass slides down"),
-                (c.get("moved_from_rest_max", 0) > 0.3 * height, 10, "the shape flows, not just tints")]
+        return [(_frac(col.get("change_from_rest_end", 0), 0.3), 15, "colours turn to lava"),
+                (_frac(-shift[2], 0.3 * size[2]), 15, "the mass slides down"),
+                (_frac(spread - 1.0, 0.6), 15, "it pools outward on the support")]
     if key == "accelerate":
         phases = d.get("phases") or [{}]
-        speed_max = (phases[0].get("centers") or {}).get("centroid_speed_max", 0)
-        speed_mean = (phases[0].get("centers") or {}).get("centroid_speed_mean", 0)
-        return [(shift[0] > 0.5 * ext, 15, "moves forward (+x) by more than half its size"),
-                (speed_max > 1.5 * speed_mean > 0, 10, "speed increases (acceleration)"),
-                (abs(shift[1]) < 0.1 * ext, 5, "keeps its heading")]
+        pc = phases[0].get("centers") or {}
+        speed_max, speed_mean = pc.get("centroid_speed_max", 0), pc.get("centroid_speed_mean", 0)
+        return [(_frac(shift[0], 1.0 * ext), 15, "moves forward (+x) by about its length or more"),
+                (_frac(speed_max / (speed_mean + 1e-9) - 1.0, 0.8), 10, "speed increases (acceleration)"),
+                (1.0 - _frac(abs(shift[1]), 0.1 * ext), 5, "keeps its heading")]
     if key == "rainbow":
-        return [(col.get("change_from_rest_max", 0) > 0.2, 15, "colours change strongly"),
-                (col.get("change_from_rest_end", 1) < 0.05, 15, "returns to its original colours"),
-                (c.get("moved_from_rest_max", 0) < 0.01 * ext, 5, "stays in place")]
+        return [(_frac(col.get("change_from_rest_max", 0), 0.35), 20, "colours change strongly"),
+                (1.0 - _frac(col.get("change_from_rest_end", 1), 0.05), 15, "returns to its original colours"),
+                (1.0 - _frac(c.get("moved_from_rest_max", 0), 0.01 * ext), 5, "stays in place")]
     if key == "explosion":
-        return [(c.get("moved_from_rest_max", 0) > 1.0 * ext, 15, "debris flies far"),
-                (op.get("visible_share_end", 1) < 0.3, 10, "the debris fades away"),
-                (col.get("change_from_rest_max", 0) > 0.2, 10, "a hot glow before the burst")]
+        return [(_frac(c.get("moved_from_rest_max", 0), 2.0 * ext), 15, "debris flies far"),
+                (1.0 - _frac(op.get("visible_share_end", 1), 0.5), 10, "the debris fades away"),
+                (_frac(col.get("change_from_rest_max", 0), 0.3), 10, "a hot glow before the burst")]
     if key == "breathing":
         moved = c.get("moved_from_rest_max", 0)
-        return [(0.02 * ext < moved < 0.25 * ext, 15, "visible but gentle expansion"),
-                (c.get("moved_from_rest_mean_end", 1) < 0.01 * ext, 10, "ends where it started")]
+        return [(_frac(moved, 0.08 * ext) * (1.0 - _frac(moved - 0.25 * ext, 0.1 * ext)), 15,
+                 "visible but gentle expansion"),
+                (1.0 - _frac(c.get("moved_from_rest_mean_end", 1), 0.01 * ext), 10, "ends where it started")]
     return []
 
 
 def judge(key: str, diagnostics: dict, facts: dict) -> tuple[int, str]:
-    score, notes = 55, []
-    for ok, pts, what in signature(key, diagnostics, facts):
-        score += pts if ok else -pts // 2
-        notes.append(("+ " if ok else "- ") + what)
+    score, notes = 50, []
+    for met, pts, what in signature(key, diagnostics, facts):
+        score += round(pts * (2 * met - 1))  # fully met: +pts, not at all: -pts
+        notes.append(f"{'+' if met >= 0.75 else ('~' if met >= 0.25 else '-')} {what} ({met:.0%})")
     for con in diagnostics.get("constraints", []):
         if not con.get("passed", True):
-            score -= 30
+            score -= 25
             notes.append(f"- constraint failed: {con.get('message', con.get('kind'))}")
     for name, fl in (diagnostics.get("flicker") or {}).items():
         if fl.get("flagged"):
             score -= 20
             notes.append(f"- flicker in {name}")
-    return max(0, min(100, score)), "; ".join(notes)
+    return max(0, min(100, int(score))), "; ".join(notes)

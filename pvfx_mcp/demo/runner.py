@@ -80,13 +80,32 @@ def _save_image(result, path: Path) -> str:
     raise DemoFailed(f"no image in the result for {path.name}")
 
 
+TRANSCRIPT: list[str] = []
+
+
+def _short(text: str, limit: int = 600) -> str:
+    return text if len(text) <= limit else text[:limit] + f" ... ({len(text) - limit} more characters)"
+
+
 async def _call(client: Client, name: str, args: dict):
-    return await client.call_tool(name, args)
+    """One tool call, recorded for the transcript (arguments, then what the model would read)."""
+    result = await client.call_tool(name, args)
+    shown = {k: (_short(v, 300) if isinstance(v, str) else v) for k, v in args.items()}
+    TRANSCRIPT.append(f"### `{name}`\n\n```json\n{_short(json.dumps(shown, indent=1), 1500)}\n```\n")
+    for block in result.content:
+        if block.type == "text":
+            TRANSCRIPT.append(f"```\n{_short(block.text)}\n```\n")
+        elif block.type == "image":
+            TRANSCRIPT.append(f"*(image: {block.mime_type}, {len(block.data) * 3 // 4 // 1024} KB)*\n")
+    if result.is_error:
+        TRANSCRIPT.append("*(tool error)*\n")
+    return result
 
 
 async def play(server, out_dir: Path, scene: str | None, bar: ProgressBar | None = None,
                up: str | None = None) -> list[PromptResult]:
     out_dir.mkdir(parents=True, exist_ok=True)
+    TRANSCRIPT.clear()
     results: list[PromptResult] = []
     async with Client(server) as c:
         r = await _call(c, "load_scene", {"path": scene or "tabletop", **({"up": up} if up else {})})
@@ -158,7 +177,8 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
         out = _json(await _call(c, "set_field", {"animation_id": anim, "code": code, "hypothesis": name}))
         diagnostics[name] = out["diagnostics"]
         step(f"hypothesis {name} checked")
-    r = await _call(c, "render_snapshots", {"animation_id": anim, "views": p.views, "size": 224})
+    r = await _call(c, "render_snapshots", {"animation_id": anim, "views": p.views, "size": 224,
+                                            **({"times": p.times} if p.times else {})})
     res.sheet = _save_image(r, out_dir / f"{p.key}_hypotheses.jpg")
     step("contact sheet")
     for name in p.hypotheses:
@@ -180,7 +200,7 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
                           f"(score {res.scores.get(ref['hypothesis'])} -> {score})")
         res.scores[f"{ref['hypothesis']} v{out['version']}"] = score
         r = await _call(c, "render_snapshots", {"animation_id": anim, "hypotheses": [ref["hypothesis"]],
-                                                "views": p.views, "size": 224})
+                                                "views": p.views, "size": 224, "times": [0, 1, 2, 3, 4]})
         _save_image(r, out_dir / f"{p.key}_refined.jpg")
         ranking = _json(await _call(c, "describe_animation", {"animation_id": anim}))
         res.best = ranking["best"]
@@ -222,4 +242,6 @@ def write_report(results: list[PromptResult], out_dir: Path, scene: str, seconds
             lines.append(f"- **{r.key} refinement**: {r.refinement}")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (out_dir / "transcript.md").write_text("# pvfx demo: every tool call and what the model read\n\n"
+                                           + "\n".join(TRANSCRIPT), encoding="utf-8")
     return path

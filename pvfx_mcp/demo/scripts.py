@@ -21,6 +21,7 @@ class DemoPrompt:
     constraints: list[dict]
     hypotheses: dict[str, str]  # name -> code
     views: list[str] = field(default_factory=lambda: ["front-left"])
+    times: list[float] | None = None  # frames for the contact sheet (default: the phase boundaries)
     refine: str | None = None  # hypothesis refined after scoring (code built by `refinement`)
 
 
@@ -122,8 +123,9 @@ def centers(t, xyz, ctx):
     out = xyz.copy()
     # 0-1 s: a growing rumble (fixed directions per Gaussian, so no flicker)
     jitter = ctx.rng.normal(size=(ctx.n, 3))
-    out += jitter * (0.01 * size * smoothstep(0.0, 1.0, t) * np.sin(45.0 * t))
+    out += jitter * (0.006 * size * smoothstep(0.0, 1.0, t) * np.sin(20.0 * t))
     if t <= 1.0:
+        out[:, 2] = np.maximum(out[:, 2], floor)
         return out
     s = t - 1.0
     d = xyz - ctx.center
@@ -164,8 +166,8 @@ BREATHE_B = """\
 def centers(t, xyz, ctx):
     # inhale / exhale twice in 4 s, anchored at the base so it never sinks into its support
     breath = 0.5 - 0.5 * np.cos(2.0 * np.pi * t / 2.0)
-    sxy = 1.0 + 0.12 * breath
-    sz = 1.0 + 0.06 * breath
+    sxy = 1.0 + 0.18 * breath
+    sz = 1.0 + 0.08 * breath
     base = ctx.bbox_min[2]
     out = xyz.copy()
     out[:, 0] = ctx.center[0] + (xyz[:, 0] - ctx.center[0]) * sxy
@@ -229,5 +231,5 @@ def demo_prompts(labels: dict[str, str]) -> list[DemoPrompt]:
                    [{"start": 0.0, "end": 4.0, "title": "two breaths",
                      "centers": "expands and contracts twice, mostly sideways, anchored at the base"}],
                    [{"kind": "floor"}, {"kind": "return_to_rest", "attributes": ["centers"]}],
-                   {"A": BREATHE_A, "B": BREATHE_B}),
+                   {"A": BREATHE_A, "B": BREATHE_B}, times=[0.0, 0.5, 1.0, 1.5, 2.0]),
     ]

@@ -113,7 +113,7 @@ Statements: assignment (also tuple unpacking, `+=` etc. on names and slices), `i
 Not allowed: imports, strings (other than docstrings), names starting with `_`, lambda, comprehensions,
 `while`, `try`, `with`, `class`, `global`, `del`, recursion (other than the paper-style phase chaining).
 
-Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per evaluation call (all time samples together), 3 GiB of address space,
+Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample, 3 GiB of address space,
 no file writes and no network. Integer `**` is bounded (|exponent| <= {MAX_POW_EXPONENT}, <= {MAX_POW_RESULT_BITS} bits).
 """
 

@@ -54,7 +54,7 @@ def _nop_progress(done: float, total: float, message: str) -> None:
 
 class Studio:
     def __init__(self, workspace: Workspace, policy: AllowedRoots | None = None,
-                 executor: FieldExecutor | None = None, field_timeout_s: float = 4.0):
+                 executor: FieldExecutor | None = None, field_timeout_s: float = 2.0):
         self.workspace = workspace
         self.policy = policy or AllowedRoots.configure(workspace=workspace.root)
         self.executor = executor or FieldExecutor(timeout_s=field_timeout_s)

@@ -113,3 +113,32 @@ def test_corpus_motion_fields_give_finite_bounded_splats(corpus_dir, plant, exec
     for f in frames:
         assert np.isfinite(f.means).all() and np.isfinite(f.scales).all() and np.isfinite(f.quats).all()
         assert (f.scales[sel] <= 20.0 * plant.scales[sel].max(axis=1, keepdims=True) + 1e-6).all()
+
+
+EXPLODE_RANDOM = """
+def centers(t, xyz, ctx):
+    d = xyz - ctx.center
+    dirs = d / (np.linalg.norm(d, axis=1)[:, None] + 1e-6)
+    speed = (1.0 + 3.0 * ctx.rng.random(size=ctx.n)) * np.max(ctx.extent)
+    return xyz + dirs * (speed * t)[:, None]
+"""
+
+GROW_UNIFORM = """
+def centers(t, xyz, ctx):
+    return ctx.center + (xyz - ctx.center) * (1.0 + 0.5 * t)
+"""
+
+
+def test_tearing_motion_keeps_splat_shapes_while_solid_motion_deforms_them(plant, executor):
+    """An explosion with per-Gaussian speeds must not inflate splats into a balloon; a uniform growth must."""
+    from pvfx_mcp.executor import compile_field
+    from pvfx_mcp.animation import animate_frames
+
+    sub = plant.subset(np.arange(0, plant.n, 8))
+    mask = np.ones(sub.n, bool)
+    ratio = {}
+    for name, src in (("explode", EXPLODE_RANDOM), ("grow", GROW_UNIFORM)):
+        (frame,) = animate_frames(sub, mask, compile_field(src), executor, [1.0], duration=2.0, seed=7)
+        ratio[name] = float(np.median(frame.scales.max(axis=1) / sub.scales.max(axis=1)))
+    assert ratio["grow"] == pytest.approx(1.5, rel=0.05)  # J of a uniform 1.5x growth is applied
+    assert ratio["explode"] < 1.3  # torn apart: each piece keeps (about) its rest shape
