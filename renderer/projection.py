@@ -71,6 +71,43 @@ def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.
     return means2d, cov2d
 
 
+def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
+    """Like project_covariances(R_cam Sigma R_cam^T) for Sigma = R_q S S R_q^T, without (N,3,3) matmuls.
+
+    cov2d = T T^T with T = J R_cam R_q S (2x3): built from column vectors with
+    elementwise ops, ~5x faster than batched 3x3 matmuls on the CPU.
+    """
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    tx, ty, tz = means_c.unbind(-1)
+    tan_fovx = 0.5 * width / fx
+    tan_fovy = 0.5 * height / fy
+    inv_z = 1.0 / tz
+    jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
+    jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+    # Rows of J R_cam: (fx/z) (r0 - jx r2) and (fy/z) (r1 - jy r2), r_i the camera rotation rows.
+    a0 = (fx * inv_z)[:, None] * (rot[0] - jx[:, None] * rot[2])  # (N, 3)
+    a1 = (fy * inv_z)[:, None] * (rot[1] - jy[:, None] * rot[2])
+    q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    w, x, y, z = q.unbind(-1)
+    # Columns of R_q (rotation of the Gaussian), each scaled by its axis length.
+    cols = (
+        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1),
+        torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1),
+        torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1),
+    )
+    sxx = sxy = syy = 0.0
+    for j, col in enumerate(cols):
+        s = scales[:, j]
+        t0 = (a0 * col).sum(-1) * s
+        t1 = (a1 * col).sum(-1) * s
+        sxx = sxx + t0 * t0
+        sxy = sxy + t0 * t1
+        syy = syy + t1 * t1
+    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
+    cov2d = torch.stack([sxx, sxy, sxy, syy], -1).reshape(-1, 2, 2)
+    return means2d, cov2d
+
+
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
             width: int, height: int, quats=None, scales=None, covars=None) -> Projected:
     """Cull (near plane, opacity, conservative frustum), then EWA-project the survivors."""
@@ -95,14 +132,14 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
     keep &= (px_hi > -2) & (px_lo < width + 2) & (py_hi > -2) & (py_lo < height + 2)
     index = keep.nonzero().squeeze(1)
 
-    means_c = means_c[index]
+    means_c = means_c.index_select(0, index)
     rot = camera_viewmat[:3, :3]
     if covars is not None:
-        cov_w = covars[index]
+        cov_c = rot @ covars.index_select(0, index) @ rot.T
+        means2d, cov2d = project_covariances(means_c, cov_c, K, width, height)
     else:
-        cov_w = quat_scale_to_covar(quats[index], scales[index])
-    cov_c = rot @ cov_w @ rot.T
-    means2d, cov2d = project_covariances(means_c, cov_c, K, width, height)
+        means2d, cov2d = _project_quat_scale(means_c, quats.index_select(0, index), scales.index_select(0, index),
+                                             rot, K, width, height)
     sxx = cov2d[:, 0, 0] + EPS2D
     syy = cov2d[:, 1, 1] + EPS2D
     sxy = 0.5 * (cov2d[:, 0, 1] + cov2d[:, 1, 0])

@@ -29,9 +29,22 @@ def _default_device(*arrays) -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+def _float_tensor(x, device) -> torch.Tensor:
+    """float32 tensor on ``device``; numpy input is shared when possible.
+
+    torch.from_numpy warns on read-only arrays (the animation module passes read-only
+    views on purpose): those are copied once, which is cheap next to a render.
+    """
+    if not isinstance(x, torch.Tensor):
+        a = np.asarray(x, dtype=np.float32)
+        if not a.flags.writeable:
+            a = a.copy()
+        x = torch.from_numpy(a)
+    return x.to(device=device, dtype=torch.float32)
+
+
 def _as_tensor(x, device, name: str, shape_tail: tuple, n: int | None) -> torch.Tensor:
-    t = torch.as_tensor(np.asarray(x) if not isinstance(x, torch.Tensor) else x)
-    t = t.to(device=device, dtype=torch.float32)
+    t = _float_tensor(x, device)
     if t.dim() != 1 + len(shape_tail) or tuple(t.shape[1:]) != shape_tail:
         raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}), got {tuple(t.shape)}")
     if n is not None and t.shape[0] != n:
@@ -50,11 +63,10 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
     device = torch.device(device) if device is not None else _default_device(means, sh, covars)
     means_t = _as_tensor(means, device, "means", (3,), None)
     n = means_t.shape[0]
-    opac = torch.as_tensor(opacities if isinstance(opacities, torch.Tensor) else np.asarray(opacities))
-    opac = opac.to(device, torch.float32).reshape(-1)
+    opac = _float_tensor(opacities, device).reshape(-1)
     if opac.shape[0] != n:
         raise ValueError(f"opacities has {opac.shape[0]} values but means has {n} rows")
-    sh_t = torch.as_tensor(sh if isinstance(sh, torch.Tensor) else np.asarray(sh)).to(device, torch.float32)
+    sh_t = _float_tensor(sh, device)
     if sh_t.dim() == 2 and sh_t.shape[1] == 3:
         sh_t = sh_t[:, None, :]
     if sh_t.dim() != 3 or sh_t.shape[0] != n or sh_t.shape[2] != 3:
@@ -90,8 +102,7 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
             cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
             dirs = torch.nn.functional.normalize(means_t[src] - cam_pos, dim=-1)
             if sh_dir_transform is not None:
-                m = torch.as_tensor(np.asarray(sh_dir_transform) if not isinstance(sh_dir_transform, torch.Tensor)
-                                    else sh_dir_transform).to(device, torch.float32).reshape(3, 3)
+                m = _float_tensor(sh_dir_transform, device).reshape(3, 3)
                 dirs = dirs @ m.T
         colors[rows] = sh_to_rgb(sh_t[src], dirs)
 

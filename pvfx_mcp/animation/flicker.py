@@ -15,8 +15,11 @@ Per attribute and probe time we take the share of Gaussians whose residual is
 above a threshold (centres: 0.2% of the selection's largest extent; colours and
 opacities: 0.01 in [0, 1] units). The attribute is flagged when at least
 ``FLAG_SHARE_OF_TIMES`` of the probe times (and at least 2) have more than
-``FLAG_POINT_SHARE`` of the Gaussians above it; a single kink (a bounce
-touching down) flags one time, not the attribute.
+``FLAG_POINT_SHARE`` of the Gaussians above it. Only *recurrent* outliers
+count: a Gaussian above the threshold at fewer than ``RECURRENT_PROBES``
+probe times is a kink (a piece of debris landing on the floor, a bounce
+touching down), which smooth motion with a collision explains; re-drawn
+noise hits the same Gaussians at probe after probe.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ VALUE_THRESHOLD = 0.01
 FLAG_POINT_SHARE = 0.02
 FLAG_SHARE_OF_TIMES = 0.2
 N_PROBES = 16
+RECURRENT_PROBES = 3
 
 
 @dataclass
@@ -62,7 +66,11 @@ def residual_norms(f_minus, f0, f_plus, f_frame, delta: float, frame_step: float
 
 
 def attribute_flicker(attribute: str, probe_times, residuals: list[np.ndarray], threshold: float) -> AttributeFlicker:
-    shares = np.array([float((r > threshold).mean()) if r.size else 0.0 for r in residuals])
+    over = [r > threshold for r in residuals]
+    if over and over[0].size and all(o.shape == over[0].shape for o in over):
+        recurrent = np.sum(over, axis=0) >= RECURRENT_PROBES
+        over = [o & recurrent for o in over]
+    shares = np.array([float(o.mean()) if o.size else 0.0 for o in over])
     hot = shares > FLAG_POINT_SHARE
     n_hot = int(hot.sum())
     flagged = n_hot >= 2 and n_hot >= FLAG_SHARE_OF_TIMES * len(shares)

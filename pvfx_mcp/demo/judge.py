@@ -44,7 +44,7 @@ def signature(key: str, d: dict, facts: dict) -> list[tuple[float, int, str]]:
                 (_frac(speed_max / (speed_mean + 1e-9) - 1.0, 0.8), 10, "speed increases (acceleration)"),
                 (1.0 - _frac(abs(shift[1]), 0.1 * ext), 5, "keeps its heading")]
     if key == "rainbow":
-        return [(_frac(col.get("change_from_rest_max", 0), 0.35), 20, "colours change strongly"),
+        return [(_frac(col.get("change_from_rest_max", 0), 0.45), 20, "colours change strongly"),
                 (1.0 - _frac(col.get("change_from_rest_end", 1), 0.05), 15, "returns to its original colours"),
                 (1.0 - _frac(c.get("moved_from_rest_max", 0), 0.01 * ext), 5, "stays in place")]
     if key == "explosion":

@@ -226,7 +226,7 @@ def demo_prompts(labels: dict[str, str]) -> list[DemoPrompt]:
                      "colors": "glows orange"},
                     {"start": 1.0, "end": 4.0, "title": "burst", "centers": "flies apart, falls to the table",
                      "colors": "chars dark", "opacities": "fades out"}],
-                   [{"kind": "floor"}], {"A": KEG_A, "B": KEG_B}),
+                   [{"kind": "floor"}], {"A": KEG_A, "B": KEG_B}, views=["back-left"]),
         DemoPrompt("breathing", "The plant expands and contracts like a lung", labels["breather"], 4.0,
                    [{"start": 0.0, "end": 4.0, "title": "two breaths",
                      "centers": "expands and contracts twice, mostly sideways, anchored at the base"}],

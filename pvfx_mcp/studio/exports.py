@@ -31,10 +31,7 @@ def frame_times(duration: float, fps: int) -> list[float]:
 def _cameras(scene, mask, frames_bounds, camera: str, view: str, width: int, height: int, n: int):
     lo, hi = frames_bounds
     if camera == "fixed":
-        az, el = snapshots.NAMED_VIEWS[view]
-        from renderer import frame_bbox_camera
-
-        return [frame_bbox_camera(lo, hi, az, el, width, height)] * n
+        return [snapshots.view_camera(view, lo, hi, width, height)] * n
     centre = (lo + hi) / 2
     radius = float(np.linalg.norm(hi - lo)) / 2 + 1e-6
     az0, el = snapshots.NAMED_VIEWS[view]
@@ -47,8 +44,7 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
     probe = np.linspace(0.0, duration, 9).tolist()
     pts = [f.means[mask] for f in iter_frames(scene.cloud, mask, program, executor, probe, duration, seed,
                                              faithful=False)]
-    lo, hi = snapshots.robust_bounds(np.concatenate(pts + [scene.cloud.means[mask]]))
-    return lo, hi
+    return snapshots.motion_bounds(scene.cloud.means[mask], pts)
 
 
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,

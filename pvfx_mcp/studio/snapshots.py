@@ -48,9 +48,28 @@ def render_cloud(cloud: GaussianCloud, camera, scene: Scene, background=BACKGROU
     return to_uint8(out.rgb)
 
 
-def view_camera(view: str, lo: np.ndarray, hi: np.ndarray, size: int):
+FRAME_MARGIN = 1.2  # a little room around what is framed (leaves and tips are not cut)
+
+
+def view_camera(view: str, lo: np.ndarray, hi: np.ndarray, size: int, height: int | None = None):
     az, el = NAMED_VIEWS[view]
-    return frame_bbox_camera(lo, hi, az, el, size, size)
+    return frame_bbox_camera(lo, hi, az, el, size, height or size, margin=FRAME_MARGIN)
+
+
+def motion_bounds(rest: np.ndarray, moved: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """What to frame for an animation: the rest pose plus where most of it goes.
+
+    The 10-90th percentiles of the sampled positions follow an object that
+    travels (its whole path is dense) but not the few far-flung pieces of an
+    explosion, which would shrink the object to a speck.
+    """
+    lo, hi = robust_bounds(rest)
+    if moved:
+        pts = np.concatenate(moved)
+        if len(pts) >= 200:
+            mlo, mhi = np.percentile(pts, 10, axis=0), np.percentile(pts, 90, axis=0)
+            lo, hi = np.minimum(lo, mlo), np.maximum(hi, mhi)
+    return lo, hi
 
 
 def _encode(sheet: np.ndarray, caption: str, budget: int = RESULT_IMAGE_BUDGET):
@@ -100,11 +119,7 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
     for label, program in programs:
         frames_by_hyp.append((label, animate_frames(scene.cloud, mask, program, executor, list(times),
                                                    duration=duration, seed=seed)))
-    # Frame every view on the union of where the selection goes (robust to floaters).
-    pts = np.concatenate([f.means[mask] for _, frames in frames_by_hyp for f in frames])
-    lo, hi = robust_bounds(pts)
-    lo_r, hi_r = robust_bounds(scene.cloud.means[mask])
-    lo, hi = np.minimum(lo, lo_r), np.maximum(hi, hi_r)
+    lo, hi = motion_bounds(scene.cloud.means[mask], [f.means[mask] for _, frames in frames_by_hyp for f in frames])
     cameras = {v: view_camera(v, lo, hi, size) for v in views}
     total = len(frames_by_hyp) * len(views) * len(times)
     cells, done = [], 0

@@ -487,6 +487,14 @@ class Studio:
             raise InvalidArgument(f"hypothesis {hyp.name!r} has no field code yet: call set_field")
         return hyp, ver, compile_field(ver.code)
 
+    @staticmethod
+    def _best_or_first(anim: Animation) -> str:
+        """The best-scored hypothesis, else the first with code (what refine and export act on by default)."""
+        best = anim.best() or next((h for h in anim.hypotheses.values() if h.versions), None)
+        if best is None:
+            raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
+        return best.name
+
     def default_times(self, anim: Animation, count: int = 5) -> list[float]:
         plan = anim.current_plan
         marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
@@ -571,11 +579,7 @@ class Studio:
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
                progress: Progress = _nop_progress) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
-        if hypothesis is None:
-            best = anim.best() or next((h for h in anim.hypotheses.values() if h.versions), None)
-            if best is None:
-                raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
-            hypothesis = best.name
+        hypothesis = hypothesis or self._best_or_first(anim)
         hyp, ver, _ = self._program_for(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
@@ -636,11 +640,7 @@ class Studio:
         from pvfx_mcp.studio import exports
 
         anim = self.animation(animation_id, owner)
-        if hypothesis is None:
-            best = anim.best() or next((h for h in anim.hypotheses.values() if h.versions), None)
-            if best is None:
-                raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
-            hypothesis = best.name
+        hypothesis = hypothesis or self._best_or_first(anim)
         snapshots.check_view(view)
         hyp, ver, program = self._program_for(anim, hypothesis, None)
         scene, mask = self._evaluation_inputs(anim, owner)

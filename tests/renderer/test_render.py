@@ -208,3 +208,25 @@ def test_compiled_matches_eager():
     compiled = render(means, quats, scales, opac, sh, cam, compile=True)
     assert float((compiled.rgb - eager.rgb).abs().max()) < 1e-4
     assert float((compiled.top_id == eager.top_id).float().mean()) > 0.999
+
+
+def test_read_only_numpy_inputs_render_without_warning():
+    rng = np.random.default_rng(2)
+    n = 200
+    arrays = [rng.uniform(-1, 1, (n, 3)), rng.normal(size=(n, 4)), np.exp(rng.normal(np.log(0.05), 0.3, (n, 3))),
+              rng.uniform(0.1, 1, n), rng.normal(0, 0.5, (n, 4, 3))]
+    arrays = [a.astype(np.float32) for a in arrays]
+    cam = orbit_camera((0, 0, 0), 30, 20, 3.5, width=32, height=32)
+    ref = render(*arrays, cam)
+    views = []
+    for a in arrays:
+        v = a.view()
+        v.flags.writeable = False
+        views.append(v)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = render(*views, cam)
+    assert float(ref.alpha.max()) > 0.5
+    assert torch.equal(out.rgb, ref.rgb)
