@@ -104,9 +104,10 @@ def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarra
 
 def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray) -> np.ndarray:
     """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears."""
+    rest_xyz, moved_xyz = rest_xyz.astype(np.float32), moved_xyz.astype(np.float32)  # a weight needs no float64
     d_rest = rest_xyz[nbr] - rest_xyz[:, None, :]  # (M, k, 3)
     d_new = moved_xyz[nbr] - moved_xyz[:, None, :]
-    pred = np.einsum("mij,mkj->mki", J, d_rest)
+    pred = np.einsum("mij,mkj->mki", J.astype(np.float32), d_rest)
     err = np.linalg.norm(d_new - pred, axis=2)
     ref = np.linalg.norm(pred, axis=2) + np.linalg.norm(d_rest, axis=2) + 1e-12
     ratio = np.median(err / ref, axis=1)
@@ -123,22 +124,32 @@ def stabilise_jacobians(J: np.ndarray) -> np.ndarray:
     eye = np.eye(3)
     finite = np.isfinite(J).all(axis=(1, 2))
     J[~finite] = eye
-    zero = np.linalg.norm(J, axis=(1, 2)) < J_ZERO_NORM
-    J[zero] = eye
-    U, s, Vt = np.linalg.svd(J)
-    s = np.clip(s, J_SINGULAR_MIN, J_SINGULAR_MAX)
-    return np.einsum("nij,nj,njk->nik", U, s, Vt)
+    fro = np.linalg.norm(J, axis=(1, 2))
+    J[fro < J_ZERO_NORM] = eye
+    # sigma_max <= ||J||_F and sigma_min >= |det J| / ||J||_F^2: where these bounds already sit inside
+    # [J_SINGULAR_MIN, J_SINGULAR_MAX] the clamp is a no-op, so only the others pay for an SVD.
+    fro = np.linalg.norm(J, axis=(1, 2))
+    safe = (fro <= J_SINGULAR_MAX) & (np.abs(np.linalg.det(J)) >= J_SINGULAR_MIN * fro * fro)
+    if not safe.all():
+        U, sv, Vt = np.linalg.svd(J[~safe])
+        sv = np.clip(sv, J_SINGULAR_MIN, J_SINGULAR_MAX)
+        J[~safe] = np.einsum("nij,nj,njk->nik", U, sv, Vt)
+    return J
 
 
 def transform_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """New (quats wxyz, linear scales) with covariance J R S^2 R^T J^T."""
+    """New (quats wxyz, linear scales) with covariance J R S^2 R^T J^T.
+
+    The eigen-decomposition of the symmetric covariance gives the same
+    ellipsoid as an SVD of J R S at half the cost.
+    """
     R = Rotation.from_quat(np.asarray(quats, np.float64), scalar_first=True).as_matrix()
     M = J @ (R * np.asarray(scales, np.float64)[:, None, :])  # J R S
-    U, s, _ = np.linalg.svd(M)  # M M^T = U s^2 U^T
+    lam, U = np.linalg.eigh(M @ np.swapaxes(M, 1, 2))  # covariance = U diag(lam) U^T
     flip = np.linalg.det(U) < 0
     U[flip, :, 2] *= -1.0  # a proper rotation spans the same ellipsoid
     q = Rotation.from_matrix(U).as_quat(scalar_first=True)
-    return q.astype(np.float32), s.astype(np.float32)
+    return q.astype(np.float32), np.sqrt(np.maximum(lam, 0.0)).astype(np.float32)
 
 
 def recolour_sh(sh: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray) -> np.ndarray:
