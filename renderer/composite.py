@@ -144,7 +144,8 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             idx = cursor[tiles_k, None] + ar
             valid = idx < bins.tile_end[tiles_k, None]
             idx.clamp_(max=m - 1)
-            gg = geo[idx]  # (G, K, 6)
+            flat = idx.reshape(-1)
+            gg = geo.index_select(0, flat).view(*idx.shape, 6)  # (G, K, 6); index_select: ~5x faster than [idx]
             # Gaussian offsets from the tile centre; the constant term in float64 (it cancels).
             cx = ((tiles_k % bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
             cy = ((tiles_k // bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
@@ -156,20 +157,23 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             const = (gg[..., 5].double() - 0.5 * q0).float()
             const = torch.where(valid, const, -1e4)  # padding never contributes
             coef = torch.stack([-0.5 * a, -b, -0.5 * c, a * dx + b * dy, b * dx + c * dy, const], 1)  # (G,6,K)
-            t_in = torch.where(done[tiles_k], 0.0, trans[tiles_k])
-            sums, stopped, wmax, warg = kernel(coef, col5[idx], t_in, feats)
+            d_old = done.index_select(0, tiles_k)
+            tr_old = trans.index_select(0, tiles_k)
+            t_in = torch.where(d_old, 0.0, tr_old)
+            sums, stopped, wmax, warg = kernel(coef, col5.index_select(0, flat).view(*idx.shape, 5), t_in, feats)
             if n_g < tiles_k.numel():
-                sums, stopped, wmax, warg, t_in = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in))
+                sums, stopped, wmax, warg, t_in, d_old, tr_old = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in, d_old, tr_old))
                 idx = idx[:n_g]
-            acc[tiles] += sums[..., :4]
+            # Tiles of a group are distinct: index_add_/index_copy_ (advanced-index writes are ~5x slower).
+            acc.index_add_(0, tiles, sums[..., :4])
             # Done pixels had t_in = 0 and get no weight: their stored T is kept.
-            d_old = done[tiles]
-            trans[tiles] = torch.where(d_old, trans[tiles], (t_in - sums[..., 4]).clamp_min(0.0))
-            done[tiles] = d_old | stopped
-            bw = best_w[tiles]
+            trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[..., 4]).clamp_min(0.0)))
+            done.index_copy_(0, tiles, d_old | stopped)
+            bw = best_w.index_select(0, tiles)
             better = wmax > bw
-            best_w[tiles] = torch.where(better, wmax, bw)
-            best_id[tiles] = torch.where(better, pg[torch.gather(idx, 1, warg)], best_id[tiles])
+            best_w.index_copy_(0, tiles, torch.where(better, wmax, bw))
+            best_id.index_copy_(0, tiles, torch.where(better, pg.index_select(0, torch.gather(idx, 1, warg).reshape(-1))
+                                                      .view(warg.shape), best_id.index_select(0, tiles)))
         cursor[active] += k
         still = (cursor[active] < bins.tile_end[active]) & ~done[active].all(1)
         active = active[still]

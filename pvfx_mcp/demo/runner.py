@@ -175,7 +175,7 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
     diagnostics = {}
     for name, code in p.hypotheses.items():
         out = _json(await _call(c, "set_field", {"animation_id": anim, "code": code, "hypothesis": name}))
-        diagnostics[name] = out["diagnostics"]
+        diagnostics[name] = await _diagnostics(c, anim, name)
         step(f"hypothesis {name} checked")
     r = await _call(c, "render_snapshots", {"animation_id": anim, "views": p.views, "size": 224,
                                             **({"times": p.times} if p.times else {})})
@@ -193,7 +193,7 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
         code = accel_refinement(front, 0.02 * max(facts["extent"]))
         out = _json(await _call(c, "set_field", {"animation_id": anim, "hypothesis": ref["hypothesis"],
                                                  "parent_version": ref["version"], "code": code}))
-        score, critique = judge(p.key, out["diagnostics"], facts)
+        score, critique = judge(p.key, await _diagnostics(c, anim, ref["hypothesis"]), facts)
         await _call(c, "score", {"animation_id": anim, "hypothesis": ref["hypothesis"], "score": score,
                                  "critique": critique})
         res.refinement = (f"{ref['hypothesis']} v{ref['version']} -> v{out['version']}: brakes before the table edge "
@@ -211,6 +211,11 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
     res.video = status["result"]["files"][0]
     step("video exported")
     return res
+
+
+async def _diagnostics(c: Client, anim: str, hypothesis: str) -> dict:
+    """Every number the server has on the current version (what the scripted judge reads)."""
+    return _json(await _call(c, "diagnose", {"animation_id": anim, "hypothesis": hypothesis}))["diagnostics"]
 
 
 async def _wait_job(c: Client, job_id: str, timeout: float = 600.0) -> dict:

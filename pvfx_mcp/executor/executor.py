@@ -56,12 +56,28 @@ class _Segment:
         count = int(np.prod(shape))
         return np.frombuffer(self.map, dtype=np.float32, count=count, offset=offset).reshape(shape)
 
+    def read_only_fd(self) -> int:
+        """A new O_RDONLY descriptor of the memfd, for the worker's input mapping: mapped from it,
+        the pages cannot be made writable later (mprotect) even by code that escaped the sandbox, so
+        inputs reused across calls cannot be tampered with between jobs. The caller closes it."""
+        return os.open(f"/proc/self/fd/{self.fd}", os.O_RDONLY | os.O_CLOEXEC)
+
     def close(self) -> None:
         try:
             self.map.close()
         except BufferError:  # a view is still alive; the GC will unmap it
             pass
         os.close(self.fd)
+
+
+def _frozen(a: np.ndarray) -> bool:
+    """Read-only all the way down: no writeable array shares this memory (a read-only view of a
+    writeable array is not frozen). Memory owned by something else than numpy counts only if bytes."""
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    return a is None or isinstance(a, bytes)
 
 
 def _as_f32(name: str, a, n_cols: int | None) -> np.ndarray:
@@ -209,12 +225,14 @@ class FieldExecutor:
             seg_in = self._ensure(w, segs, "in", in_floats * 4)
             out_floats = frame_floats * min(per_chunk, len(times))
             seg_out = self._ensure(w, segs, "out", out_floats * 4)
-        # the same read-only arrays as last time on this worker: nothing to copy
-        key = tuple((k, id(a), a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
+        # the same read-only memory as last time on this worker: nothing to copy. The key is the memory
+        # (address, layout), not the array object (alpha.reshape(-1) is a new view each call); the last
+        # arrays stay referenced, so that memory cannot be freed and reused by other data meanwhile.
+        key = tuple((k, a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
                     for k, a, _ in in_layout)
         last = w.__dict__.get("pvfx_last_inputs")
         reuse = (last is not None and last[0] == key and last[2] == seg_in.gen
-                 and not any(a.flags.writeable for _, a, _ in in_layout))
+                 and all(_frozen(a) for _, a, _ in in_layout))
         refs, off = {}, 0
         for k, a, cols in in_layout:
             shape = (n, cols) if cols else (n,)
@@ -257,8 +275,14 @@ class FieldExecutor:
             seg = _Segment(sid, max(nbytes, 2 * (seg.nbytes if seg else 0)) if seg else nbytes)
             segs[sid] = seg
         if w.segments_known.get(sid) != seg.gen:
-            w.send({"type": "segments", "specs": [{"id": sid, "nbytes": seg.nbytes, "writable": sid == "out"}]},
-                   fds=[seg.fd])
+            writable = sid == "out"
+            fd = seg.fd if writable else seg.read_only_fd()
+            try:
+                w.send({"type": "segments", "specs": [{"id": sid, "nbytes": seg.nbytes, "writable": writable}]},
+                       fds=[fd])
+            finally:
+                if fd != seg.fd:
+                    os.close(fd)
             self._expect_ok(w)
             w.segments_known[sid] = seg.gen
         return seg

@@ -178,10 +178,25 @@ class FieldContext:
         raise AttributeError("ctx is read-only")
 
 
+_WIDE_ROWS = 1024
+
+
+def _column_reduce(ufunc, xyz: np.ndarray) -> np.ndarray:
+    """ufunc.reduce over axis 0 of an (N, 3) array, exactly, ~50x faster than xyz.min(axis=0) at 1M
+    (a 3-wide inner loop does not vectorise: fold rows 1024 at a time into 3072-wide rows first)."""
+    n = xyz.shape[0]
+    m = (n // _WIDE_ROWS) * _WIDE_ROWS if xyz.flags.c_contiguous else 0
+    if not m:
+        return ufunc.reduce(xyz, axis=0)
+    folded = ufunc.reduce(xyz[:m].reshape(-1, 3 * _WIDE_ROWS), axis=0).reshape(_WIDE_ROWS, 3)
+    acc = ufunc.reduce(folded, axis=0)
+    return ufunc(acc, ufunc.reduce(xyz[m:], axis=0)) if m < n else acc
+
+
 def context_bounds(rest_xyz: np.ndarray) -> dict:
     if rest_xyz.shape[0]:
-        lo = rest_xyz.min(axis=0).astype(np.float32)
-        hi = rest_xyz.max(axis=0).astype(np.float32)
+        lo = _column_reduce(np.minimum, rest_xyz).astype(np.float32)
+        hi = _column_reduce(np.maximum, rest_xyz).astype(np.float32)
     else:
         lo = hi = np.zeros(3, np.float32)
     out = {"bbox_min": lo, "bbox_max": hi, "center": ((lo + hi) / 2).astype(np.float32),

@@ -95,8 +95,8 @@ def _guard_chain(fn, name):
     return chained
 
 
-def check_result(name: str, value, n: int, style: str) -> np.ndarray:
-    """Type/shape/dtype/finiteness checks, cast to float32, clip colours/opacities."""
+def _checked_shape(name: str, value, n: int):
+    """Type/shape/dtype checks; returns the value (an (N, 1) opacity reshaped to (N,))."""
     if type(value) is not np.ndarray:
         raise FieldRunError(Outcome.REJECT, f"{name} returned {type(value).__name__}, not a numpy array; "
                             "return an array (e.g. np.stack([...], axis=1) instead of a list)", function=name)
@@ -112,14 +112,36 @@ def check_result(name: str, value, n: int, style: str) -> np.ndarray:
     if value.dtype.kind not in "biuf":
         raise FieldRunError(Outcome.REJECT, f"{name} returned dtype {value.dtype}; it must be a real number dtype",
                             function=name)
-    out = value.astype(np.float32, copy=False) if value.dtype != np.float32 else value
+    return value
+
+
+def _check_finite(name: str, out: np.ndarray) -> None:
+    """On the float32 values, so float64 results beyond float32 (now Inf) are refused too."""
     if not np.isfinite(out).all():
         bad = int(np.count_nonzero(~np.isfinite(out)))
         raise FieldRunError(Outcome.REJECT, f"{name} returned {bad:,} NaN/Inf values (or values beyond float32); "
                             "guard divisions (+ 1e-6) and clip", function=name)
+
+
+def check_result(name: str, value, n: int, style: str) -> np.ndarray:
+    """Type/shape/dtype/finiteness checks, cast to float32, clip colours/opacities."""
+    value = _checked_shape(name, value, n)
+    out = value.astype(np.float32, copy=False) if value.dtype != np.float32 else value
+    _check_finite(name, out)
     if name != "centers":
         out = np.clip(out, 0.0, 1.0)
     return out
+
+
+def check_result_into(name: str, value, n: int, dst: np.ndarray) -> np.ndarray:
+    """check_result writing straight into ``dst`` (float32, the output segment): the same values, but
+    the float32 cast, the copy and the clip are one pass each over ``dst`` and allocate nothing."""
+    value = _checked_shape(name, value, n)
+    np.copyto(dst, value, casting="unsafe")  # the same rounding (and overflow to Inf) as astype(float32)
+    _check_finite(name, dst)
+    if name != "centers":
+        np.clip(dst, 0.0, 1.0, out=dst)
+    return dst
 
 
 def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: float, seed: int,
@@ -152,18 +174,18 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
             raise
         except BaseException as exc:
             raise classify(exc, fname, t) from None
+        into = out.get(name) if out is not None else None
         try:
-            checked = check_result(name, value, n, program.style)
+            if into is not None:
+                result[name] = check_result_into(name, value, n, into)
+            else:
+                checked = check_result(name, value, n, program.style)
+                result[name] = checked if checked is not value else checked.copy()
         except FieldRunError as e:
             e.function, e.t = fname, t
             raise
         except MemoryError:
             raise FieldRunError(Outcome.MEMORY, "MemoryError while checking the result", None, fname, t) from None
-        if out is not None and name in out:
-            np.copyto(out[name], checked)
-            result[name] = out[name]
-        else:
-            result[name] = checked if checked is not value else checked.copy()
     return result
 
 
@@ -181,4 +203,4 @@ def make_inputs(xyz, rgb, alpha, ctx_xyz=None) -> dict:
     return inp
 
 
-__all__ = ["evaluate_frame", "check_result", "make_inputs", "FieldRunError", "context_bounds"]
+__all__ = ["evaluate_frame", "check_result", "check_result_into", "make_inputs", "FieldRunError", "context_bounds"]

@@ -57,7 +57,7 @@ def _plain(o: Any) -> Any:
 
 
 def to_json_text(data: Any) -> str:
-    return json.dumps(data, indent=1, default=_plain, ensure_ascii=False)
+    return json.dumps(data, default=_plain, ensure_ascii=False)
 
 
 def jsonable(data: Any) -> Any:

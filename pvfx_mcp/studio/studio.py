@@ -476,9 +476,9 @@ class Studio:
             self.animations[anim.id] = updated
         return {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
                 "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
-                "summary": diagnostics["summary"], "diagnostics": {k: v for k, v in diagnostics.items()
-                                                                   if k != "summary"},
-                "next": "render_snapshots(animation_id) to look at it, then score(...)"}
+                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
+                "next": "render_snapshots(animation_id) to look at it, then score(...); "
+                        "diagnose(...) has every number"}
 
     def _program_for(self, anim: Animation, hypothesis: str, version: int | None):
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
@@ -629,7 +629,10 @@ class Studio:
                  owner: str = LOCAL_OWNER) -> dict:
         anim = self.animation(animation_id, owner)
         hyp, ver, program = self._program_for(anim, hypothesis, version)
-        diagnostics = self._diagnose(anim, program, owner)
+        if ver.diagnostics and ver.plan_revision == anim.plan_revision:
+            diagnostics = dict(ver.diagnostics)  # computed by set_field against the current plan
+        else:
+            diagnostics = self._diagnose(anim, program, owner)
         return {"animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                 "summary": diagnostics.pop("summary"), "diagnostics": diagnostics}
 
@@ -666,7 +669,7 @@ class Studio:
         info, _ = self.load_scene(scene_ref["source"], up=scene_ref.get("up"), center=bool(scene_ref.get("center")),
                                   name=scene_ref.get("name"), owner=owner, overview=False)
         scene = self.scene(info["scene_id"], owner)
-        idx = np.asarray(bundle.selection_indices, dtype=np.int64)
+        idx = np.asarray(bundle.selection if bundle.selection is not None else [], dtype=np.int64)
         if len(idx) and (idx.min() < 0 or idx.max() >= scene.cloud.n):
             raise InvalidArgument(f"{path}: the bundle's selection does not fit scene {scene_ref['source']}")
         mask = np.zeros(scene.cloud.n, dtype=bool)
@@ -707,6 +710,14 @@ def _hypothesis_name(name: str) -> str:
     if not name or len(name) > 32 or not all(c.isalnum() or c in "-_" for c in name):
         raise InvalidArgument(f"hypothesis names are 1-32 letters, digits, '-' or '_' (got {name!r}); e.g. 'A', 'B'")
     return name
+
+
+def _checks(diagnostics: dict) -> dict:
+    """The pass/fail part of the diagnostics, compact (the summary text carries the numbers)."""
+    return {"ok": diagnostics.get("ok"),
+            "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
+                            for c in diagnostics.get("constraints", [])],
+            "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}
 
 
 def _field_error_text(exc: FieldRefused | FieldFailure) -> str:

@@ -136,3 +136,58 @@ async def test_errors_are_actionable_and_change_nothing(make_server, scenes_dir,
         r = result_json(await c.call_tool("describe_animation", {"animation_id": anim}))
         assert r["hypotheses"] == {}
         assert len(result_json(await c.call_tool("list_scenes", {}))["scenes"]) == 1
+
+
+async def _wait(c, job_id):
+    import anyio
+
+    for _ in range(600):
+        st = result_json(await c.call_tool("job_status", {"job_id": job_id}))
+        if st["state"] in ("done", "failed", "cancelled"):
+            return st
+        await anyio.sleep(0.1)
+    raise AssertionError(f"job {job_id} did not finish")
+
+
+@pytest.mark.anyio
+async def test_exports_run_as_jobs_and_bundles_load_back(make_server):
+    import imageio.v3 as iio
+
+    from pvfx_mcp.scene import load_ply
+
+    async with Client(make_server()) as c:
+        scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))
+        scene_id = scene["scene_id"]
+        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "ball",
+                                                                 "preview": False}))
+        anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene_id, "description": "rise, fade",
+                                                                "selection_id": sel["selection_id"],
+                                                                "phases": PHASES}))["animation_id"]
+        assert not (await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})).is_error
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "gif", "fps": 3,
+                                                                 "width": 96, "height": 96, "camera": "orbit"}))
+        st = await _wait(c, job["job_id"])
+        assert st["state"] == "done", st
+        frames = iio.imread(st["result"]["files"][0], index=None)
+        assert frames.shape[0] == 13 and frames.shape[1:3] == (96, 96)  # 4 s at 3 fps, both ends
+        assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1  # it moves (and orbits)
+
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "ply_frames",
+                                                                 "fps": 1}))
+        st = await _wait(c, job["job_id"])
+        ply_dir = st["result"]["files"][0]
+        first, last = load_ply(f"{ply_dir}/frame_0000.ply"), load_ply(f"{ply_dir}/frame_0004.ply")
+        assert first.n == last.n == scene["count"]  # the whole scene, in the file's frame
+        moved = np.abs(last.means - first.means).max(axis=1) > 1e-6
+        assert moved.sum() == sel["count"]  # only the ball moved
+
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "bundle"}))
+        st = await _wait(c, job["job_id"])
+        r = await c.call_tool("import_bundle", {"path": st["result"]["files"][0]})
+        assert not r.is_error, r.content[0].text
+        back = result_json(r)
+        assert back["animation_id"] != anim and back["hypotheses"]["A"]["versions"] == 1
+        assert back["plan"]["phases"][0]["title"] == "rise"
+
+        text = error_text(await c.call_tool("job_status", {"job_id": "job_nope"}))
+        assert "job_nope" in text
