@@ -29,6 +29,7 @@ from pvfx_mcp.executor.outcomes import FieldFailure, FieldRefused, Outcome
 from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone
 from pvfx_mcp.executor.namespace import context_bounds
 from pvfx_mcp.executor.program import FieldProgram
+from pvfx_mcp.executor.result_pool import ResultPool
 
 _OUTPUT_CHUNK_BYTES = 256 << 20
 _RECYCLE_AFTER_JOBS = 1000
@@ -109,6 +110,7 @@ class FieldExecutor:
         for _ in range(self._size):
             self._idle.put(None)  # started lazily
         self._seg_lock = threading.Lock()
+        self._results = ResultPool(_OUTPUT_CHUNK_BYTES)
         self._closed = False
         self.last_killed_pid: int | None = None
         self.last_kill_time: float | None = None
@@ -127,6 +129,7 @@ class FieldExecutor:
             if w is not None:
                 w.close()
         self._spare.close()
+        self._results.clear()
 
     def __enter__(self):
         return self
@@ -262,8 +265,13 @@ class FieldExecutor:
             msg = {"type": "run", "source": program.source, "inputs": refs, "outputs": outputs,
                    "times": chunk, "bounds": bounds, "duration": duration, "seed": seed, "functions": run}
             self._run_chunk(w, msg, chunk)
-            for o in outputs:
-                frames.append({f: np.array(seg_out.view(r["offset"], tuple(r["shape"]))) for f, r in o.items()})
+            for o in outputs:  # copied once, into parent-private memory the caller owns from now on
+                frame = {}
+                for f, r in o.items():
+                    shape = tuple(r["shape"])
+                    frame[f] = dst = self._results.take(shape)
+                    np.copyto(dst, seg_out.view(r["offset"], shape))
+                frames.append(frame)
         w.jobs += 1
         return frames
 

@@ -191,3 +191,19 @@ async def test_exports_run_as_jobs_and_bundles_load_back(make_server):
 
         text = error_text(await c.call_tool("job_status", {"job_id": "job_nope"}))
         assert "job_nope" in text
+
+
+@pytest.mark.anyio
+async def test_renders_report_progress(make_server, mode):
+    seen = []
+
+    async def on_progress(progress, total, message):
+        seen.append((progress, total, message))
+
+    async with Client(make_server(), mode=mode) as c:
+        scene_id = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        r = await c.call_tool("render_snapshots", {"scene_id": scene_id, "views": ["front", "left", "top"],
+                                                   "size": 96}, progress_callback=on_progress)
+        assert not r.is_error, r.content[0].text
+    assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0] and all(t == 3.0 for _, t, _ in seen)
+    assert "left" in seen[1][2]
