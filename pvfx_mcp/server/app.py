@@ -185,7 +185,8 @@ def build_server(studio_factory) -> MCPServer:
         description: Annotated[str, Field(max_length=2000, description="what the user asked for")],
         scene_id: str | None = None,
         selection_id: Annotated[str | None, Field(description="the object; omit for the whole scene")] = None,
-        duration: Annotated[float, Field(gt=0, le=60, description="seconds")] = 4.0,
+        duration: Annotated[float | None, Field(gt=0, le=60, description="seconds (default 4, or the "
+                                                                           "animation's when updating)")] = None,
         phases: Annotated[list[Phase] | None, Field(max_length=32)] = None,
         constraints: Annotated[list[Constraint] | None, Field(max_length=16, description=
             "checked on sampled frames: floor, stay_within, return_to_rest, stationary, max_speed, visible_at_end, "

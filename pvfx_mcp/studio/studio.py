@@ -393,7 +393,7 @@ class Studio:
                "extent": r(hi - lo), "duration": anim.duration, "seed": anim.seed}
         return {"ctx": ctx, "instructions": prompts.render("field_code", contract=CONTRACT_MARKDOWN)}
 
-    def propose_phases(self, scene_id: str | None, description: str, duration: float = 4.0,
+    def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
                        selection_id: str | None = None, animation_id: str | None = None,
                        seed: int = 7, owner: str = LOCAL_OWNER) -> dict:
@@ -405,6 +405,8 @@ class Studio:
         self.scene_entry(scene_id, owner)
         if not phases:
             return self.design_instructions(scene_id, selection_id, description, owner)
+        if duration is None:
+            duration = anim.duration if animation_id is not None else 4.0
         plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
                            "duration": duration, "phases": phases, "constraints": constraints or []})
         mask = self.resolve_selection(scene_id, selection_id, owner)
