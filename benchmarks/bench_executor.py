@@ -5,6 +5,7 @@
 1. validation + compile per benign source (cache bypassed)      target <= 5 ms median
 2. per-call overhead: worker evaluate() minus the same function run
    in-process on the same read-only arrays                       target <= 5 ms median
+   (2a: the identity field; 2b: writeable inputs, copied in on every call)
 3. worker replacement after a kill (kill -> next call returned)  target <= 0.2 s
 4. benign corpus through the worker: median per call (one t)
 The machine is shared (2 cores): numbers are noisy, compare the ratios.
@@ -83,6 +84,14 @@ def main() -> None:
                                    - _median_ms(lambda: evaluate_frame(ident, inputs, 1.0, 4.0, 7, ["centers"], bounds), 1)
                                    for _ in range(args.repeat)])
         print(f"[2a] IPC floor (return xyz, N={n:,}: copy in, check, copy out): {floor:.2f} ms")
+        b01 = compile_field(sources[0])
+        wxyz, wrgb, walpha = xyz.copy(), rgb.copy(), alpha.copy()  # writeable: copied in on every call
+        fresh = statistics.median([_median_ms(lambda: ex.evaluate(b01, wxyz, wrgb, walpha, [1.3], 4.0, 7), 1)
+                                   - _median_ms(lambda: evaluate_frame(b01, inputs, 1.3, 4.0, 7,
+                                                                       sorted(b01.functions), bounds), 1)
+                                   for _ in range(args.repeat)])
+        print(f"[2b] overhead with writeable inputs ({files[0].name}: inputs copied, bounds recomputed "
+              f"each call): {fresh:.2f} ms (pass read-only arrays to skip the copy)")
         print(f"[2] per-call overhead (worker - in-process, same function, one t): median "
               f"{statistics.median(overheads):.2f} ms, max {max(overheads):.2f} ms (target <= 5 ms)")
         print(f"[4] benign corpus per call at N={n:,}: worker median {statistics.median(worker_ms):.1f} ms, "

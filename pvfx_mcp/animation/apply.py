@@ -73,6 +73,19 @@ def selection_index(mask: np.ndarray, n: int) -> np.ndarray:
     return mask.astype(np.int64, copy=False)
 
 
+def frozen_inputs(rest: GaussianCloud) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The fields' inputs (xyz, rgb, alpha) as fresh read-only float32 arrays.
+
+    Read-only all the way down lets the executor reuse its input segments
+    between calls instead of copying the arrays in every time.
+    """
+    out = (np.array(rest.means, dtype=np.float32), rest.base_rgb().copy(),
+           np.array(rest.opacities, dtype=np.float32))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def fd_step(rest_xyz: np.ndarray) -> float:
     """1e-3 x the larger of the selection's extent and its distance from the origin.
 
@@ -243,9 +256,7 @@ def iter_frames(
     """
     idx = selection_index(mask, cloud.n)
     rest = cloud.subset(idx)
-    xyz = np.ascontiguousarray(rest.means, dtype=np.float32)
-    rgb = rest.base_rgb()
-    alpha = np.ascontiguousarray(rest.opacities, dtype=np.float32)
+    xyz, rgb, alpha = frozen_inputs(rest)
     moves = "centers" in program.functions
     h = fd_step(xyz)
     nbr = rest_neighbours(xyz.astype(np.float64)) if faithful and moves else None

@@ -186,7 +186,7 @@ def compute_diagnostics(
 
     ``duration`` defaults to the plan's; ``floor_z`` is the scene's support height if known.
     """
-    from .apply import selection_index
+    from .apply import frozen_inputs, selection_index
 
     if duration is None:
         if plan is None:
@@ -195,9 +195,7 @@ def compute_diagnostics(
     idx = selection_index(mask, cloud.n)
     sub = idx[subsample_index(len(idx), max_points)]
     part = cloud.subset(sub)
-    xyz = np.ascontiguousarray(part.means, np.float32)
-    rgb = part.base_rgb()
-    alpha = np.ascontiguousarray(part.opacities, np.float32)
+    xyz, rgb, alpha = frozen_inputs(part)
     extra = constraint_times(plan.constraints, duration) if plan is not None else []
     times = sample_times(duration, plan.phases if plan is not None else None, extra=extra)
     samples = evaluate_samples(program, executor, xyz, rgb, alpha, times, duration, seed)

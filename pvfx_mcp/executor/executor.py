@@ -1,8 +1,13 @@
 """FieldExecutor: evaluates field programs in worker processes (parent side).
 
-Inputs go through sealed-size memfd segments that the worker maps read-only;
-results come back through an output segment. Thread-safe: each call takes a
-worker from a small pool; a killed or dead worker is replaced by a warm spare.
+Inputs go through memfd segments that the worker maps read-only (through an
+O_RDONLY descriptor); results come back through an output segment and are
+copied once into parent-private arrays (recycled from a ResultPool once the
+caller has dropped them). Inputs are not copied again when the caller passes
+the same read-only memory as last time (read-only all the way down: see
+``_frozen``); arrays made writeable again and changed in between are the
+caller's bug. Thread-safe: each call takes a worker from a small pool; a
+killed or dead worker is replaced by a warm spare.
 
 Deadline: ``timeout_s`` applies **per time sample** (the worker reports each
 finished sample; the clock restarts then), so one call may take up to
@@ -286,8 +291,8 @@ class FieldExecutor:
             writable = sid == "out"
             fd = seg.fd if writable else seg.read_only_fd()
             try:
-                w.send({"type": "segments", "specs": [{"id": sid, "nbytes": seg.nbytes, "writable": writable}]},
-                       fds=[fd])
+                spec = {"id": sid, "nbytes": seg.nbytes, "writable": writable}
+                self._send(w, {"type": "segments", "specs": [spec]}, fds=[fd])
             finally:
                 if fd != seg.fd:
                     os.close(fd)
@@ -312,8 +317,15 @@ class FieldExecutor:
         for seg in getattr(w, "pvfx_segments", {}).values():
             seg.close()
 
+    def _send(self, w: Worker, msg: dict, fds=()) -> None:
+        try:
+            w.send(msg, fds)
+        except WorkerGone:  # died between two calls: a fresh worker takes over next time
+            self._kill(w)
+            raise _Replace(FieldFailure(Outcome.ERROR, "the worker process stopped; try again")) from None
+
     def _run_chunk(self, w: Worker, msg: dict, chunk: list) -> None:
-        w.send(msg)
+        self._send(w, msg)
         index = 0
         deadline = time.monotonic() + self.timeout_s
         while True:

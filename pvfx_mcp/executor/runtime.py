@@ -133,14 +133,27 @@ def check_result(name: str, value, n: int, style: str) -> np.ndarray:
     return out
 
 
+_CHUNK_FLOATS = 1 << 17  # 512 KiB: a chunk stays in cache between its copy, check and clip
+
+
 def check_result_into(name: str, value, n: int, dst: np.ndarray) -> np.ndarray:
-    """check_result writing straight into ``dst`` (float32, the output segment): the same values, but
-    the float32 cast, the copy and the clip are one pass each over ``dst`` and allocate nothing."""
+    """check_result writing straight into ``dst`` (float32, the output segment): the same values and
+    refusals, but cast, copy, check and clip run chunk by chunk while the chunk is in cache, and
+    allocate nothing the size of the result."""
     value = _checked_shape(name, value, n)
-    np.copyto(dst, value, casting="unsafe")  # the same rounding (and overflow to Inf) as astype(float32)
-    _check_finite(name, dst)
-    if name != "centers":
-        np.clip(dst, 0.0, 1.0, out=dst)
+    clip = name != "centers"
+    rows = max(1, _CHUNK_FLOATS // max(1, dst.size // max(1, n)))
+    finite = np.empty((min(rows, n),) + dst.shape[1:], dtype=bool)
+    for r0 in range(0, n, rows):
+        d = dst[r0:r0 + rows]
+        np.copyto(d, value[r0:r0 + rows], casting="unsafe")  # the rounding (and overflow to Inf) of astype
+        ok = finite[:d.shape[0]]
+        np.isfinite(d, out=ok)
+        if not ok.all():
+            np.copyto(dst, value, casting="unsafe")
+            _check_finite(name, dst)  # raises, counting the bad values over the whole result
+        if clip:
+            np.clip(d, 0.0, 1.0, out=d)
     return dst
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument, NotFoundError, PvfxError
 from pvfx_mcp.executor import FieldExecutor, FieldFailure, FieldRefused, compile_field
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
@@ -443,10 +444,9 @@ class Studio:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
         then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field."""
         scene, mask = self._evaluation_inputs(anim, owner)
-        rest = scene.cloud.subset(mask)
+        xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         try:
-            self.executor.evaluate(program, rest.means, rest.base_rgb(), rest.opacities,
-                                   self.default_times(anim), anim.duration, anim.seed)
+            self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
             report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
         except FieldFailure as exc:
             raise PvfxError(_field_error_text(exc)) from None

@@ -151,3 +151,66 @@ def test_input_reuse_only_for_the_same_read_only_arrays(executor):
     writable[:, 0] += 1.0
     b = executor.evaluate(prog, writable, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
     assert not np.array_equal(a, b)
+
+
+def test_read_only_view_of_a_writeable_array_is_copied_again(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz.copy()\n")
+    base = xyz.copy()
+    view = base.view()
+    view.setflags(write=False)  # read-only, but its memory is still written through `base`
+    first = executor.evaluate(prog, view, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    base[:, 2] += 1.0
+    second = executor.evaluate(prog, view, rgb, alpha, [0.0], 4.0, 7)[0]["centers"]
+    assert np.array_equal(first, xyz) and np.array_equal(second, base)
+
+
+def test_read_only_inputs_reused_across_calls_give_the_same_results(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz + ctx.extent\n"
+                         "def opacities(t, alpha, ctx):\n    return alpha * 0.5\n")
+    for a in (xyz, alpha):
+        a.setflags(write=False)  # alpha reaches the executor as a new reshape view each call
+    runs = [executor.evaluate(prog, xyz, rgb, alpha, [0.0], 4.0, 7)[0] for _ in range(3)]
+    extent = xyz.max(axis=0) - xyz.min(axis=0)
+    for r in runs:
+        np.testing.assert_array_equal(r["opacities"], alpha * np.float32(0.5))
+        np.testing.assert_array_equal(r["centers"], xyz + extent)
+
+
+def test_returned_arrays_stay_the_callers_after_later_calls(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return xyz + t\n"
+                         "def colors(t, rgb, ctx):\n    return rgb * 0.0 + t / 4.0\n")
+    kept = executor.evaluate(prog, xyz, rgb, alpha, [1.0, 2.0], 4.0, 7)
+    snapshot = [{k: v.copy() for k, v in f.items()} for f in kept]
+    for t in (3.0, 0.5, 1.5):  # dropped results are recycled; kept ones must never be written
+        later = executor.evaluate(prog, xyz, rgb, alpha, [t, t], 4.0, 7)
+        for f in later:
+            assert all(not np.shares_memory(f[k], g[k]) for g in kept for k in f)
+        del later
+    for f, s in zip(kept, snapshot):
+        assert f.keys() == s.keys() and all(np.array_equal(f[k], s[k]) and f[k].dtype == np.float32 for k in f)
+    assert np.array_equal(kept[1]["centers"], xyz + np.float32(2.0))
+    kept[0]["centers"][:] = 0.0  # writable, and only this array changes
+    assert np.array_equal(kept[1]["centers"], snapshot[1]["centers"])
+
+
+def test_workers_map_inputs_through_a_read_only_descriptor():
+    import mmap
+    import os
+
+    from pvfx_mcp.executor.executor import _Segment
+
+    seg = _Segment("in", mmap.PAGESIZE)
+    fd = seg.read_only_fd()
+    try:
+        with pytest.raises(PermissionError):
+            mmap.mmap(fd, seg.nbytes, flags=mmap.MAP_SHARED, prot=mmap.PROT_READ | mmap.PROT_WRITE)
+        ro = mmap.mmap(fd, seg.nbytes, flags=mmap.MAP_SHARED, prot=mmap.PROT_READ)
+        seg.map[:4] = b"pvfx"  # the parent's writes show through
+        assert ro[:4] == b"pvfx"
+        ro.close()
+    finally:
+        os.close(fd)
+        seg.close()
