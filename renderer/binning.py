@@ -3,10 +3,15 @@
 Each Gaussian's opacity-aware ellipse (q <= q_max) gives a tile rectangle;
 every candidate (Gaussian, tile) pair is then tested exactly: the minimum of
 the quadratic form over the tile's pixel-centre rectangle must be <= q_max.
-Gaussians are depth-sorted once; pairs generated in that order and stably
-sorted by tile id (int16 keys) give every tile's list front to back.
 Boxes one tile wide or high skip the exact test (the ellipse touches every
 tile of such a box).
+
+Gaussians are depth-sorted once and each owns counts[g] = box tiles
+consecutive pair slots in that order. Small boxes (<= 2x2 tiles, the common
+case) fill their slots with a fixed 4-wide expansion; larger ones use
+repeat_interleave. Slots the ellipse misses get a sentinel tile id; one
+stable sort by tile id (int16 keys) then gives every tile's list front to
+back, with the sentinels at the end.
 """
 
 from __future__ import annotations
@@ -53,13 +58,27 @@ def _min_quad_over_rect(a, b, c, dx0, dx1, dy0, dy1):
 
 
 def _pairs_for(sel, tx0, ty0, tw, counts):
-    """Expand the Gaussians ``sel`` (in depth order) into (gauss, tile x, tile y) triples."""
+    """Expand the Gaussians ``sel`` (in depth order) into (gauss, local slot, tile x, tile y)."""
     c = counts.index_select(0, sel)
     g = torch.repeat_interleave(sel, c)
     first = torch.cumsum(c, 0) - c
-    local = torch.arange(g.numel(), device=g.device) - torch.repeat_interleave(first, c)
+    local = torch.arange(g.numel(), device=g.device, dtype=c.dtype) - torch.repeat_interleave(first, c)
     w = tw.index_select(0, g)
-    return g, tx0.index_select(0, g) + local % w, ty0.index_select(0, g) + local // w
+    return g, local, tx0.index_select(0, g) + local % w, ty0.index_select(0, g) + local // w
+
+
+def _touches(txt, tyt, gmx, gmy, cg, qm, width: int, height: int):
+    """Exact test: does the ellipse q <= qm reach a pixel centre of tile (txt, tyt)?"""
+    x0 = txt * TILE + 0.5
+    x1 = torch.clamp(txt * TILE + (TILE - 0.5), max=width - 0.5)
+    y0 = tyt * TILE + 0.5
+    y1 = torch.clamp(tyt * TILE + (TILE - 0.5), max=height - 0.5)
+    return _min_quad_over_rect(cg[..., 0], cg[..., 1], cg[..., 2], x0 - gmx, x1 - gmx, y0 - gmy, y1 - gmy) <= qm
+
+
+# Fixed-width slots for small boxes (<= 2x2 tiles, ~80% of Gaussians at 1M): slot s is tile (s % 2, s // 2).
+_SLOT_X = (0, 1, 0, 1)
+_SLOT_Y = (0, 0, 1, 1)
 
 
 def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int) -> Bins:
@@ -78,47 +97,72 @@ def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int) 
     py1 = torch.floor(my + ry - 0.5).clamp(-1, height - 1)
     on_screen = (px1 >= px0) & (py1 >= py0) & (mx + rx > 0) & (mx - rx < width) & (my + ry > 0) & (my - ry < height)
 
-    # Sort the visible Gaussians by depth once; pairs are then generated in depth order and
+    # Sort the visible Gaussians by depth once; pairs are then laid out in depth order and
     # a STABLE sort by tile id alone (small ints) gives every tile's front-to-back list.
     # Per-Gaussian arrays are permuted into that order so every per-pair gather below
     # reads increasing addresses (random gathers over 1M rows cost ~5x more).
     vis = on_screen.nonzero().squeeze(1)
-    vis = vis.index_select(0, torch.argsort(depth.index_select(0, vis)))
+    # Depths are > 0 (near plane), and positive float32s order like their int32 bits: the integer
+    # sort takes a radix path, ~5x faster than sorting floats.
+    vis = vis.index_select(0, torch.sort(depth.index_select(0, vis).view(torch.int32), stable=True).indices)
     sel = lambda t: t.index_select(0, vis)  # noqa: E731
     px0, px1, py0, py1, mx, my, q_max = (sel(t) for t in (px0, px1, py0, py1, mx, my, q_max))
     conic = sel(conic)
-    tx0 = (px0 // TILE).long()
-    ty0 = (py0 // TILE).long()
-    tw = (px1 // TILE).long() - tx0 + 1
-    th = (py1 // TILE).long() - ty0 + 1
+    # Tile ranges in int32 (pixel bounds are non-negative integers here, so truncation is floor).
+    tx0 = px0.int() // TILE
+    ty0 = py0.int() // TILE
+    tw = px1.int() // TILE - tx0 + 1
+    th = py1.int() // TILE - ty0 + 1
     counts = tw * th
     nv = vis.numel()
+    # Every Gaussian owns counts[g] consecutive pair slots, in depth order; a slot whose tile the
+    # ellipse misses gets the sentinel tile id n_tiles (sorted to the end, then dropped).
+    first = torch.cumsum(counts, 0, dtype=torch.int64) - counts
+    total = int(first[-1] + counts[-1]) if nv else 0
+    key_dtype = torch.int16 if n_tiles < 2**15 - 1 else torch.int32
+    tile_buf = torch.empty(total + 1, dtype=torch.int32, device=device)  # last entry: dump for unused slots
+    gauss_buf = torch.empty(total + 1, dtype=torch.int32, device=device)
 
-    # A Gaussian whose box spans one tile row or column touches every tile of it (the
-    # ellipse touches all four sides of its box); only boxes >= 2x2 tiles need the exact test.
-    g, tx, ty = _pairs_for(torch.arange(nv, device=device), tx0, ty0, tw, counts)
-    test = ((tw > 1) & (th > 1)).index_select(0, g).nonzero().squeeze(1)
-    if test.numel():
-        gt = g.index_select(0, test)
-        txt, tyt = tx.index_select(0, test), ty.index_select(0, test)
-        gmx, gmy = mx.index_select(0, gt), my.index_select(0, gt)
-        x0 = txt * TILE + 0.5
-        x1 = torch.clamp(txt * TILE + (TILE - 0.5), max=width - 0.5)
-        y0 = tyt * TILE + 0.5
-        y1 = torch.clamp(tyt * TILE + (TILE - 0.5), max=height - 0.5)
-        cg = conic.index_select(0, gt)
-        qmin = _min_quad_over_rect(cg[:, 0], cg[:, 1], cg[:, 2], x0 - gmx, x1 - gmx, y0 - gmy, y1 - gmy)
-        miss = test.masked_select(qmin > q_max.index_select(0, gt))
-        if miss.numel():
-            keep = torch.ones(g.numel(), dtype=torch.bool, device=device)
-            keep[miss] = False
-            kept = keep.nonzero().squeeze(1)
-            g, tx, ty = g.index_select(0, kept), tx.index_select(0, kept), ty.index_select(0, kept)
-    # Pairs are in depth order (g = depth rank); a stable sort by tile id keeps it within each tile.
-    tile = ty * tiles_x + tx
-    key_dtype = torch.int16 if n_tiles < 2**15 else torch.int32
-    perm = torch.sort(tile.to(key_dtype), stable=True).indices
-    pair_gauss = vis.index_select(0, g.index_select(0, perm))
-    tile_count = torch.bincount(tile, minlength=n_tiles)
+    small = (tw <= 2) & (th <= 2)
+    rows = small.nonzero().squeeze(1)
+    if rows.numel():
+        sx = torch.tensor(_SLOT_X, dtype=torch.int32, device=device)
+        sy = torch.tensor(_SLOT_Y, dtype=torch.int32, device=device)
+        tws, ths = tw.index_select(0, rows)[:, None], th.index_select(0, rows)[:, None]
+        in_box = (sx < tws) & (sy < ths)  # (Ns, 4)
+        txs = tx0.index_select(0, rows)[:, None] + sx
+        tys = ty0.index_select(0, rows)[:, None] + sy
+        tile = tys * tiles_x + txs
+        # Boxes one tile wide or high: the ellipse touches every tile of its box (it touches all
+        # four sides of the box). Only 2x2 boxes need the exact test.
+        full = ((tws == 2) & (ths == 2)).squeeze(1).nonzero().squeeze(1)
+        if full.numel():
+            r = rows.index_select(0, full)
+            hit = _touches(txs.index_select(0, full), tys.index_select(0, full), mx.index_select(0, r)[:, None],
+                           my.index_select(0, r)[:, None], conic.index_select(0, r)[:, None, :],
+                           q_max.index_select(0, r)[:, None], width, height)
+            tile.index_copy_(0, full, torch.where(hit, tile.index_select(0, full), n_tiles))
+        pos = torch.where(in_box, first.index_select(0, rows)[:, None] + (sy * tws + sx), total).reshape(-1)
+        tile_buf.index_copy_(0, pos, tile.reshape(-1))
+        gauss_buf.index_copy_(0, pos, rows.int()[:, None].expand(-1, 4).reshape(-1))
+    rows = (~small).nonzero().squeeze(1)
+    if rows.numel():
+        g, local, tx, ty = _pairs_for(rows, tx0, ty0, tw, counts)
+        tile = (ty * tiles_x + tx).int()
+        test = ((tw > 1) & (th > 1)).index_select(0, g).nonzero().squeeze(1)
+        if test.numel():
+            gt = g.index_select(0, test)
+            hit = _touches(tx.index_select(0, test), ty.index_select(0, test), mx.index_select(0, gt),
+                           my.index_select(0, gt), conic.index_select(0, gt), q_max.index_select(0, gt), width, height)
+            tile.index_copy_(0, test, torch.where(hit, tile.index_select(0, test), n_tiles))
+        pos = first.index_select(0, g) + local
+        tile_buf.index_copy_(0, pos, tile)
+        gauss_buf.index_copy_(0, pos, g.int())
+    # Slots are in depth order (gauss_buf = depth rank); a stable sort by tile id keeps it within each tile.
+    tile_buf = tile_buf[:total]
+    perm = torch.sort(tile_buf.to(key_dtype), stable=True).indices
+    tile_count = torch.bincount(tile_buf, minlength=n_tiles + 1)[:n_tiles]
+    n_pairs = int(tile_count.sum())
+    pair_gauss = vis.index_select(0, gauss_buf.index_select(0, perm[:n_pairs]).long())
     tile_end = torch.cumsum(tile_count, 0)
     return Bins(tiles_x, tiles_y, pair_gauss, tile_end - tile_count, tile_end)

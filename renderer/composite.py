@@ -120,12 +120,13 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     pv = torch.arange(PIX, device=device) // TILE
     done |= (tx_all[:, None] * TILE + pu[None] >= width) | (ty_all[:, None] * TILE + pv[None] >= height)
 
-    # Per-pair data gathered once, in (tile, depth) order, so each chunk reads contiguous rows:
-    # colour + depth + 1 (col5) and the float64 mean / conic / log-opacity for the exponent.
+    # Per-Gaussian rows, gathered per chunk through pair_gauss: colour + depth + 1 (col5) and
+    # mean / conic / log-opacity (geo). Gathering per chunk touches only the pairs composited before
+    # the tiles saturate (about half of them at 1M Gaussians), not every pair.
     pg = bins.pair_gauss
     m = pg.numel()
-    col5 = torch.cat([colors, depth[:, None], torch.ones_like(depth)[:, None]], 1)[pg]
-    geo = torch.cat([means2d, conic, torch.log(opacity)[:, None]], 1)[pg]  # (M, 6): mx, my, a, b, c, log o
+    col5_g = torch.cat([colors, depth[:, None], torch.ones_like(depth)[:, None]], 1)
+    geo_g = torch.cat([means2d, conic, torch.log(opacity)[:, None]], 1)  # (V, 6): mx, my, a, b, c, log o
     cursor = bins.tile_start.clone()
     active = ((bins.tile_end > bins.tile_start)).nonzero().squeeze(1)
     kernel = _kernel(use_compile)
@@ -141,11 +142,11 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
                 tiles_k = torch.cat([tiles, tiles[:1].expand(group - n_g)])
             else:
                 tiles_k = tiles
-            idx = cursor[tiles_k, None] + ar
-            valid = idx < bins.tile_end[tiles_k, None]
+            idx = cursor.index_select(0, tiles_k)[:, None] + ar
+            valid = idx < bins.tile_end.index_select(0, tiles_k)[:, None]
             idx.clamp_(max=m - 1)
-            flat = idx.reshape(-1)
-            gg = geo.index_select(0, flat).view(*idx.shape, 6)  # (G, K, 6); index_select: ~5x faster than [idx]
+            rows = pg.index_select(0, idx.reshape(-1))
+            gg = geo_g.index_select(0, rows).view(*idx.shape, 6)  # (G, K, 6); index_select: ~5x faster than [idx]
             # Gaussian offsets from the tile centre; the constant term in float64 (it cancels).
             cx = ((tiles_k % bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
             cy = ((tiles_k // bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
@@ -160,7 +161,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             d_old = done.index_select(0, tiles_k)
             tr_old = trans.index_select(0, tiles_k)
             t_in = torch.where(d_old, 0.0, tr_old)
-            sums, stopped, wmax, warg = kernel(coef, col5.index_select(0, flat).view(*idx.shape, 5), t_in, feats)
+            sums, stopped, wmax, warg = kernel(coef, col5_g.index_select(0, rows).view(*idx.shape, 5), t_in, feats)
             if n_g < tiles_k.numel():
                 sums, stopped, wmax, warg, t_in, d_old, tr_old = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in, d_old, tr_old))
                 idx = idx[:n_g]

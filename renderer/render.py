@@ -93,18 +93,18 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
             return RenderOutput(rgb, zeros, zeros.clone(), torch.full((H, W), -1, dtype=torch.long, device=device))
         # Colour only the Gaussians that landed in some tile.
         used = torch.zeros(proj.index.numel(), dtype=torch.bool, device=device)
-        used[bins.pair_gauss] = True
+        used.index_fill_(0, bins.pair_gauss, True)
         rows = used.nonzero().squeeze(1)
         colors = torch.zeros(proj.index.numel(), 3, device=device)
-        src = proj.index[rows]
+        src = proj.index.index_select(0, rows)
         dirs = None
         if sh_t.shape[1] > 1:
             cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
-            dirs = torch.nn.functional.normalize(means_t[src] - cam_pos, dim=-1)
+            dirs = torch.nn.functional.normalize(means_t.index_select(0, src) - cam_pos, dim=-1)
             if sh_dir_transform is not None:
                 m = _float_tensor(sh_dir_transform, device).reshape(3, 3)
                 dirs = dirs @ m.T
-        colors[rows] = sh_to_rgb(sh_t[src], dirs)
+        colors.index_copy_(0, rows, sh_to_rgb(sh_t.index_select(0, src), dirs))
 
         rgb, t_final, depth_sum, top = composite(bins, proj.means2d, proj.conic, proj.opacity, colors, proj.depth,
                                                  W, H, use_compile=compile_enabled(compile))
