@@ -170,7 +170,8 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, ta
         "scene_id": scene_id, "selection_id": sel["selection_id"], "description": p.prompt, "duration": p.duration,
         "phases": p.phases, "constraints": constraints}))
     anim = plan["animation_id"]
-    res = PromptResult(p.key, p.prompt, p.label.lstrip("#"), anim)
+    shown = f"candidate {p.label[1:]}" if p.label.startswith("#") else ("whole scene" if p.label == "*" else p.label)
+    res = PromptResult(p.key, p.prompt, shown, anim)
     step("plan stored")
     diagnostics = {}
     for name, code in p.hypotheses.items():
