@@ -13,17 +13,17 @@ import time
 from pathlib import Path
 
 from pvfx_mcp.errors import InvalidArgument
-from pvfx_mcp.scene import AXES, DEFAULT_SCENE_NAMES, load_scene
+from pvfx_mcp.scene import load_scene
+
+from pvfx_mcp.commands.scene_args import add_scene_argument, add_up_argument
 
 NAME = "candidates"
 HELP = "List candidate objects of a scene (supports removed, clusters numbered) and write a set-of-marks image."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "scene", help=f"a .ply / .splat path, or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, builtin:NAME)"
-    )
-    parser.add_argument("--up", choices=AXES, help="the file's up axis (detected when omitted)")
+    add_scene_argument(parser)
+    add_up_argument(parser)
     parser.add_argument("--out", help="write the set-of-marks image here (.png or .jpg)")
     parser.add_argument("--views", default="front-left,front-right,top",
                         help="comma-separated named views for --out (default front-left,front-right,top)")

@@ -7,17 +7,17 @@ import json
 
 import numpy as np
 
-from pvfx_mcp.scene import AXES, DEFAULT_SCENE_NAMES, Scene, load_scene
+from pvfx_mcp.scene import Scene, load_scene
+
+from pvfx_mcp.commands.scene_args import add_scene_argument, add_up_argument
 
 NAME = "info"
 HELP = "Describe a 3DGS scene: Gaussian count, SH degree, bounding boxes, up axis, labels."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "scene", help=f"a .ply / .splat path, or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, builtin:NAME)"
-    )
-    parser.add_argument("--up", choices=AXES, help="the file's up axis, detected when omitted (write --up=-y: a bare -y reads as an option)")
+    add_scene_argument(parser)
+    add_up_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

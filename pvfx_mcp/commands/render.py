@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument
-from pvfx_mcp.scene import AXES, DEFAULT_SCENE_NAMES, Scene, load_scene
+from pvfx_mcp.scene import Scene, load_scene
+
+from pvfx_mcp.commands.scene_args import add_scene_argument, add_up_argument
 
 NAME = "render"
 HELP = "Render a still image of a 3DGS scene from a named view, an orbit angle or a camera file."
@@ -23,9 +25,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "scene", help=f"a .ply / .splat path, or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, builtin:NAME)"
-    )
+    add_scene_argument(parser)
     parser.add_argument("--view", help="named view: front, left, back, right, the diagonals (front-left...), top")
     parser.add_argument("--azimuth", type=float, help="degrees around +z; 0 = front (+x), 90 = left (+y)")
     parser.add_argument("--elevation", type=float, help="degrees above the horizon (default 20)")
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=None, help="image width in pixels (default 512)")
     parser.add_argument("--height", type=int, default=None, help="image height in pixels (default 512)")
     parser.add_argument("--fov", type=float, default=40.0, help="vertical field of view in degrees (default 40)")
-    parser.add_argument("--up", choices=AXES, help="the file's up axis, detected when omitted (write --up=-y: a bare -y reads as an option)")
+    add_up_argument(parser)
     parser.add_argument("--background", default="0,0,0", help="R,G,B in 0..1 (or 0..255 integers), default 0,0,0")
     parser.add_argument("--out", required=True, help="output image (.png or .jpg)")
 

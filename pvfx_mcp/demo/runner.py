@@ -234,7 +234,7 @@ async def _wait_job(c: Client, job_id: str, timeout: float = 600.0) -> dict:
 
 
 def write_report(results: list[PromptResult], out_dir: Path, scene: str, seconds: float) -> Path:
-    lines = [f"# pvfx demo report", "", f"Scene: `{scene}`. Played in {seconds:.0f} s through the MCP tools.", "",
+    lines = ["# pvfx demo report", "", f"Scene: `{scene}`. Played in {seconds:.0f} s through the MCP tools.", "",
              "| prompt | object | scores | best | contact sheet | video |", "| --- | --- | --- | --- | --- | --- |"]
     for r in results:
         scores = ", ".join(f"{k}: {v}" for k, v in r.scores.items())

@@ -326,7 +326,7 @@ class _FunctionChecker:
                 return
             if isinstance(v, int):
                 if abs(v) > C.MAX_INT_LITERAL:
-                    refuse(f"integer literal larger than 10**12; use a float (e.g. 1e15)", e, rule="constant")
+                    refuse("integer literal larger than 10**12; use a float (e.g. 1e15)", e, rule="constant")
                 return
             if isinstance(v, (str, bytes)):
                 refuse("string literals are not allowed in field code (only a docstring as the first statement); "

@@ -130,7 +130,7 @@ def _table(rng) -> GaussianCloud:
         pg.box(top_c, top_half, 0.012, rng, faces=("-z",)),
     ])
     albedo = _wood(top.points, rng)
-    x, y = top.points[:, 0], top.points[:, 1]
+    x = top.points[:, 0]
     # Boards running along y, with dark seams between them.
     seam = np.abs((x + 0.36) / 0.144 - np.round((x + 0.36) / 0.144)) * 0.144 < 0.0015
     albedo[seam & (top.normals[:, 2] > 0.5)] *= 0.55
@@ -271,7 +271,6 @@ def _rot_z_to(axis: str) -> np.ndarray:
 
 def _bulldozer(rng) -> GaussianCloud:
     ox, oy, oz = BULLDOZER_AT[0], BULLDOZER_AT[1], TABLE_TOP_Z
-    o = np.array([ox, oy, oz])
     sp = 0.0032
     parts = []
     for side in (-1, 1):  # tracks: a box with half-cylinder ends, treads as stripes

@@ -8,7 +8,6 @@ several clients drop text or images when structured content is present.
 
 from __future__ import annotations
 
-import json
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 

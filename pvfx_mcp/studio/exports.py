@@ -28,7 +28,7 @@ def frame_times(duration: float, fps: int) -> list[float]:
     return [min(duration, i / fps) for i in range(n)]
 
 
-def _cameras(scene, mask, frames_bounds, camera: str, view: str, width: int, height: int, n: int):
+def _cameras(frames_bounds, camera: str, view: str, width: int, height: int, n: int):
     lo, hi = frames_bounds
     if camera == "fixed":
         return [snapshots.view_camera(view, lo, hi, width, height)] * n
@@ -75,7 +75,7 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
             return {"files": [str(paths[0].parent)], "frames": len(paths)}
         bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
-        cams = _cameras(scene, mask, bounds, camera, view, width, height, len(times))
+        cams = _cameras(bounds, camera, view, width, height, len(times))
         images = (snapshots.render_cloud(f, cams[i], scene) for i, f in enumerate(frames))
         if format == "mp4":
             path = write_mp4(images, out_dir / f"{stem}.mp4", fps=fps, total=len(times), progress=ctx.progress,
