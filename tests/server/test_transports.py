@@ -92,7 +92,7 @@ def test_mcp_inspector_cli(workspace_dir, scenes_dir, tmp_path):
                            text=True, timeout=180, env=env)
         return p.returncode, p.stdout
 
-    rc, out = call("--method", "tools/list")
+    rc, out = call("--method", "tools/list", "--strict")  # the Inspector's schema portability lint
     assert rc == 0, out
     names = {t["name"] for t in json.loads(out)["result"]["tools"]}
     assert {"load_scene", "select_gaussians", "propose_phases", "set_field", "render_snapshots", "score"} <= names
