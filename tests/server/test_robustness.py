@@ -123,3 +123,32 @@ async def test_killed_server_comes_back_with_acknowledged_work(tmp_path, scenes_
         assert desc["hypotheses"]["A"]["latest_score"] == 70 and desc["best"] == "A"
         r = await c.call_tool("render_snapshots", {"animation_id": anim, "times": [1.0], "size": 128})
         assert not r.is_error, r.content[0].text
+
+
+@pytest.mark.anyio
+async def test_concurrent_calls_are_safe(make_server):
+    import anyio
+
+    async with Client(make_server()) as c:
+        scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene, "label": "ball",
+                                                                 "preview": False}))["selection_id"]
+        anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene, "selection_id": sel,
+                                                                "description": "rise", "phases": PHASES}))
+        anim = anim["animation_id"]
+        results = []
+
+        async def one(i):
+            code = RISE_AND_FADE.replace("0.5 *", f"0.{i + 1} *")
+            results.append(await c.call_tool("set_field", {"animation_id": anim, "code": code, "hypothesis": "A"}))
+
+        async def render():
+            results.append(await c.call_tool("render_snapshots", {"scene_id": scene, "size": 96}))
+
+        async with anyio.create_task_group() as tg:
+            for i in range(6):
+                tg.start_soon(one, i)
+            tg.start_soon(render)
+        assert not any(r.is_error for r in results), [r.content[0].text for r in results if r.is_error]
+        versions = result_json(await c.call_tool("list_versions", {"animation_id": anim, "hypothesis": "A"}))
+        assert sorted(v["version"] for v in versions["versions"]) == [1, 2, 3, 4, 5, 6]
