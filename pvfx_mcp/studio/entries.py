@@ -4,13 +4,30 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from pvfx_mcp.scene import Scene
 
 LOCAL_OWNER = "local"
+
+Progress = Callable[[float, float, str], None]
+
+
+def nop_progress(done: float, total: float, message: str) -> None:
+    return None
+
+
+@dataclass
+class ImageOut:
+    """An image for a client: encoded bytes plus what it shows."""
+
+    caption: str
+    data: bytes
+    mime: str
+    width: int
+    height: int
 
 
 @dataclass

@@ -73,7 +73,7 @@ def motion_bounds(rest: np.ndarray, moved: list[np.ndarray]) -> tuple[np.ndarray
 
 
 def _encode(sheet: np.ndarray, caption: str, budget: int = RESULT_IMAGE_BUDGET):
-    from pvfx_mcp.studio.studio import ImageOut
+    from pvfx_mcp.studio.entries import ImageOut
 
     enc = encode_for_client(sheet, budget_bytes=budget)
     return ImageOut(caption=caption, data=enc.data, mime=enc.mime_type, width=enc.width, height=enc.height)

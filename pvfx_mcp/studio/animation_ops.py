@@ -1,0 +1,329 @@
+"""Studio operations on animations: plans, field versions, renders, scores, refinement."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+import prompts
+from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation.apply import frozen_inputs
+from pvfx_mcp.errors import InvalidArgument, PvfxError
+from pvfx_mcp.executor import FieldFailure, FieldRefused, compile_field
+from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
+from pvfx_mcp.studio import snapshots
+from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress
+from pvfx_mcp.studio.facts import r, selection_facts
+
+MAX_HYPOTHESES = 8
+
+
+class AnimationOps:
+    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+
+    def object_facts(self, scene_id: str, selection_id: str | None, owner: str = LOCAL_OWNER) -> dict:
+        scene = self.scene(scene_id, owner)
+        mask = self.resolve_selection(scene_id, selection_id, owner)
+        facts = selection_facts(scene.cloud, mask)
+        facts["up_axis_in_file"] = scene.frame.up_axis
+        facts["frame"] = "+z up, +x forward, +y left; scene units"
+        facts["views"] = list(snapshots.VIEW_NAMES)
+        return facts
+
+    def design_instructions(self, scene_id: str, selection_id: str | None, description: str | None,
+                            owner: str = LOCAL_OWNER) -> dict:
+        facts = self.object_facts(scene_id, selection_id, owner)
+        return {"stage": "design", "description": description, "object": facts,
+                "instructions": prompts.load("design") + "\n\n" + prompts.load("behaviour"),
+                "next": "call propose_phases again with `phases` (and optional `constraints`)"}
+
+    def field_guidance(self, anim: Animation, owner: str) -> dict:
+        scene = self.scene(anim.scene_id, owner)
+        mask = self.resolve_selection(anim.scene_id, anim.selection_id, owner)
+        xyz = scene.cloud.means[mask]
+        lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+        ctx = {"n": int(mask.sum()), "bbox_min": r(lo), "bbox_max": r(hi), "center": r((lo + hi) / 2),
+               "extent": r(hi - lo), "duration": anim.duration, "seed": anim.seed}
+        return {"ctx": ctx, "instructions": prompts.render("field_code", contract=CONTRACT_MARKDOWN)}
+
+    def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
+                       phases: list[dict] | None = None, constraints: list[dict] | None = None,
+                       selection_id: str | None = None, animation_id: str | None = None,
+                       seed: int = 7, owner: str = LOCAL_OWNER) -> dict:
+        if animation_id is not None:
+            anim = self.animation(animation_id, owner)
+            scene_id, selection_id = anim.scene_id, anim.selection_id
+        elif scene_id is None:
+            raise InvalidArgument("give scene_id (to start an animation) or animation_id (to update one)")
+        self.scene_entry(scene_id, owner)
+        if not phases:
+            return self.design_instructions(scene_id, selection_id, description, owner)
+        if duration is None:
+            duration = anim.duration if animation_id is not None else 4.0
+        plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
+                           "duration": duration, "phases": phases, "constraints": constraints or []})
+        mask = self.resolve_selection(scene_id, selection_id, owner)
+        if not mask.any():
+            raise InvalidArgument("the selection is empty: select the object first (select_gaussians)")
+        if selection_id is None:  # the whole scene, stored as a selection so the animation can name it
+            selection_id = self.add_selection(scene_id, mask, "all", name="all", owner=owner).id
+        else:
+            selection_id = self.selection(selection_id, owner).id if selection_id in self.selections else \
+                self._selection_by_name(scene_id, selection_id, owner).id
+        with self._lock:
+            if animation_id is None:
+                anim = Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
+                                 selection_count=int(mask.sum()), description=plan.description,
+                                 duration=plan.duration, seed=seed)
+                self.animation_owner[anim.id] = owner
+            else:
+                anim = self.animations[animation_id].model_copy(deep=True)
+            anim.add_plan(plan)
+            self._save_animation(anim)
+            self.animations[anim.id] = anim
+        out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        out.update(self.field_guidance(anim, owner))
+        out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
+                       "write a second variant as hypothesis 'B' to compare")
+        return out
+
+    def _evaluation_inputs(self, anim: Animation, owner: str):
+        scene = self.scene(anim.scene_id, owner)
+        mask = self.resolve_selection(anim.scene_id, anim.selection_id, owner)
+        return scene, mask
+
+    def _diagnose(self, anim: Animation, program, owner: str) -> dict:
+        """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
+        then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field."""
+        scene, mask = self._evaluation_inputs(anim, owner)
+        xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
+        try:
+            self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
+            report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
+        except FieldFailure as exc:
+            raise PvfxError(_field_error_text(exc)) from None
+        out = report.to_dict()
+        out["summary"] = report.summary()
+        return out
+
+    def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
+                  feedback: str | None = None, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        hyp_name = _hypothesis_name(hypothesis)
+        if hyp_name not in anim.hypotheses and len(anim.hypotheses) >= MAX_HYPOTHESES:
+            raise InvalidArgument(f"at most {MAX_HYPOTHESES} hypotheses per animation; reuse one of "
+                                  f"{', '.join(anim.hypotheses)}")
+        if parent_version is not None:
+            anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
+        try:
+            program = compile_field(code)
+        except FieldRefused as exc:
+            raise PvfxError(_field_error_text(exc)) from None
+        diagnostics = self._diagnose(anim, program, owner)
+        origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
+        with self._lock:
+            updated = self.animations[anim.id].model_copy(deep=True)
+            version = updated.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
+                                          feedback=feedback, functions=sorted(program.functions))
+            updated.set_diagnostics(hyp_name, version.number, diagnostics)
+            self._save_animation(updated)
+            self.animations[anim.id] = updated
+        return {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
+                "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
+                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
+                "next": "render_snapshots(animation_id) to look at it, then score(...); "
+                        "diagnose(...) has every number"}
+
+    def _program_for(self, anim: Animation, hypothesis: str, version: int | None):
+        hyp = anim.hypothesis(_hypothesis_name(hypothesis))
+        ver = hyp.version(version) if version is not None else hyp.current_version()
+        if ver is None:
+            raise InvalidArgument(f"hypothesis {hyp.name!r} has no field code yet: call set_field")
+        return hyp, ver, compile_field(ver.code)
+
+    @staticmethod
+    def _best_or_first(anim: Animation) -> str:
+        """The best-scored hypothesis, else the first with code (what refine and export act on by default)."""
+        best = anim.best() or next((h for h in anim.hypotheses.values() if h.versions), None)
+        if best is None:
+            raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
+        return best.name
+
+    def default_times(self, anim: Animation, count: int = 5) -> list[float]:
+        plan = anim.current_plan
+        marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
+        if len(marks) < count:
+            extra = np.linspace(0.0, plan.duration, count).tolist()
+            marks = sorted(set(round(m, 3) for m in marks + extra))
+        if len(marks) > count:
+            idx = np.linspace(0, len(marks) - 1, count).round().astype(int)
+            marks = [marks[i] for i in idx]
+        return [round(float(m), 3) for m in marks]
+
+    def render_snapshots(self, animation_id: str | None = None, scene_id: str | None = None,
+                         hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
+                         views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
+                         selection_id: str | None = None, owner: str = LOCAL_OWNER,
+                         progress: Progress = nop_progress) -> tuple[dict, list[ImageOut]]:
+        views = list(views or ["front"])
+        for v in views:
+            snapshots.check_view(v)
+        if animation_id is None:
+            if scene_id is None:
+                raise InvalidArgument("give animation_id (to see an animation) or scene_id (to see a scene)")
+            scene = self.scene(scene_id, owner)
+            mask = self.resolve_selection(scene_id, selection_id, owner) if selection_id else None
+            image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress)
+            self._save_render(scene_id, image)
+            return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
+        anim = self.animation(animation_id, owner)
+        names = list(hypotheses or [h for h, hyp in anim.hypotheses.items() if hyp.versions][:4])
+        if not names:
+            raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
+        if version is not None and len(names) != 1:
+            raise InvalidArgument("`version` needs exactly one hypothesis")
+        programs = []
+        for name in names:
+            hyp, ver, program = self._program_for(anim, name, version)
+            programs.append((f"{hyp.name} v{ver.number}", program))
+        t_list = [float(t) for t in (times if times else self.default_times(anim))]
+        for t in t_list:
+            if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
+                raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
+        if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
+            raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
+                                  f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
+        scene, mask = self._evaluation_inputs(anim, owner)
+        try:
+            image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
+                                                    duration=anim.duration, seed=anim.seed, progress=progress,
+                                                    title=anim.description)
+        except FieldFailure as exc:
+            raise PvfxError(_field_error_text(exc)) from None
+        self._save_render(animation_id, image)
+        info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
+                "views": views, "width": image.width, "height": image.height, **meta,
+                "next": "score(animation_id, hypothesis, score 0-100, critique) for each hypothesis"}
+        return info, [image]
+
+    def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
+              version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        if by not in ("model", "user"):
+            raise InvalidArgument("by must be 'model' or 'user'")
+        with self._lock:
+            updated = anim.model_copy(deep=True)
+            updated.record_score(_hypothesis_name(hypothesis), int(score), critique[:4000], by=by, version=version)
+            self._save_animation(updated)
+            self.animations[anim.id] = updated
+        return self.ranking(animation_id, owner)
+
+    def ranking(self, animation_id: str, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        best = anim.best()
+        rows = []
+        for h in anim.ranking():
+            s = h.latest_score()
+            rows.append({"hypothesis": h.name, "version": h.current, "score": s.score if s else None,
+                         "critique": s.critique if s else None})
+        return {"animation_id": animation_id, "ranking": rows, "best": best.name if best else None,
+                "best_version": best.current if best else None}
+
+    def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
+               views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
+               progress: Progress = nop_progress) -> tuple[dict, list[ImageOut]]:
+        anim = self.animation(animation_id, owner)
+        hypothesis = hypothesis or self._best_or_first(anim)
+        hyp, ver, _ = self._program_for(anim, hypothesis, None)
+        stage = "refine_feedback" if feedback else "refine_auto"
+        info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
+                                             size=size, owner=owner, progress=progress)
+        out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
+               "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
+               "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),
+               "feedback": feedback, "instructions": prompts.load(stage),
+               "scores": [s.model_dump(mode="json") for s in hyp.scores if s.version == ver.number],
+               "next": (f"set_field(animation_id='{animation_id}', hypothesis='{hyp.name}', "
+                        f"parent_version={ver.number}" + (", feedback=<the user's words>" if feedback else "")
+                        + ", code=<the rewritten fields>)"),
+               "frames": {k: info[k] for k in ("times", "views")}}
+        return out, images
+
+    def versions(self, animation_id: str, hypothesis: str, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        hyp = anim.hypothesis(_hypothesis_name(hypothesis))
+        return {"animation_id": animation_id, "hypothesis": hyp.name, "current": hyp.current,
+                "versions": [{"version": v.number, "parent": v.parent, "origin": v.origin, "feedback": v.feedback,
+                              "functions": v.functions, "created_at": str(v.created_at),
+                              "scores": [s.score for s in hyp.scores if s.version == v.number],
+                              "constraints_ok": all(c.get("passed", True) for c in
+                                                    (v.diagnostics or {}).get("constraints", []))}
+                             for v in hyp.versions]}
+
+    def compare_versions(self, animation_id: str, hypothesis: str, a: int, b: int, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        hyp = anim.hypothesis(_hypothesis_name(hypothesis))
+        va, vb = hyp.version(a), hyp.version(b)
+        return {"animation_id": animation_id, "hypothesis": hyp.name, "a": a, "b": b,
+                "diff": version_diff(va.code, vb.code, f"v{a}", f"v{b}") or "(identical code)",
+                "diagnostics": {f"v{a}": (va.diagnostics or {}).get("summary", ""),
+                                f"v{b}": (vb.diagnostics or {}).get("summary", "")}}
+
+    def revert(self, animation_id: str, hypothesis: str, version: int, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        with self._lock:
+            updated = anim.model_copy(deep=True)
+            new = updated.revert(_hypothesis_name(hypothesis), version)
+            self._save_animation(updated)
+            self.animations[anim.id] = updated
+        return {"animation_id": animation_id, "hypothesis": _hypothesis_name(hypothesis), "version": new.number,
+                "reverted_to": version}
+
+    def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
+                 owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        hyp, ver, program = self._program_for(anim, hypothesis, version)
+        if ver.diagnostics and ver.plan_revision == anim.plan_revision:
+            diagnostics = dict(ver.diagnostics)  # computed by set_field against the current plan
+        else:
+            diagnostics = self._diagnose(anim, program, owner)
+        return {"animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
+                "summary": diagnostics.pop("summary"), "diagnostics": diagnostics}
+
+    def describe_animation(self, animation_id: str, owner: str = LOCAL_OWNER) -> dict:
+        anim = self.animation(animation_id, owner)
+        out = {"animation_id": anim.id, "scene_id": anim.scene_id, "selection_id": anim.selection_id,
+               "description": anim.description, "duration": anim.duration, "seed": anim.seed,
+               "plan_revision": len(anim.plans), "plan": anim.current_plan.model_dump(mode="json"),
+               "hypotheses": {name: {"current": h.current, "versions": len(h.versions),
+                                     "latest_score": h.latest_score().score if h.latest_score() else None}
+                              for name, h in anim.hypotheses.items()}}
+        out.update(self.ranking(animation_id, owner))
+        return out
+
+    def list_animations(self, owner: str = LOCAL_OWNER) -> list[dict]:
+        return [{"animation_id": a.id, "scene_id": a.scene_id, "description": a.description,
+                 "hypotheses": list(a.hypotheses)}
+                for a in self.animations.values() if self.animation_owner.get(a.id) == owner]
+
+
+
+def _hypothesis_name(name: str) -> str:
+    name = (name or "").strip()
+    if not name or len(name) > 32 or not all(c.isalnum() or c in "-_" for c in name):
+        raise InvalidArgument(f"hypothesis names are 1-32 letters, digits, '-' or '_' (got {name!r}); e.g. 'A', 'B'")
+    return name
+
+
+def _checks(diagnostics: dict) -> dict:
+    """The pass/fail part of the diagnostics, compact (the summary text carries the numbers)."""
+    return {"ok": diagnostics.get("ok"),
+            "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
+                            for c in diagnostics.get("constraints", [])],
+            "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}
+
+
+def _field_error_text(exc: FieldRefused | FieldFailure) -> str:
+    return str(exc)
+

@@ -1,0 +1,61 @@
+"""Studio operations on exports: background jobs and bundles."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvfx_mcp.errors import InvalidArgument, NotFoundError
+from pvfx_mcp.studio import snapshots
+from pvfx_mcp.studio.entries import LOCAL_OWNER
+
+
+class ExportOps:
+    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+
+    def export(self, animation_id: str, format: str = "mp4", hypothesis: str | None = None, fps: int = 24,
+               width: int = 512, height: int = 512, camera: str = "fixed", view: str = "front",
+               owner: str = LOCAL_OWNER) -> dict:
+        from pvfx_mcp.studio import exports
+
+        anim = self.animation(animation_id, owner)
+        hypothesis = hypothesis or self._best_or_first(anim)
+        snapshots.check_view(view)
+        hyp, ver, program = self._program_for(anim, hypothesis, None)
+        scene, mask = self._evaluation_inputs(anim, owner)
+        out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
+        job = exports.make_job(self, anim, hyp.name, ver.number, program, scene, mask, format=format, fps=fps,
+                               width=width, height=height, camera=camera, view=view, out_dir=out_dir)
+        job_id = self.jobs.submit(f"export {format}", job)
+        self.job_owner[job_id] = owner
+        return {"job_id": job_id, "format": format, "hypothesis": hyp.name, "version": ver.number,
+                "output_dir": str(out_dir), "next": f"job_status(job_id='{job_id}') until state is 'done'"}
+
+    def job_status(self, job_id: str, owner: str = LOCAL_OWNER) -> dict:
+        if self.job_owner.get(job_id) != owner:
+            raise NotFoundError(f"unknown job_id {job_id!r} (jobs are kept in memory until the server restarts)")
+        return self.jobs.status(job_id)
+
+    def import_bundle(self, path: str, owner: str = LOCAL_OWNER) -> dict:
+        from pvfx_mcp.export.bundle import load_bundle
+
+        resolved = self.policy.check_read(path)
+        bundle = load_bundle(resolved)
+        scene_ref = bundle.scene
+        info, _ = self.load_scene(scene_ref["source"], up=scene_ref.get("up"), center=bool(scene_ref.get("center")),
+                                  name=scene_ref.get("name"), owner=owner, overview=False)
+        scene = self.scene(info["scene_id"], owner)
+        idx = np.asarray(bundle.selection if bundle.selection is not None else [], dtype=np.int64)
+        if len(idx) and (idx.min() < 0 or idx.max() >= scene.cloud.n):
+            raise InvalidArgument(f"{path}: the bundle's selection does not fit scene {scene_ref['source']}")
+        mask = np.zeros(scene.cloud.n, dtype=bool)
+        mask[idx] = True
+        sel = self.add_selection(info["scene_id"], mask, "imported from bundle", owner=owner)
+        with self._lock:
+            anim = bundle.animation.model_copy(deep=True)
+            anim.id = self.workspace.new_id("anim")
+            anim.scene_id, anim.selection_id = info["scene_id"], sel.id
+            self.animation_owner[anim.id] = owner
+            self._save_animation(anim)
+            self.animations[anim.id] = anim
+        return self.describe_animation(anim.id, owner)
+
