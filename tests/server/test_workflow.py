@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import json
 import io
 
 import numpy as np
@@ -207,3 +208,26 @@ async def test_renders_report_progress(make_server, mode):
         assert not r.is_error, r.content[0].text
     assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0] and all(t == 3.0 for _, t, _ in seen)
     assert "left" in seen[1][2]
+
+
+@pytest.mark.anyio
+async def test_scenes_animations_and_renders_are_resources(make_server, mode):
+    async with Client(make_server(), mode=mode) as c:
+        scene_id = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "mug",
+                                                                 "preview": False}))["selection_id"]
+        anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel,
+                                                                "description": "rise", "phases": PHASES}))
+        anim = anim["animation_id"]
+        await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
+        await c.call_tool("render_snapshots", {"animation_id": anim, "times": [0, 2], "size": 96})
+        templates = {t.uri_template for t in (await c.list_resource_templates()).resource_templates}
+        assert {"pvfx://scene/{scene_id}", "pvfx://animation/{animation_id}",
+                "pvfx://render/{object_id}/latest"} <= templates
+        scenes = json.loads((await c.read_resource("pvfx://scenes")).contents[0].text)
+        assert [s["scene_id"] for s in scenes] == [scene_id]
+        desc = json.loads((await c.read_resource(f"pvfx://animation/{anim}")).contents[0].text)
+        assert desc["hypotheses"]["A"]["versions"] == 1
+        render = (await c.read_resource(f"pvfx://render/{anim}/latest")).contents[0]
+        img = Image.open(io.BytesIO(base64.b64decode(render.blob)))
+        assert img.format == "JPEG" and render.mime_type == "image/jpeg"
