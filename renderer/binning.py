@@ -1,10 +1,10 @@
 """Tile binning: which Gaussians touch which 8x8 tile, depth-sorted per tile.
 
 Each Gaussian's opacity-aware ellipse (q <= q_max) gives a tile rectangle;
-every candidate (Gaussian, tile) pair is then tested exactly: the minimum of
-the quadratic form over the tile's pixel-centre rectangle must be <= q_max.
-Boxes one tile wide or high skip the exact test (the ellipse touches every
-tile of such a box).
+candidate (Gaussian, tile) pairs of boxes larger than 2x2 tiles are then
+tested exactly: the minimum of the quadratic form over the tile's pixel-centre
+rectangle must be <= q_max. Small boxes keep every tile (a missed corner tile
+of a 2x2 box only costs the compositor a pair whose alpha is < 1/255 everywhere).
 
 Gaussians are depth-sorted once and each owns counts[g] = box tiles
 consecutive pair slots in that order. Small boxes (<= 2x2 tiles, the common
@@ -121,7 +121,10 @@ def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int) 
     total = int(first[-1] + counts[-1]) if nv else 0
     key_dtype = torch.int16 if n_tiles < 2**15 - 1 else torch.int32
     tile_buf = torch.empty(total + 1, dtype=torch.int32, device=device)  # last entry: dump for unused slots
+    # gauss_buf holds the Projected row itself (not the depth rank): the final per-pair lookup is then
+    # one gather instead of two (these writes read vis in increasing order, the final one at random).
     gauss_buf = torch.empty(total + 1, dtype=torch.int32, device=device)
+    vis32 = vis.int()
 
     small = (tw <= 2) & (th <= 2)
     rows = small.nonzero().squeeze(1)
@@ -133,36 +136,28 @@ def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int) 
         txs = tx0.index_select(0, rows)[:, None] + sx
         tys = ty0.index_select(0, rows)[:, None] + sy
         tile = tys * tiles_x + txs
-        # Boxes one tile wide or high: the ellipse touches every tile of its box (it touches all
-        # four sides of the box). Only 2x2 boxes need the exact test.
-        full = ((tws == 2) & (ths == 2)).squeeze(1).nonzero().squeeze(1)
-        if full.numel():
-            r = rows.index_select(0, full)
-            hit = _touches(txs.index_select(0, full), tys.index_select(0, full), mx.index_select(0, r)[:, None],
-                           my.index_select(0, r)[:, None], conic.index_select(0, r)[:, None, :],
-                           q_max.index_select(0, r)[:, None], width, height)
-            tile.index_copy_(0, full, torch.where(hit, tile.index_select(0, full), n_tiles))
+        # No exact test for small boxes: it would drop only ~6% of their pairs (a thin diagonal
+        # ellipse missing a corner tile of a 2x2 box) but cost ~70 ms at 1M Gaussians. A pair the
+        # ellipse misses has alpha < 1/255 at every pixel, so the compositor adds nothing for it.
         pos = torch.where(in_box, first.index_select(0, rows)[:, None] + (sy * tws + sx), total).reshape(-1)
         tile_buf.index_copy_(0, pos, tile.reshape(-1))
-        gauss_buf.index_copy_(0, pos, rows.int()[:, None].expand(-1, 4).reshape(-1))
+        gauss_buf.index_copy_(0, pos, vis32.index_select(0, rows)[:, None].expand(-1, 4).reshape(-1))
     rows = (~small).nonzero().squeeze(1)
     if rows.numel():
         g, local, tx, ty = _pairs_for(rows, tx0, ty0, tw, counts)
-        tile = (ty * tiles_x + tx).int()
-        test = ((tw > 1) & (th > 1)).index_select(0, g).nonzero().squeeze(1)
-        if test.numel():
-            gt = g.index_select(0, test)
-            hit = _touches(tx.index_select(0, test), ty.index_select(0, test), mx.index_select(0, gt),
-                           my.index_select(0, gt), conic.index_select(0, gt), q_max.index_select(0, gt), width, height)
-            tile.index_copy_(0, test, torch.where(hit, tile.index_select(0, test), n_tiles))
+        # Exact test on every pair (boxes one tile wide, ~10% of these, pass it anyway): testing
+        # them is cheaper than selecting the others out.
+        hit = _touches(tx, ty, mx.index_select(0, g), my.index_select(0, g), conic.index_select(0, g),
+                       q_max.index_select(0, g), width, height)
+        tile = torch.where(hit, ty * tiles_x + tx, n_tiles).int()
         pos = first.index_select(0, g) + local
         tile_buf.index_copy_(0, pos, tile)
-        gauss_buf.index_copy_(0, pos, g.int())
-    # Slots are in depth order (gauss_buf = depth rank); a stable sort by tile id keeps it within each tile.
+        gauss_buf.index_copy_(0, pos, vis32.index_select(0, g))
+    # Slots are in depth order; a stable sort by tile id keeps that order within each tile.
     tile_buf = tile_buf[:total]
     perm = torch.sort(tile_buf.to(key_dtype), stable=True).indices
     tile_count = torch.bincount(tile_buf, minlength=n_tiles + 1)[:n_tiles]
     n_pairs = int(tile_count.sum())
-    pair_gauss = vis.index_select(0, gauss_buf.index_select(0, perm[:n_pairs]).long())
+    pair_gauss = gauss_buf.index_select(0, perm[:n_pairs]).long()
     tile_end = torch.cumsum(tile_count, 0)
     return Bins(tiles_x, tiles_y, pair_gauss, tile_end - tile_count, tile_end)

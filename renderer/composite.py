@@ -32,7 +32,7 @@ MIN_ALPHA = 1.0 / 255.0
 LOG_MAX_ALPHA = math.log(0.99)
 PIX = TILE * TILE
 # Target number of (Gaussian, pixel) evaluations per kernel call.
-_GROUP_EVALS = 1 << 19
+_GROUP_EVALS = 1 << 20
 # Chunk length per round: short first (most tiles stop early), longer later.
 _K_SCHEDULE = (16, 32, 64, 128)
 
@@ -109,7 +109,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     feats = _pixel_features(device).T.contiguous()  # (PIX, 6)
     trans = torch.ones(n_tiles, PIX, device=device)
     done = torch.zeros(n_tiles, PIX, dtype=torch.bool, device=device)
-    acc = torch.zeros(n_tiles, PIX, 4, device=device)
+    acc = torch.zeros(n_tiles, PIX, 5, device=device)  # rgb, depth, and an unused weight sum (contiguous adds)
     best_w = torch.zeros(n_tiles, PIX, device=device)
     best_id = torch.full((n_tiles, PIX), -1, dtype=torch.long, device=device)
 
@@ -166,7 +166,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
                 sums, stopped, wmax, warg, t_in, d_old, tr_old = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in, d_old, tr_old))
                 idx = idx[:n_g]
             # Tiles of a group are distinct: index_add_/index_copy_ (advanced-index writes are ~5x slower).
-            acc.index_add_(0, tiles, sums[..., :4])
+            acc.index_add_(0, tiles, sums)
             # Done pixels had t_in = 0 and get no weight: their stored T is kept.
             trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[..., 4]).clamp_min(0.0)))
             done.index_copy_(0, tiles, d_old | stopped)
