@@ -53,3 +53,16 @@ def free_port() -> int:
 
 def serve_args(workspace_dir: Path, scenes_dir: Path, *extra: str) -> list[str]:
     return ["-m", "pvfx_mcp", "serve", "--workspace", str(workspace_dir), "--allow-root", str(scenes_dir), *extra]
+
+
+async def start_animation(client, label: str) -> tuple[str, str, str]:
+    """Load the built-in tabletop, select one labelled object, store the rise-and-fade plan.
+
+    Returns (scene_id, selection_id, animation_id).
+    """
+    scene = result_json(await client.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+    sel = result_json(await client.call_tool("select_gaussians", {"scene_id": scene, "label": label,
+                                                                  "preview": False}))["selection_id"]
+    anim = result_json(await client.call_tool("propose_phases", {"scene_id": scene, "selection_id": sel,
+                                                                 "description": "rise", "phases": PHASES}))
+    return scene, sel, anim["animation_id"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from mcp import Client, MCPError, StdioServerParameters
 
-from tests.server.common import PHASES, RISE_AND_FADE, result_json, serve_args
+from tests.server.common import PHASES, RISE_AND_FADE, result_json, serve_args, start_animation
 
 NASTY = [None, 0, -1, 10**18, -(10**18), 1e308, float("nan"), float("inf"), "", "x" * 100_000, "../../etc/passwd",
          "scn_nope", "\x00", [], [1, 2], [float("nan")] * 3, {}, {"a": 1}, True, "tabletop", "A", 3.5, [[1]]]
@@ -97,12 +97,7 @@ async def test_killed_server_comes_back_with_acknowledged_work(tmp_path, scenes_
     killed = False
     try:
         async with Client(params) as c:
-            scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
-            sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene, "label": "vase",
-                                                                     "preview": False}))["selection_id"]
-            anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene, "selection_id": sel,
-                                                                    "description": "rise", "phases": PHASES}))
-            anim = anim["animation_id"]
+            scene, sel, anim = await start_animation(c, "vase")
             r = await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
             assert not r.is_error
             await c.call_tool("score", {"animation_id": anim, "hypothesis": "A", "score": 70})
@@ -130,12 +125,7 @@ async def test_concurrent_calls_are_safe(make_server):
     import anyio
 
     async with Client(make_server()) as c:
-        scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
-        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene, "label": "ball",
-                                                                 "preview": False}))["selection_id"]
-        anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene, "selection_id": sel,
-                                                                "description": "rise", "phases": PHASES}))
-        anim = anim["animation_id"]
+        scene, sel, anim = await start_animation(c, "ball")
         results = []
 
         async def one(i):

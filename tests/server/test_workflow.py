@@ -12,7 +12,7 @@ from mcp import Client
 from PIL import Image
 from plyfile import PlyData
 
-from tests.server.common import PHASES, RISE_AND_FADE, SPIN, error_text, result_json
+from tests.server.common import PHASES, RISE_AND_FADE, SPIN, error_text, result_json, start_animation
 
 
 @pytest.fixture(params=["auto", "legacy"])
@@ -213,12 +213,7 @@ async def test_renders_report_progress(make_server, mode):
 @pytest.mark.anyio
 async def test_scenes_animations_and_renders_are_resources(make_server, mode):
     async with Client(make_server(), mode=mode) as c:
-        scene_id = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
-        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "mug",
-                                                                 "preview": False}))["selection_id"]
-        anim = result_json(await c.call_tool("propose_phases", {"scene_id": scene_id, "selection_id": sel,
-                                                                "description": "rise", "phases": PHASES}))
-        anim = anim["animation_id"]
+        scene_id, sel, anim = await start_animation(c, "mug")
         await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
         await c.call_tool("render_snapshots", {"animation_id": anim, "times": [0, 2], "size": 96})
         templates = {t.uri_template for t in (await c.list_resource_templates()).resource_templates}
