@@ -51,8 +51,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def serve_args(workspace_dir: Path, scenes_dir: Path, *extra: str) -> list[str]:
-    return ["-m", "pvfx_mcp", "serve", "--workspace", str(workspace_dir), "--allow-root", str(scenes_dir), *extra]
+def serve_args(workspace_dir: Path, scenes_dir: Path | None, *extra: str) -> list[str]:
+    """`python -m pvfx_mcp serve` arguments; scenes_dir None: only the workspace (and the built-in scene)."""
+    roots = ["--allow-root", str(scenes_dir)] if scenes_dir is not None else ["--allow-root", str(workspace_dir)]
+    return ["-m", "pvfx_mcp", "serve", "--workspace", str(workspace_dir), *roots, *extra]
 
 
 async def start_animation(client, label: str) -> tuple[str, str, str]:

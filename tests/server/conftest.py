@@ -14,6 +14,7 @@ import pytest
 from pvfx_mcp.server import build_server
 from pvfx_mcp.studio import Studio
 from pvfx_mcp.workspace import AllowedRoots, Workspace
+from tests.conftest import SHARED
 from tests.server.common import free_port, serve_args
 
 
@@ -23,11 +24,18 @@ def workspace_dir(tmp_path) -> Path:
 
 
 @pytest.fixture
-def make_server(workspace_dir, scenes_dir):
+def make_server(workspace_dir):
+    """A server over a fresh workspace; it may read the real captures where ../shared exists.
+
+    Tests that need a capture also ask for `scenes_dir` (and skip without it); the
+    others run on the built-in scene, so they run in a user's clone too.
+    """
+    scenes = SHARED / "data" / "scenes"
+
     def make():
         def factory():
             ws = Workspace(workspace_dir)
-            return Studio(ws, policy=AllowedRoots.of([scenes_dir, ws.root]))
+            return Studio(ws, policy=AllowedRoots.of([r for r in (scenes, ws.root) if r.exists()] or [ws.root]))
 
         return build_server(factory)
 
@@ -35,11 +43,11 @@ def make_server(workspace_dir, scenes_dir):
 
 
 @pytest.fixture
-def http_server(workspace_dir, scenes_dir):
+def http_server(workspace_dir):
     """A real `pvfx-mcp serve --http` subprocess on a free loopback port, with a bearer token."""
     port = free_port()
     token = "test-token-123"
-    proc = subprocess.Popen([sys.executable, *serve_args(workspace_dir, scenes_dir, "--http", "--port", str(port),
+    proc = subprocess.Popen([sys.executable, *serve_args(workspace_dir, None, "--http", "--port", str(port),
                                                          "--token", token)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ})
     deadline = time.time() + 60

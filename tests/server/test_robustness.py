@@ -91,9 +91,9 @@ def _pids_with(marker: str) -> list[int]:
 
 
 @pytest.mark.anyio
-async def test_killed_server_comes_back_with_acknowledged_work(tmp_path, scenes_dir):
+async def test_killed_server_comes_back_with_acknowledged_work(tmp_path):
     ws = tmp_path / "ws-kill-test"
-    params = StdioServerParameters(command=sys.executable, args=serve_args(ws, scenes_dir), env={**os.environ})
+    params = StdioServerParameters(command=sys.executable, args=serve_args(ws, None), env={**os.environ})
     killed = False
     try:
         async with Client(params) as c:

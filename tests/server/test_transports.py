@@ -42,7 +42,7 @@ async def test_stdio_workflow(workspace_dir, scenes_dir):
 
 
 @pytest.mark.anyio
-async def test_http_clients_are_isolated_and_token_required(http_server, scenes_dir):
+async def test_http_clients_are_isolated_and_token_required(http_server):
     url, token = http_server
     headers = {"Authorization": f"Bearer {token}"}
     r = httpx.post(url, json={"jsonrpc": "2.0", "id": 1, "method": "tools/list"}, timeout=10)
@@ -82,9 +82,9 @@ def _inspector():
     return path
 
 
-def test_mcp_inspector_cli(workspace_dir, scenes_dir, tmp_path):
+def test_mcp_inspector_cli(workspace_dir, tmp_path):
     insp = _inspector()
-    target = [sys.executable, *serve_args(workspace_dir, scenes_dir)]
+    target = [sys.executable, *serve_args(workspace_dir, None)]
     env = {**os.environ, "HOME": str(tmp_path)}
 
     def call(*args):
