@@ -9,8 +9,8 @@ import numpy as np
 import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
 from pvfx_mcp.animation.apply import frozen_inputs
-from pvfx_mcp.errors import InvalidArgument, PvfxError
-from pvfx_mcp.executor import FieldFailure, FieldRefused, compile_field
+from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.executor import compile_field
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress
@@ -98,11 +98,9 @@ class AnimationOps:
         then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field."""
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        try:
-            self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
-            report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
-        except FieldFailure as exc:
-            raise PvfxError(_field_error_text(exc)) from None
+        # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
+        self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
+        report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
         out = report.to_dict()
         out["summary"] = report.summary()
         return out
@@ -116,10 +114,7 @@ class AnimationOps:
                                   f"{', '.join(anim.hypotheses)}")
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
-        try:
-            program = compile_field(code)
-        except FieldRefused as exc:
-            raise PvfxError(_field_error_text(exc)) from None
+        program = compile_field(code)
         diagnostics = self._diagnose(anim, program, owner)
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
         with self._lock:
@@ -195,12 +190,9 @@ class AnimationOps:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
         scene, mask = self._evaluation_inputs(anim, owner)
-        try:
-            image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
-                                                    duration=anim.duration, seed=anim.seed, progress=progress,
-                                                    title=anim.description)
-        except FieldFailure as exc:
-            raise PvfxError(_field_error_text(exc)) from None
+        image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
+                                                duration=anim.duration, seed=anim.seed, progress=progress,
+                                                title=anim.description)
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
@@ -322,8 +314,4 @@ def _checks(diagnostics: dict) -> dict:
             "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
                             for c in diagnostics.get("constraints", [])],
             "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}
-
-
-def _field_error_text(exc: FieldRefused | FieldFailure) -> str:
-    return str(exc)
 
