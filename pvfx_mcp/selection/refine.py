@@ -30,6 +30,13 @@ def _distance(value, name: str = "distance") -> float:
     return d
 
 
+def _near(cloud: GaussianCloud, candidates: np.ndarray, targets: np.ndarray, d: float) -> np.ndarray:
+    """Indices (from ``candidates``) of the Gaussians within ``d`` of any ``targets`` centre."""
+    dist, _ = cKDTree(cloud.means[targets]).query(cloud.means[candidates], k=1,
+                                                  distance_upper_bound=d * (1 + 1e-9), workers=-1)
+    return candidates[np.isfinite(dist)]
+
+
 def grow(cloud: GaussianCloud, mask, distance: float) -> np.ndarray:
     """Add every Gaussian whose centre is within ``distance`` of a selected centre."""
     mask = as_mask(mask, cloud.n)
@@ -37,10 +44,7 @@ def grow(cloud: GaussianCloud, mask, distance: float) -> np.ndarray:
     if not mask.any() or mask.all() or d == 0:
         return mask.copy()
     out = mask.copy()
-    rest = np.flatnonzero(~mask)
-    dist, _ = cKDTree(cloud.means[mask]).query(cloud.means[rest], k=1, distance_upper_bound=d * (1 + 1e-9),
-                                                workers=-1)
-    out[rest[np.isfinite(dist)]] = True
+    out[_near(cloud, np.flatnonzero(~mask), mask, d)] = True
     return out
 
 
@@ -51,10 +55,7 @@ def shrink(cloud: GaussianCloud, mask, distance: float) -> np.ndarray:
     if not mask.any() or mask.all() or d == 0:
         return mask.copy()
     out = mask.copy()
-    sel = np.flatnonzero(mask)
-    dist, _ = cKDTree(cloud.means[~mask]).query(cloud.means[sel], k=1, distance_upper_bound=d * (1 + 1e-9),
-                                                 workers=-1)
-    out[sel[np.isfinite(dist)]] = False
+    out[_near(cloud, np.flatnonzero(mask), ~mask, d)] = False
     return out
 
 
