@@ -23,8 +23,8 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from renderer import NAMED_VIEWS, frame_bbox_camera, orbit_camera, render  # noqa: E402
-from renderer import composite as _composite  # noqa: E402
+from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, orbit_camera, render  # noqa: E402
+from pvfx_mcp.renderer import composite as _composite  # noqa: E402
 
 _STAGES = {}
 

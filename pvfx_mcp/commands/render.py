@@ -56,7 +56,7 @@ def parse_background(text: str) -> tuple[float, float, float]:
 
 def build_camera(scene: Scene, args: argparse.Namespace):
     """(camera, cloud to draw, sh_dir_transform) for the arguments."""
-    from renderer import NAMED_VIEWS, Camera, frame_bbox_camera, orbit_camera
+    from pvfx_mcp.renderer import NAMED_VIEWS, Camera, frame_bbox_camera, orbit_camera
 
     width = 512 if args.width is None else args.width
     height = 512 if args.height is None else args.height
@@ -106,7 +106,7 @@ def build_camera(scene: Scene, args: argparse.Namespace):
 
 def render_image(scene: Scene, args: argparse.Namespace) -> np.ndarray:
     """(H, W, 3) uint8."""
-    from renderer import render, to_uint8
+    from pvfx_mcp.renderer import render, to_uint8
 
     background = parse_background(args.background)
     cam, cloud, sh_dir = build_camera(scene, args)

@@ -212,7 +212,7 @@ def orbit(
     """One ``renderer.Camera`` per frame circling ``target`` (canonical frame:
     azimuth 0 = front, 90 = left). The last frame stops one step short of
     ``turns`` full circles, so a looping video does not repeat a frame."""
-    from renderer import orbit_camera
+    from pvfx_mcp.renderer import orbit_camera
 
     if n_frames < 1:
         raise InvalidArgument(f"n_frames must be >= 1, got {n_frames}")

@@ -54,14 +54,14 @@ def robust_bbox(points: np.ndarray, q: float = 1.0) -> tuple[np.ndarray, np.ndar
 
 
 def _render(cloud: GaussianCloud, sh, opacities, camera, background):
-    from renderer import render, to_uint8
+    from pvfx_mcp.renderer import render, to_uint8
 
     out = render(cloud.means, cloud.quats, cloud.scales, opacities, sh, camera, background=background)
     return to_uint8(out.rgb), out.top_id.cpu().numpy()
 
 
 def _camera(view: str, lo, hi, size: int):
-    from renderer import NAMED_VIEWS, named_view_camera
+    from pvfx_mcp.renderer import NAMED_VIEWS, named_view_camera
 
     if view not in NAMED_VIEWS:
         raise InvalidArgument(f"unknown view {view!r}; valid names: {', '.join(NAMED_VIEWS)}")

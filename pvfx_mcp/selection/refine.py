@@ -212,7 +212,7 @@ def _pixel(camera, u, v) -> tuple[int, int]:
 
 
 def _render_top_id(cloud: GaussianCloud, camera, sh_dir_transform=None):
-    from renderer import render
+    from pvfx_mcp.renderer import render
 
     out = render(cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh, camera,
                  sh_dir_transform=sh_dir_transform)

@@ -17,7 +17,7 @@ from mcp.server.mcpserver.exceptions import ResourceNotFoundError
 from mcp.types import ImageContent, TextContent, ToolAnnotations
 from pydantic import Field
 
-import prompts
+from pvfx_mcp import prompts
 from pvfx_mcp import __version__
 from pvfx_mcp.animation import Constraint, Phase
 from pvfx_mcp.errors import PvfxError

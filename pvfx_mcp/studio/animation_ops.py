@@ -6,7 +6,7 @@ from typing import Sequence
 
 import numpy as np
 
-import prompts
+from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument

@@ -14,7 +14,7 @@ import numpy as np
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.imaging import contact_sheet, encode_for_client
 from pvfx_mcp.scene import GaussianCloud, Scene
-from renderer import NAMED_VIEWS, frame_bbox_camera, render, to_uint8
+from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, render, to_uint8
 
 VIEW_NAMES = tuple(NAMED_VIEWS)
 MAX_CELLS = 36

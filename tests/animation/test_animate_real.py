@@ -10,7 +10,7 @@ from pvfx_mcp.animation.apply import animate_frames
 from pvfx_mcp.executor import compile_field
 from pvfx_mcp.scene.frame import rotate_cloud
 from pvfx_mcp.scene.model import SH_C0
-from renderer import named_view_camera, render
+from pvfx_mcp.renderer import named_view_camera, render
 
 SPIN_90 = """
 def centers(t, xyz, ctx):

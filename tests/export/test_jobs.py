@@ -16,7 +16,7 @@ def runner():
 
 
 def test_real_orbit_export_as_a_job(runner, small_plant, tmp_path):
-    from renderer import render, to_uint8
+    from pvfx_mcp.renderer import render, to_uint8
 
     from pvfx_mcp.scene.frame import CanonicalFrame
 

@@ -66,7 +66,7 @@ def test_export_video_from_render_callable(tmp_path):
 
 
 def test_camera_paths():
-    from renderer import orbit_camera
+    from pvfx_mcp.renderer import orbit_camera
 
     cams = orbit((0, 0, 0), 2.0, 20.0, n_frames=8, turns=1.0, start_azimuth_deg=90, width=64, height=48)
     assert len(cams) == 8

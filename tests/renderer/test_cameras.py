@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from renderer import NAMED_VIEWS, Camera, frame_bbox_camera, look_at, named_view_camera, orbit_camera
+from pvfx_mcp.renderer import NAMED_VIEWS, Camera, frame_bbox_camera, look_at, named_view_camera, orbit_camera
 
 
 def _project(cam: Camera, p) -> tuple[np.ndarray, float]:

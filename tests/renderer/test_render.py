@@ -14,10 +14,10 @@ try:  # tests/renderer is a package in this repo; keep working if it is collecte
 except ImportError:
     from renderer_oracle import brute_force_render, gsplat_colors, gsplat_project
 
-from renderer import Camera, look_at, orbit_camera, render, to_uint8
-from renderer.projection import project, quat_scale_to_covar
-from renderer.sh import sh_to_rgb
-from renderer.binning import bin_gaussians
+from pvfx_mcp.renderer import Camera, look_at, orbit_camera, render, to_uint8
+from pvfx_mcp.renderer.projection import project, quat_scale_to_covar
+from pvfx_mcp.renderer.sh import sh_to_rgb
+from pvfx_mcp.renderer.binning import bin_gaussians
 
 SCENES = ["plant.ply", "academic_tarot_cards.ply", "extra/playbot_lod2.ply"]
 

@@ -57,7 +57,7 @@ def test_render_named_view_and_orbit(tmp_path, capsys):
 
 def test_camera_json_is_in_the_file_frame(scenes_dir, tmp_path):
     """A file-frame camera sees what the matching canonical view sees, SH degree 2 included."""
-    from renderer import frame_bbox_camera
+    from pvfx_mcp.renderer import frame_bbox_camera
 
     path = scenes_dir / "extra/playbot_lod2.ply"
     scene = load_scene_file(path)

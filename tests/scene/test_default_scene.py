@@ -92,7 +92,7 @@ def test_colours_are_what_the_labels_say(scene):
 
 
 def test_table_top_renders_without_holes(scene):
-    from renderer import look_at, render
+    from pvfx_mcp.renderer import look_at, render
 
     table = scene.cloud.subset(_mask(scene, "table"))
     cam = look_at((0, 0, 2.5), (0, 0, TABLE_TOP_Z), up=(-1, 0, 0), width=96, height=96, fov_deg=30)

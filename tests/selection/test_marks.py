@@ -20,7 +20,7 @@ def test_mark_colors_are_distinct():
 
 
 def test_set_of_marks_numbers_every_candidate(tabletop):
-    from renderer import named_view_camera, render
+    from pvfx_mcp.renderer import named_view_camera, render
 
     cands = find_candidates(tabletop.cloud)
     views = set_of_marks(tabletop.cloud, cands, views=("front-left",), size=160)

@@ -90,7 +90,7 @@ def test_color_similarity_picks_the_red_ball(tabletop):
 
 
 def test_pixel_pick_on_rendered_view(tabletop):
-    from renderer import named_view_camera
+    from pvfx_mcp.renderer import named_view_camera
 
     cloud = tabletop.cloud
     ball = tabletop.labels == 5

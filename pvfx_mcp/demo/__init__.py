@@ -1,0 +1,1 @@
+"""The scripted demo session (`pvfx-mcp demo`)."""
