@@ -9,6 +9,8 @@ path to modules, frames or raw memory).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 # Entry points in the pvfx style: f(t, values, ctx).
 PVFX_FUNCTIONS = ("centers", "colors", "opacities")
 # The paper's style: f(t, values); opacities come in (and may go out) as (N, 1).
@@ -47,9 +49,63 @@ ARRAY_ATTRS = (
     "shape ndim size T copy reshape sum mean min max std var astype clip ravel "
     "flatten dot cumsum argmin argmax any all round transpose squeeze"
 ).split()
-CTX_FIELDS = ("bbox_min", "bbox_max", "center", "extent", "xyz", "n", "duration", "seed", "rng")
 RNG_METHODS = ("normal", "uniform", "random", "standard_normal", "integers")
 KEYWORDS = ("axis", "keepdims", "size", "loc", "scale", "low", "high", "ord", "endpoint", "out", "dtype")
+
+
+@dataclass(frozen=True)
+class CtxField:
+    """One read-only ``ctx`` field.
+
+    ``extra=False``: always there (built by the worker from the rest centres, duration and seed).
+    ``extra=True``: supplied by the caller through ``FieldExecutor.evaluate(ctx_extra={...})`` when it
+    knows the value; reading it when the caller did not supply it is a clear run-time error.
+    ``kind``: "float", "int", "array" (``dtype`` float32 or int32; ``shape`` entries are ints, "N" for
+    the number of points, or "M" for any length) or "rng".
+    """
+
+    name: str
+    kind: str
+    doc: str
+    extra: bool = False
+    dtype: str = ""
+    shape: tuple = ()
+
+
+# THE registry of ctx names: the validator's attribute allowlist, the contract text below, the worker's
+# ctx object and evaluate()'s ctx_extra checks all read it. A later field is one entry here (with
+# extra=True); a name must not be an attribute of arrays, numbers, functions or the rng (a test checks).
+CTX_REGISTRY: tuple[CtxField, ...] = (
+    CtxField("bbox_min", "array", "lowest rest centre on each axis", dtype="float32", shape=(3,)),
+    CtxField("bbox_max", "array", "highest rest centre on each axis", dtype="float32", shape=(3,)),
+    CtxField("center", "array", "(bbox_min + bbox_max) / 2", dtype="float32", shape=(3,)),
+    CtxField("extent", "array", "bbox_max - bbox_min", dtype="float32", shape=(3,)),
+    CtxField("xyz", "array", "the rest centres", dtype="float32", shape=("N", 3)),
+    CtxField("n", "int", "the number of points N"),
+    CtxField("duration", "float", "the clip length in seconds"),
+    CtxField("seed", "int", "the animation's seed"),
+    CtxField("rng", "rng", "a numpy Generator seeded with `seed`, rebuilt for every call"),
+    CtxField("unit_m", "float", "metres per scene unit (the scene's real scale), where the scene's scale is "
+             "known: rise 10 cm = `0.10 / ctx.unit_m` scene units", extra=True),
+)
+CTX_EXTRA_KINDS = ("float", "int", "array")
+CTX_ARRAY_DTYPES = ("float32", "int32")
+
+
+def ctx_registry() -> tuple[CtxField, ...]:
+    return CTX_REGISTRY
+
+
+def ctx_names() -> tuple[str, ...]:
+    return tuple(f.name for f in CTX_REGISTRY)
+
+
+def ctx_extra_fields() -> dict[str, CtxField]:
+    return {f.name: f for f in CTX_REGISTRY if f.extra}
+
+
+# The always-present fields (kept under their historical name).
+CTX_FIELDS = tuple(f.name for f in CTX_REGISTRY if not f.extra)
 
 # Limits (static ones are checked by the validator, the rest at run time).
 MAX_SOURCE_CHARS = 20_000
@@ -58,19 +114,72 @@ MAX_AST_DEPTH = 40
 MAX_INT_LITERAL = 10**12
 MAX_LOOP_NESTING = 2
 MAX_RANGE_ITEMS = 4_096
-MAX_CONSTRUCTOR_ELEMENTS = 64 * 2**20
+# Memory: one array (any way it is made: constructors, operators and broadcasting, indexing, astype,
+# rng draws...) and all arrays alive at once. Checked by the worker's numpy allocator before any
+# allocation, so they bind before the address-space limit does.
+MAX_ARRAY_BYTES = 512 * 2**20
+MAX_ARRAY_FLOAT64 = MAX_ARRAY_BYTES // 8
+MAX_LIVE_BYTES = 2 * 2**30
+MAX_SEQUENCE_ITEMS = MAX_ARRAY_FLOAT64  # Python lists/tuples made by `*` repetition
+MAX_INT_BITS = 4_096  # Python integers made by `*` and `**`
 MAX_POW_EXPONENT = 64
-MAX_POW_RESULT_BITS = 4_096
+MAX_POW_RESULT_BITS = MAX_INT_BITS
 MAX_SELF_CALL_DEPTH = 8
+# Results: centres must stay within MAX_CENTER_SPAN x R of ctx.center, R = the largest of the rest
+# extent, |ctx.center| and 1 scene unit (anything farther is off every view and breaks float32 maths).
+MAX_CENTER_SPAN = 1_000.0
 DEFAULT_TIMEOUT_S = 2.0
+# Field time one tool call may spend (time in a queue for a worker does not count).
+DEFAULT_CALL_BUDGET_S = 20.0
 DEFAULT_MEMORY_LIMIT_BYTES = 3 << 30
+# Kept for callers of the old name: the constructor cap in float64 values.
+MAX_CONSTRUCTOR_ELEMENTS = MAX_ARRAY_FLOAT64
+
+# What the worker relies on, and what is lost where a protection is missing (reported at start-up
+# and in check-field / set_field results).
+PROTECTIONS = {
+    "landlock": ("Landlock (no file-system access, no TCP)",
+                 "code that got past the validator could read files the server can read and open TCP "
+                 "connections"),
+    "rlimit_as": ("the address-space limit (RLIMIT_AS; macOS does not enforce it)",
+                  "only the per-array and live-memory caps bound a field's memory"),
+    "rlimit_fsize": ("the file-size limit (RLIMIT_FSIZE 0)", "code that got past the validator could write files"),
+    "rlimit_nproc": ("the process limit (RLIMIT_NPROC 0)", "code that got past the validator could start processes"),
+    "alloc_cap": ("the numpy allocation caps", "only the address-space limit bounds a single array"),
+}
+
+
+def protections_note(missing) -> str:
+    """One sentence for results and logs; '' when nothing is missing."""
+    missing = [m for m in PROTECTIONS if m in set(missing)]
+    if not missing:
+        return ""
+    parts = [f"{PROTECTIONS[m][0]}: {PROTECTIONS[m][1]}" for m in missing]
+    return ("field sandbox protections missing on this machine: " + "; ".join(parts)
+            + ". The AST validator, the curated namespace, the separate worker process and the "
+            "wall-clock deadline still apply.")
 
 
 def _names(seq) -> str:
     return " ".join(seq)
 
 
-CONTRACT_MARKDOWN = f"""\
+def _ctx_lines() -> str:
+    base = [f for f in CTX_REGISTRY if not f.extra]
+    arrays = [f"`{f.name}`" for f in base if f.kind == "array" and f.shape == (3,)]
+    extra = [f for f in CTX_REGISTRY if f.extra]
+    lines = [f"`ctx` (read-only): {', '.join(arrays)} (float32 (3,)), `xyz` (rest centres (N, 3)),",
+             "`n`, `duration`, `seed`, and `rng`: a numpy Generator seeded with `seed`, rebuilt for every call",
+             f"(the same draws every frame). rng methods: {_names(RNG_METHODS)}."]
+    if extra:
+        lines.append("Only where the server knows them (reading one it did not supply is an error naming it): "
+                     + "; ".join(f"`ctx.{f.name}`: {f.doc}" for f in extra) + ".")
+    return "\n".join(lines)
+
+
+def contract_markdown() -> str:
+    """The contract text (prompts, README, docs), built from the lists and limits above."""
+    return f"""\
 ## Field functions: the contract
 
 Write plain Python (UTF-8, at most {MAX_SOURCE_CHARS:,} characters, no `import`)
@@ -93,29 +202,35 @@ strictly earlier `t`.
 - `t` is a float, seconds since the clip started (0 <= t <= ctx.duration). Loops take `t % ctx.duration`.
 - Inputs are always the rest pose (never the previous frame). Units are scene units. **+z is up, +x is forward.**
 - Inputs are read-only: copy before editing (`out = xyz.copy(); out[:, 2] += 1.0`).
-- The result must be a plain numpy array of exactly the required shape, real dtype, all finite.
+- The result must be a plain numpy array of exactly the required shape, real dtype, all finite;
+  centres within {MAX_CENTER_SPAN:,.0f} x R of `ctx.center` (R: the largest of `ctx.extent`, `|ctx.center|`
+  and 1 scene unit).
 
-`ctx` (read-only): `bbox_min`, `bbox_max`, `center`, `extent` (float32 (3,)), `xyz` (rest centres (N, 3)),
-`n`, `duration`, `seed`, and `rng`: a numpy Generator seeded with `seed`, rebuilt for every call
-(the same draws every frame). rng methods: {_names(RNG_METHODS)}.
+{_ctx_lines()}
 
 Pre-bound names (everything else is unknown):
 - `np` (a curated namespace, not the numpy module): {_names(NP_FUNCTIONS)}, {_names(NP_CONSTANTS)}, `np.linalg.norm`.
-  `{"`, `".join(SIZE_CHECKED)}` refuse more than {MAX_CONSTRUCTOR_ELEMENTS // 2**20} M elements.
 - helpers: `smoothstep(e0, e1, x)`, `lerp(a, b, w)` (b may be a 3-item colour list), `ease_in_out(x)`,
   `clamp01(x)`, `seeded_rng(key)` (a Generator deterministic in the int key; `ctx.seed * K + frame` for new noise per frame).
 - builtins: {_names(BUILTINS)} (`range` at most {MAX_RANGE_ITEMS} items).
 
-Allowed attributes on values: {_names(ARRAY_ATTRS)}; on ctx: {_names(CTX_FIELDS)}.
+Allowed attributes on values: {_names(ARRAY_ATTRS)}; on ctx: {_names(ctx_names())}.
 Allowed keyword arguments: {_names(KEYWORDS)} (`dtype=` only np.float32/float64/int32/int64).
 Statements: assignment (also tuple unpacking, `+=` etc. on names and slices), `if`/`elif`/`else`,
 `for i in range(...)` (nested at most {MAX_LOOP_NESTING} deep), `return`, `pass`, `break`, `continue`.
 Not allowed: imports, strings (other than docstrings), names starting with `_`, lambda, comprehensions,
 `while`, `try`, `with`, `class`, `global`, `del`, recursion (other than the paper-style phase chaining).
 
-Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample, 3 GiB of address space,
-no file writes and no network. Integer `**` is bounded (|exponent| <= {MAX_POW_EXPONENT}, <= {MAX_POW_RESULT_BITS} bits).
+Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample and {DEFAULT_CALL_BUDGET_S:g} s of field time per tool call
+(a call that runs out returns what it evaluated and says which times); one array at most
+{MAX_ARRAY_BYTES // 2**20} MiB ({MAX_ARRAY_FLOAT64 // 2**20} M float64 values) however it is made (constructors,
+broadcasting, indexing, `astype`, rng draws), all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB,
+3 GiB of address space; no file writes and no network. Python integers at most {MAX_INT_BITS} bits
+(`**` exponent at most {MAX_POW_EXPONENT}), lists made by `*` at most {MAX_SEQUENCE_ITEMS // 2**20} M items.
 """
+
+
+CONTRACT_MARKDOWN = contract_markdown()
 
 SANDBOX_NOTES = """\
 Where it runs: every call runs in a separate worker process (never the server), started with

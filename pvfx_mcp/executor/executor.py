@@ -1,44 +1,68 @@
-"""FieldExecutor: evaluates field programs in worker processes (parent side).
+"""FieldExecutor: evaluates field programs in a pool of sandboxed worker processes (parent side).
+
+Pool: ``workers`` processes (default: sized to the machine, ``pool.default_pool_size``),
+started lazily, plus one warm spare that replaces a killed or dead worker at once. Each
+call names an owner (a session; ``evaluate(owner=...)`` or the enclosing ``scope``; else
+the calling thread): ``scheduler.FairScheduler`` gives free workers to the owner that
+used the least field time recently, and no owner holds more than half the pool, so a
+session with a slow field never delays another session's calls behind it.
+
+Slices: a call's times run in slices sized to about ``SLICE_TARGET_S`` of work (from the
+program's measured cost per sample; one sample when unknown). Between slices a call
+gives its worker back if a less-served owner is waiting, then queues again.
+
+Deadlines: ``timeout_s`` applies **per time sample** (the worker reports each finished
+sample; the clock restarts then); the first sample's budget also covers compiling the
+source and module-level constants in the worker. On top, a call's ``budget``
+(``budget.FieldBudget``, usually from ``scope(owner, budget_s)``) bounds the field time of
+a whole tool call: when it runs out, the call stops (SIGKILLing the worker mid-sample
+if it must) and raises ``FieldBudgetExceeded`` with the frames it did evaluate. Time spent
+waiting for a worker does not count; it is reported.
 
 Inputs go through memfd segments that the worker maps read-only (through an
 O_RDONLY descriptor); results come back through an output segment and are
 copied once into parent-private arrays (recycled from a ResultPool once the
 caller has dropped them). Inputs are not copied again when the caller passes
-the same read-only memory as last time (read-only all the way down: see
-``_frozen``); arrays made writeable again and changed in between are the
-caller's bug. Thread-safe: each call takes a worker from a small pool; a
-killed or dead worker is replaced by a warm spare.
-
-Deadline: ``timeout_s`` applies **per time sample** (the worker reports each
-finished sample; the clock restarts then), so one call may take up to
-``timeout_s * len(times)``. The first sample's budget also covers compiling
-the source and module-level constants in the worker.
+the same read-only memory as last time on that worker (read-only all the way
+down: see ``_frozen``); arrays made writeable again and changed in between are
+the caller's bug. ``ctx_extra`` values (the registry's extra ctx fields) travel
+the same way: scalars in the message, arrays in the input segment, read-only.
 """
 
 from __future__ import annotations
 
 import atexit
+import logging
+import math
 import mmap
 import os
-import queue
 import signal
 import threading
 import time
-from typing import Iterable, Sequence
+from collections import OrderedDict
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import contract as C
-from pvfx_mcp.executor.outcomes import FieldFailure, FieldRefused, Outcome
-from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone
+from pvfx_mcp.executor.budget import FieldBudget, FieldBudgetExceeded, call_scope, current_scope
+from pvfx_mcp.executor.messages import clean_message
 from pvfx_mcp.executor.namespace import context_bounds
+from pvfx_mcp.executor.outcomes import FieldFailure, FieldRefused, Outcome
+from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone, default_pool_size
 from pvfx_mcp.executor.program import FieldProgram
 from pvfx_mcp.executor.result_pool import ResultPool
+from pvfx_mcp.executor.scheduler import FairScheduler
 
-_OUTPUT_CHUNK_BYTES = 256 << 20
+log = logging.getLogger("pvfx_mcp.executor")
+
+_OUTPUT_BYTES_TOTAL = 256 << 20  # output segments over the whole pool (memory at 3M points)
+_RESULT_POOL_BYTES = 256 << 20
 _RECYCLE_AFTER_JOBS = 1000
+SLICE_TARGET_S = 0.25
 _WIDTH = {"centers": 3, "colors": 3, "opacities": 1}
+_NP_DTYPES = {"float32": np.float32, "int32": np.int32}
 
 
 class _Segment:
@@ -58,9 +82,9 @@ class _Segment:
             _Segment._next_gen += 1
             self.gen = _Segment._next_gen
 
-    def view(self, offset: int, shape) -> np.ndarray:
+    def view(self, offset: int, shape, dtype=np.float32) -> np.ndarray:
         count = int(np.prod(shape))
-        return np.frombuffer(self.map, dtype=np.float32, count=count, offset=offset).reshape(shape)
+        return np.frombuffer(self.map, dtype=dtype, count=count, offset=offset).reshape(shape)
 
     def read_only_fd(self) -> int:
         """A new O_RDONLY descriptor of the memfd, for the worker's input mapping: mapped from it,
@@ -97,28 +121,64 @@ def _as_f32(name: str, a, n_cols: int | None) -> np.ndarray:
     return arr
 
 
-class FieldExecutor:
-    """Runs validated field programs in sandboxed worker processes.
+def check_ctx_extra(ctx_extra: Mapping | None, n: int) -> tuple[dict, dict]:
+    """Checks ``ctx_extra`` against the registry: (scalars {name: float|int}, arrays {name: ndarray})."""
+    scalars, arrays = {}, {}
+    fields = C.ctx_extra_fields()
+    for name, value in (ctx_extra or {}).items():
+        f = fields.get(name)
+        if f is None:
+            raise InvalidArgument(f"ctx_extra: unknown ctx field {name!r}; registered extra fields: "
+                                  f"{', '.join(fields) or 'none'} (contract.CTX_REGISTRY)")
+        if f.kind == "float":
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(float(value)):
+                raise InvalidArgument(f"ctx_extra: {name} must be a finite number")
+            scalars[name] = float(value)
+        elif f.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise InvalidArgument(f"ctx_extra: {name} must be an integer")
+            scalars[name] = int(value)
+        else:
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise InvalidArgument(f"ctx_extra: {name} must be a numeric array")
+            want = tuple(n if d == "N" else d for d in f.shape)
+            if len(want) != arr.ndim or any(w != "M" and w != s for w, s in zip(want, arr.shape)):
+                shape_txt = "(" + ", ".join(str(d) for d in f.shape) + ")"
+                raise InvalidArgument(f"ctx_extra: {name} must have shape {shape_txt} (N = {n}); got {arr.shape}")
+            if f.dtype == "float32" and arr.dtype.kind == "f" and not np.isfinite(arr).all():
+                raise InvalidArgument(f"ctx_extra: {name} must be finite")
+            arrays[name] = arr
+    return scalars, arrays
 
-    ``timeout_s`` is per time sample (see the module docstring);
-    ``memory_limit_bytes`` is each worker's RLIMIT_AS; ``workers`` is the pool
-    size (concurrent evaluate calls beyond it wait).
+
+class FieldExecutor:
+    """Runs validated field programs in a pool of sandboxed worker processes.
+
+    ``timeout_s`` is per time sample; ``memory_limit_bytes`` is each worker's RLIMIT_AS; ``workers``
+    the pool size (None: sized to the machine). See the module docstring for owners, slices and budgets.
     """
 
     def __init__(self, timeout_s: float = C.DEFAULT_TIMEOUT_S,
-                 memory_limit_bytes: int = C.DEFAULT_MEMORY_LIMIT_BYTES, workers: int = 1):
+                 memory_limit_bytes: int = C.DEFAULT_MEMORY_LIMIT_BYTES, workers: int | None = None):
         self.timeout_s = float(timeout_s)
         self.memory_limit_bytes = int(memory_limit_bytes)
-        self._spare = SpareWorker(self.memory_limit_bytes)
-        self._idle: "queue.Queue[Worker | None]" = queue.Queue()
-        self._size = max(1, int(workers))
-        for _ in range(self._size):
-            self._idle.put(None)  # started lazily
+        self.pool_size = default_pool_size() if workers is None else max(1, int(workers))
+        self._scheduler = FairScheduler(self.pool_size)
+        self._idle: list[Worker | None] = [None] * self.pool_size  # None: started lazily
+        self._busy: dict[int, Worker] = {}
+        self._idle_lock = threading.Lock()
         self._seg_lock = threading.Lock()
-        self._results = ResultPool(_OUTPUT_CHUNK_BYTES)
+        self._results = ResultPool(_RESULT_POOL_BYTES)
+        self._out_bytes = max(64 << 20, _OUTPUT_BYTES_TOTAL // self.pool_size)
+        self._estimates: "OrderedDict[tuple, float]" = OrderedDict()  # (sha256, n) -> seconds per sample
+        self._protections: dict | None = None
+        self._protections_ready = threading.Event()
         self._closed = False
         self.last_killed_pid: int | None = None
         self.last_kill_time: float | None = None
+        self._spare = SpareWorker(self.memory_limit_bytes, on_ready=self._on_worker_ready)
         self._spare.refill()
 
     # ---- lifecycle -------------------------------------------------------
@@ -126,11 +186,9 @@ class FieldExecutor:
         if self._closed:
             return
         self._closed = True
-        while True:
-            try:
-                w = self._idle.get_nowait()
-            except queue.Empty:
-                break
+        with self._idle_lock:
+            idle, self._idle = self._idle, []
+        for w in idle:
             if w is not None:
                 w.close()
         self._spare.close()
@@ -148,40 +206,104 @@ class FieldExecutor:
         except Exception:
             pass
 
+    # ---- protections -----------------------------------------------------
+    def _on_worker_ready(self, w: Worker) -> None:
+        if self._protections_ready.is_set():
+            return
+        self._protections = dict(w.protections)
+        self._protections_ready.set()
+        missing = [k for k, ok in self._protections.items() if not ok]
+        if missing:
+            log.warning("pvfx: %s", C.protections_note(missing))
+        else:
+            log.info("pvfx: field sandbox: Landlock ABI %d, rlimits, allocation caps: all in place", w.landlock_abi)
+
+    def protections(self) -> dict:
+        """{protection: holds} as the workers probed it (contract.PROTECTIONS); starts a worker if needed."""
+        if not self._protections_ready.wait(timeout=0.0):
+            self.landlock_abi  # noqa: B018 - starts one and reports through _on_worker_ready
+            self._protections_ready.wait(timeout=5.0)
+        return dict(self._protections or {})
+
+    def missing_protections(self) -> list[str]:
+        return [k for k, ok in self.protections().items() if not ok]
+
+    def protections_note(self) -> str:
+        """'' where every protection holds, else the sentence results carry as their `protections` note."""
+        return C.protections_note(self.missing_protections())
+
     @property
     def landlock_abi(self) -> int:
-        """The Landlock ABI workers applied (0: none, rlimits only). Starts a worker if needed."""
-        w = self._acquire()
+        """The Landlock ABI workers applied (0: none). Starts a worker if needed."""
+        self._scheduler.acquire("pvfx:executor")
+        w = None
         try:
+            w = self._take_worker(None)
             return w.landlock_abi
         finally:
-            self._release(w)
+            self._give_back(w)
+            self._scheduler.release("pvfx:executor", 0.0)
 
-    def _acquire(self) -> Worker:
+    # ---- scopes ----------------------------------------------------------
+    def scope(self, owner: str, budget_s: float | None = C.DEFAULT_CALL_BUDGET_S):
+        """A context manager: evaluate() calls inside (this thread/context) run as ``owner`` and share one
+        budget of ``budget_s`` seconds of field time (None: unlimited). Yields a ``budget.CallScope``."""
+        return call_scope(owner, budget_s)
+
+    def scheduler_state(self) -> dict:
+        return self._scheduler.snapshot()
+
+    def busy_pids(self) -> list[int]:
+        with self._idle_lock:
+            return list(self._busy)
+
+    # ---- workers ---------------------------------------------------------
+    def _take_worker(self, key) -> Worker:
+        """An idle worker (one that holds these inputs when possible), started if needed. The caller holds
+        a scheduler slot, so there is one."""
         if self._closed:
             raise InvalidArgument("the executor is closed")
-        w = self._idle.get()
+        with self._idle_lock:
+            pick = next((i for i, w in enumerate(self._idle) if w is not None and key is not None
+                         and w.__dict__.get("pvfx_last_inputs", (None,))[0] == key), None)
+            if pick is None:
+                pick = next((i for i, w in enumerate(self._idle) if w is not None), 0 if self._idle else None)
+            if pick is None:
+                raise InvalidArgument("the executor is closed")
+            w = self._idle.pop(pick)
         if w is None or not w.alive() or w.jobs >= _RECYCLE_AFTER_JOBS:
             if w is not None:
                 w.close()
             try:
                 w = self._spare.take()
             except BaseException:
-                self._idle.put(None)
+                with self._idle_lock:
+                    self._idle.append(None)
                 raise
+        with self._idle_lock:
+            self._busy[w.pid] = w
         return w
 
-    def _release(self, w: Worker | None) -> None:
-        if self._closed and w is not None:
-            w.close()
-            w = None
-        self._idle.put(w)
+    def _give_back(self, w: Worker | None) -> None:
+        with self._idle_lock:
+            if w is not None:
+                self._busy.pop(w.pid, None)
+            if self._closed:
+                if w is not None:
+                    w.close()
+                return
+            self._idle.append(w)
 
     # ---- evaluation ------------------------------------------------------
     def evaluate(self, program: FieldProgram, xyz, rgb, alpha, times: Sequence[float] | float,
                  duration: float, seed: int, functions: Iterable[str] | None = None,
-                 ctx_xyz=None) -> list[dict]:
-        """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32."""
+                 ctx_xyz=None, ctx_extra: Mapping | None = None, owner: str | None = None,
+                 budget: FieldBudget | None = None) -> list[dict]:
+        """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32.
+
+        ``ctx_extra``: values of the registry's extra ctx fields (contract.CTX_REGISTRY, e.g. unit_m).
+        ``owner``/``budget``: default to the enclosing ``scope``'s (else the calling thread, no budget).
+        Raises FieldRefused / FieldFailure (FieldBudgetExceeded when the budget runs out)."""
         if not isinstance(program, FieldProgram):
             raise InvalidArgument("evaluate() needs a FieldProgram from compile_field()")
         times = [float(times)] if np.ndim(times) == 0 else [float(t) for t in times]
@@ -203,82 +325,123 @@ class FieldExecutor:
         ctx = xyz if ctx_xyz is None else _as_f32("ctx_xyz", ctx_xyz, 3)
         if rgb.shape[0] != n or alpha.shape[0] != n or ctx.shape[0] != n:
             raise InvalidArgument("xyz, rgb, alpha and ctx_xyz must have the same number of points")
-        w = self._acquire()
-        try:
-            return self._evaluate_on(w, program, xyz, rgb, alpha, ctx, ctx_xyz is None, times, float(duration),
-                                     int(seed), run)
-        except _Replace as r:
-            w = None
-            raise r.failure from None
-        finally:
-            self._release(w)
+        scalars, arrays = check_ctx_extra(ctx_extra, n)
+        scope = current_scope()
+        if owner is None:
+            owner = scope.owner if scope is not None else f"thread:{threading.get_ident()}"
+        if budget is None and scope is not None:
+            budget = scope.budget
+        budget = budget if budget is not None else FieldBudget(None)
+        if budget.exhausted or budget.remaining() <= 0:
+            budget.mark_exhausted()
+            raise FieldBudgetExceeded(budget, [], times, [], t=times[0])
+        job = _Job(program, xyz, rgb, alpha, ctx, ctx_xyz is None, times, float(duration), int(seed), run,
+                   scalars, arrays, budget)
+        frames: list[dict] = []
+        while len(frames) < len(times):
+            budget.waited(self._scheduler.acquire(owner))
+            w, held_from = None, time.monotonic()
+            try:
+                w = self._take_worker(job.key)
+                refs, bounds = self._prepare_inputs(w, job)
+                while len(frames) < len(times):
+                    frames += self._run_slice(w, job, refs, bounds, len(frames))
+                    if self._scheduler.should_yield(owner, time.monotonic() - held_from):
+                        break  # a less-served session waits: give the worker back and queue again
+                w.jobs += 1
+            except _Replace as r:
+                w = None
+                failure = r.failure
+                if isinstance(failure, FieldBudgetExceeded):
+                    frames += failure.frames
+                    failure = FieldBudgetExceeded(budget, times[:len(frames)], times[len(frames):], frames,
+                                                  t=failure.t)
+                raise failure from None
+            except FieldBudgetExceeded as e:  # at a slice boundary: the worker stays
+                frames += e.frames
+                raise FieldBudgetExceeded(budget, times[:len(frames)], times[len(frames):], frames, t=e.t) from None
+            finally:
+                self._give_back(w)
+                self._scheduler.release(owner, time.monotonic() - held_from)
+        return frames
 
-    def _evaluate_on(self, w, program, xyz, rgb, alpha, ctx, ctx_is_xyz, times, duration, seed, run):
-        n = xyz.shape[0]
-        frame_floats = n * sum(_WIDTH[f] for f in run)
-        per_chunk = max(1, _OUTPUT_CHUNK_BYTES // max(1, frame_floats * 4))
-        # only the inputs the requested functions read, plus the rest centres ctx is built from
-        in_layout = []
-        if "centers" in run or ctx_is_xyz:
-            in_layout.append(("xyz", xyz, 3))
-        if "colors" in run:
-            in_layout.append(("rgb", rgb, 3))
-        if "opacities" in run:
-            in_layout.append(("alpha", alpha, None))
-        if not ctx_is_xyz:
-            in_layout.append(("ctx_xyz", ctx, 3))
-        in_floats = sum(a.size for _, a, _ in in_layout)
+    def _prepare_inputs(self, w: Worker, job: "_Job"):
+        """Copies the job's inputs into this worker's input segment (unless it holds them already)."""
+        n = job.n
+        in_floats = sum(a.size for _, a, _, _ in job.layout)
         with self._seg_lock:  # one set of segments per worker
             segs = w.__dict__.setdefault("pvfx_segments", {})
             seg_in = self._ensure(w, segs, "in", in_floats * 4)
-            out_floats = frame_floats * min(per_chunk, len(times))
-            seg_out = self._ensure(w, segs, "out", out_floats * 4)
-        # the same read-only memory as last time on this worker: nothing to copy. The key is the memory
-        # (address, layout), not the array object (alpha.reshape(-1) is a new view each call); the last
-        # arrays stay referenced, so that memory cannot be freed and reused by other data meanwhile.
-        key = tuple((k, a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
-                    for k, a, _ in in_layout)
         last = w.__dict__.get("pvfx_last_inputs")
-        reuse = (last is not None and last[0] == key and last[2] == seg_in.gen
-                 and all(_frozen(a) for _, a, _ in in_layout))
+        reuse = (last is not None and last[0] == job.key and last[2] == seg_in.gen
+                 and all(_frozen(a) for _, a, _, _ in job.layout))
         refs, off = {}, 0
-        for k, a, cols in in_layout:
-            shape = (n, cols) if cols else (n,)
+        for k, a, shape, dtype in job.layout:
             if not reuse:
-                np.copyto(seg_in.view(off, shape), a.reshape(shape), casting="unsafe")
-            refs[k] = {"seg": "in", "offset": off, "count": a.size, "shape": list(shape)}
+                np.copyto(seg_in.view(off, shape, _NP_DTYPES[dtype]), a.reshape(shape), casting="unsafe")
+            refs[k] = {"seg": "in", "offset": off, "count": a.size, "shape": list(shape), "dtype": dtype}
             off += a.size * 4
-        if ctx_is_xyz:
+        if job.ctx_is_xyz:
             refs["ctx_xyz"] = refs["xyz"]
         if reuse:
             bounds = last[1]
         else:
             rest = seg_in.view(refs["ctx_xyz"]["offset"], (n, 3))
             bounds = {k: [float(x) for x in v] for k, v in context_bounds(rest).items()}
-            w.__dict__["pvfx_last_inputs"] = (key, bounds, seg_in.gen, [a for _, a, _ in in_layout])
-        frames: list[dict] = []
-        for start in range(0, len(times), per_chunk):
-            chunk = times[start:start + per_chunk]
-            outputs, off = [], 0
-            for _t in chunk:
-                o = {}
-                for f in run:
-                    shape = (n, 3) if _WIDTH[f] == 3 else (n,)
-                    o[f] = {"seg": "out", "offset": off, "count": n * _WIDTH[f], "shape": list(shape)}
-                    off += n * _WIDTH[f] * 4
-                outputs.append(o)
-            msg = {"type": "run", "source": program.source, "inputs": refs, "outputs": outputs,
-                   "times": chunk, "bounds": bounds, "duration": duration, "seed": seed, "functions": run}
-            self._run_chunk(w, msg, chunk)
-            for o in outputs:  # copied once, into parent-private memory the caller owns from now on
+            w.__dict__["pvfx_last_inputs"] = (job.key, bounds, seg_in.gen, [a for _, a, _, _ in job.layout])
+        return refs, bounds
+
+    def _slice_size(self, job: "_Job", left: int, per_chunk: int) -> int:
+        est = self._estimates.get(job.cost_key)
+        size = 1 if est is None else max(1, int(SLICE_TARGET_S / max(est, 1e-6)))
+        return max(1, min(size, per_chunk, left))
+
+    def _run_slice(self, w: Worker, job: "_Job", refs: dict, bounds: dict, start: int) -> list[dict]:
+        n = job.n
+        frame_floats = n * sum(_WIDTH[f] for f in job.run)
+        per_chunk = max(1, self._out_bytes // max(1, frame_floats * 4))
+        chunk = job.times[start:start + self._slice_size(job, len(job.times) - start, per_chunk)]
+        if job.budget.remaining() <= 0:  # ran out at a slice boundary: stop here, the worker stays
+            job.budget.mark_exhausted()
+            raise FieldBudgetExceeded(job.budget, [], [], [], t=chunk[0])
+        with self._seg_lock:
+            segs = w.__dict__.setdefault("pvfx_segments", {})
+            seg_out = self._ensure(w, segs, "out", frame_floats * 4 * len(chunk))
+        outputs, off = [], 0
+        for _t in chunk:
+            o = {}
+            for f in job.run:
+                shape = (n, 3) if _WIDTH[f] == 3 else (n,)
+                o[f] = {"seg": "out", "offset": off, "count": n * _WIDTH[f], "shape": list(shape)}
+                off += n * _WIDTH[f] * 4
+            outputs.append(o)
+        extra = dict(job.scalars)
+        extra.update({k: refs["x:" + k] for k in job.arrays})
+        msg = {"type": "run", "source": job.program.source, "inputs": {k: v for k, v in refs.items()
+                                                                     if not k.startswith("x:")},
+               "outputs": outputs, "times": chunk, "bounds": bounds, "duration": job.duration, "seed": job.seed,
+               "functions": job.run, "ctx_extra": extra}
+
+        def copy_out(count: int) -> list[dict]:
+            frames = []
+            for o in outputs[:count]:  # copied once, into parent-private memory the caller owns from now on
                 frame = {}
                 for f, r in o.items():
                     shape = tuple(r["shape"])
                     frame[f] = dst = self._results.take(shape)
                     np.copyto(dst, seg_out.view(r["offset"], shape))
                 frames.append(frame)
-        w.jobs += 1
-        return frames
+            return frames
+
+        try:
+            self._run_chunk(w, msg, chunk, job)
+        except _BudgetHit as hit:
+            done = copy_out(hit.done)
+            if hit.kill:
+                self._kill(w)
+                raise _Replace(FieldBudgetExceeded(job.budget, [], [], done, t=chunk[hit.done])) from None
+            raise FieldBudgetExceeded(job.budget, [], [], done, t=chunk[hit.done]) from None
+        return copy_out(len(chunk))
 
     def _ensure(self, w: Worker, segs: dict, sid: str, nbytes: int) -> "_Segment":
         seg = segs.get(sid)
@@ -305,10 +468,10 @@ class FieldExecutor:
             msg, _ = w.recv(time.monotonic() + 10.0)
         except (TimeoutError, WorkerGone):
             self._kill(w)
-            raise _Replace(FieldFailure(Outcome.ERROR, "the worker did not answer; try again")) from None
+            raise _Replace(FieldFailure(Outcome.ERROR, "the field worker did not answer; try again")) from None
         if msg.get("type") != "ok":
             self._kill(w)
-            raise _Replace(FieldFailure(Outcome.ERROR, "the worker answered out of turn; try again"))
+            raise _Replace(FieldFailure(Outcome.ERROR, "the field worker answered out of turn; try again"))
 
     def _kill(self, w: Worker) -> None:
         w.kill()
@@ -316,51 +479,80 @@ class FieldExecutor:
         self.last_kill_time = time.monotonic()
         for seg in getattr(w, "pvfx_segments", {}).values():
             seg.close()
+        with self._idle_lock:
+            self._busy.pop(w.pid, None)
 
     def _send(self, w: Worker, msg: dict, fds=()) -> None:
         try:
             w.send(msg, fds)
         except WorkerGone:  # died between two calls: a fresh worker takes over next time
             self._kill(w)
-            raise _Replace(FieldFailure(Outcome.ERROR, "the worker process stopped; try again")) from None
+            raise _Replace(FieldFailure(Outcome.ERROR, "the field worker process stopped; try again")) from None
 
-    def _run_chunk(self, w: Worker, msg: dict, chunk: list) -> None:
+    def _note_cost(self, job: "_Job", seconds: float) -> None:
+        key = job.cost_key
+        old = self._estimates.get(key)
+        self._estimates[key] = seconds if old is None else 0.5 * old + 0.5 * seconds
+        self._estimates.move_to_end(key)
+        while len(self._estimates) > 512:
+            self._estimates.popitem(last=False)
+
+    def _run_chunk(self, w: Worker, msg: dict, chunk: list, job: "_Job") -> None:
+        budget = job.budget
         self._send(w, msg)
         index = 0
-        deadline = time.monotonic() + self.timeout_s
+        t_sample = time.monotonic()
         while True:
+            left = budget.remaining()
+            by_budget = left < self.timeout_s
+            deadline = t_sample + (max(0.0, left) if by_budget else self.timeout_s)
             try:
                 reply, fds = w.recv(deadline)
             except TimeoutError:
+                budget.charge(time.monotonic() - t_sample)
+                if by_budget:
+                    budget.mark_exhausted()
+                    raise _BudgetHit(index, kill=True) from None
                 self._kill(w)
                 raise _Replace(FieldFailure(
                     Outcome.TIMEOUT, f"the field ran longer than {self.timeout_s:g} s for one time sample and was "
                     "stopped; vectorise loops with numpy and avoid huge intermediate arrays",
                     t=chunk[index])) from None
             except WorkerGone:
+                budget.charge(time.monotonic() - t_sample)
                 sig = w.exit_signal()
                 self._kill(w)
                 if sig == signal.SIGKILL:
-                    raise _Replace(FieldFailure(Outcome.MEMORY, "the worker was killed (out of memory?); use "
-                                                "fewer or smaller arrays", t=chunk[index])) from None
-                raise _Replace(FieldFailure(Outcome.ERROR, "the worker process crashed"
+                    raise _Replace(FieldFailure(
+                        Outcome.MEMORY, "the field worker was killed (signal 9: the system ran out of memory, or it "
+                        "was stopped from outside) while evaluating; if this repeats use fewer or smaller arrays. "
+                        "The next call starts a fresh worker", t=chunk[index])) from None
+                raise _Replace(FieldFailure(Outcome.ERROR, "the field worker process crashed"
                                             + (f" (signal {sig})" if sig else "")
-                                            + "; simplify the numpy calls", t=chunk[index])) from None
+                                            + " while evaluating; simplify the numpy calls. The next call starts a "
+                                            "fresh worker", t=chunk[index])) from None
             for fd in fds:
                 os.close(fd)
+            now = time.monotonic()
             kind = reply.get("type")
-            if kind == "progress":
+            if kind in ("progress", "done"):
+                budget.charge(now - t_sample, samples=1)
+                self._note_cost(job, now - t_sample)
+                t_sample = now
+                if kind == "done":
+                    return
                 index = int(reply.get("index", index)) + 1
-                deadline = time.monotonic() + self.timeout_s
+                if budget.remaining() <= 0 and index < len(chunk):
+                    budget.mark_exhausted()
+                    raise _BudgetHit(index, kill=True)
                 continue
-            if kind == "done":
-                return
+            budget.charge(now - t_sample)
             if kind == "failed":
                 outcome = reply.get("outcome")
-                message = str(reply.get("message", ""))[:2000]
+                message = clean_message(reply.get("message", ""), limit=800)
                 if outcome == "REFUSE":
                     raise FieldRefused(message, line=_int(reply.get("line")), col=_int(reply.get("col")),
-                                       rule=str(reply.get("rule", "")))
+                                       rule=str(reply.get("rule", ""))[:40])
                 if outcome not in ("ERROR", "MEMORY", "REJECT"):
                     outcome = "ERROR"
                 t = reply.get("t")
@@ -368,7 +560,37 @@ class FieldExecutor:
                                    function=_str(reply.get("function")),
                                    t=float(t) if isinstance(t, (int, float)) else None)
             self._kill(w)
-            raise _Replace(FieldFailure(Outcome.ERROR, "the worker answered out of turn; try again"))
+            raise _Replace(FieldFailure(Outcome.ERROR, "the field worker answered out of turn; try again"))
+
+
+class _Job:
+    """One evaluate() call's inputs, laid out for the workers' input segments."""
+
+    def __init__(self, program, xyz, rgb, alpha, ctx, ctx_is_xyz, times, duration, seed, run, scalars, arrays,
+                 budget):
+        self.program, self.times, self.duration, self.seed, self.run = program, times, duration, seed, run
+        self.ctx_is_xyz, self.scalars, self.arrays, self.budget = ctx_is_xyz, scalars, arrays, budget
+        self.n = n = xyz.shape[0]
+        # only the inputs the requested functions read, plus the rest centres ctx is built from, plus ctx arrays
+        layout = []
+        if "centers" in run or ctx_is_xyz:
+            layout.append(("xyz", xyz, (n, 3), "float32"))
+        if "colors" in run:
+            layout.append(("rgb", rgb, (n, 3), "float32"))
+        if "opacities" in run:
+            layout.append(("alpha", alpha, (n,), "float32"))
+        if not ctx_is_xyz:
+            layout.append(("ctx_xyz", ctx, (n, 3), "float32"))
+        fields = C.ctx_extra_fields()
+        for name, arr in sorted(arrays.items()):
+            layout.append(("x:" + name, arr, arr.shape, fields[name].dtype or "float32"))
+        self.layout = layout
+        # the same read-only memory as last time on a worker: nothing to copy. The key is the memory
+        # (address, layout), not the array object (alpha.reshape(-1) is a new view each call); the worker
+        # keeps the last arrays referenced, so that memory cannot be freed and reused by other data meanwhile.
+        self.key = tuple((k, a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
+                         for k, a, _, _ in layout)
+        self.cost_key = (program.sha256, n, tuple(run))
 
 
 class _Replace(Exception):
@@ -377,6 +599,14 @@ class _Replace(Exception):
     def __init__(self, failure: FieldFailure):
         super().__init__(str(failure))
         self.failure = failure
+
+
+class _BudgetHit(Exception):
+    """Internal: the budget ran out after ``done`` samples of the current chunk."""
+
+    def __init__(self, done: int, kill: bool):
+        super().__init__(done)
+        self.done, self.kill = done, kill
 
 
 def _int(v):
@@ -392,7 +622,7 @@ _DEFAULT_LOCK = threading.Lock()
 
 
 def get_default_executor() -> FieldExecutor:
-    """A process-wide executor (2 s per time sample, 3 GiB), closed at exit."""
+    """A process-wide executor (2 s per time sample, 3 GiB, pool sized to the machine), closed at exit."""
     global _DEFAULT
     with _DEFAULT_LOCK:
         if _DEFAULT is None or _DEFAULT._closed:

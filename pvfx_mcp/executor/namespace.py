@@ -29,6 +29,28 @@ class FieldSizeError(MemoryError):
     """An allocation refused by a size check before it happened."""
 
 
+def _fmt_count(n: int) -> str:
+    return f"{n:,}" if n < 10**15 else f"{float(n):.2e}"
+
+
+def _fmt_bytes(n: int) -> str:
+    for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}" if n < 10**15 else f"{float(n):.2e} bytes"
+    return f"{n} bytes"
+
+
+SIZE_ADVICE = ("work per point (arrays of N or (N, 3)), not per pair of points: an (N, 1) against a (1, N) "
+               "broadcast, np.broadcast_to or a big size= makes N x N")
+
+
+def size_refusal(what: str, nbytes: int, shape=None) -> FieldSizeError:
+    shape_txt = f" (shape {tuple(int(s) for s in shape)})" if shape is not None else ""
+    return FieldSizeError(f"{what} needs {_fmt_bytes(nbytes)}{shape_txt}; one array may hold at most "
+                          f"{C.MAX_ARRAY_BYTES // 2**20} MiB ({C.MAX_ARRAY_FLOAT64 // 2**20} M float64 values): "
+                          f"{SIZE_ADVICE}")
+
+
 def _check_result(name, value):
     if isinstance(value, np.ndarray) and value.dtype.kind not in _NUMERIC_KINDS:
         raise TypeError(f"np.{name} produced a {value.dtype} array; only numeric arrays are allowed "
@@ -36,15 +58,42 @@ def _check_result(name, value):
     return value
 
 
-def _check_dtype(name, kwargs):
+def _is_dtype_like(v) -> bool:
+    return isinstance(v, (type, np.dtype))
+
+
+def _check_dtype_value(name, v):
+    if v is None or v in _DTYPES or v in (float, int):
+        return
+    raise TypeError(f"np.{name}: dtype must be one of np.float32, np.float64, np.int32, np.int64")
+
+
+def _check_dtype(name, args, kwargs):
+    """dtype= and any positional dtype (np.zeros(4, np.float32)); compound dtypes such as the sub-array
+    (np.float64, (4096, 8192)) are refused wherever they appear."""
+    if "dtype" in kwargs:
+        _check_dtype_value(name, kwargs["dtype"])
+    for a in args:
+        if _is_dtype_like(a):
+            _check_dtype_value(name, a)
+        elif isinstance(a, (tuple, list)) and any(_is_dtype_like(x) for x in a[:4]):
+            raise TypeError(f"np.{name}: compound dtypes are not allowed; dtype must be one of np.float32, "
+                            "np.float64, np.int32, np.int64")
+
+
+def _itemsize(args, kwargs, default=8) -> int:
     dt = kwargs.get("dtype")
-    if dt is not None and dt not in _DTYPES:
-        raise TypeError(f"np.{name}: dtype must be one of np.float32, np.float64, np.int32, np.int64")
+    if dt is None:
+        dt = next((a for a in args if _is_dtype_like(a)), None)
+    try:
+        return np.dtype(dt).itemsize if dt is not None else default
+    except TypeError:
+        return default
 
 
 def _wrap(name, fn):
     def curated(*args, **kwargs):
-        _check_dtype(name, kwargs)
+        _check_dtype(name, args, kwargs)
         return _check_result(name, fn(*args, **kwargs))
 
     curated.__name__ = name
@@ -54,20 +103,26 @@ def _wrap(name, fn):
 
 def _count(shape) -> int:
     if isinstance(shape, (int, np.integer)):
-        return int(shape)
+        return max(0, int(shape))
+    if isinstance(shape, np.ndarray) and shape.ndim == 0:
+        return max(0, int(shape))
     total = 1
     for s in shape:
-        total *= int(s)
+        total *= max(0, int(s))
     return total
 
 
 def _sized(name, fn, count_of):
+    """A constructor whose output size is known from its arguments: refused before allocating."""
     def curated(*args, **kwargs):
-        _check_dtype(name, kwargs)
-        n = count_of(*args, **kwargs)
-        if n > C.MAX_CONSTRUCTOR_ELEMENTS:
-            raise FieldSizeError(f"np.{name} asked for {n:,} elements; at most "
-                                 f"{C.MAX_CONSTRUCTOR_ELEMENTS:,} are allowed")
+        _check_dtype(name, args, kwargs)
+        try:
+            n = count_of(*args, **kwargs)
+        except (TypeError, ValueError, OverflowError):
+            n = 0  # numpy reports the bad argument itself
+        nbytes = n * _itemsize(args, kwargs)
+        if nbytes > C.MAX_ARRAY_BYTES:
+            raise size_refusal(f"np.{name} of {_fmt_count(n)} values", nbytes)
         return _check_result(name, fn(*args, **kwargs))
 
     curated.__name__ = name
@@ -80,36 +135,56 @@ def _shape_count(shape, *a, **k):
 
 
 def _arange_count(*args, **kwargs):
-    a = list(args) + [kwargs[k] for k in ("start", "stop", "step") if k in kwargs]
+    a = [x for x in args if not _is_dtype_like(x)] + [kwargs[k] for k in ("start", "stop", "step") if k in kwargs]
     if len(a) == 1:
         start, stop, step = 0, a[0], 1
     elif len(a) == 2:
         (start, stop), step = a, 1
     else:
         start, stop, step = a[:3]
-    if step == 0:
+    start, stop, step = float(start), float(stop), float(step)
+    if step == 0 or not all(math.isfinite(v) for v in (start, stop, step)):
         return 0
-    return max(0, math.ceil((float(stop) - float(start)) / float(step)))
+    return max(0, math.ceil((stop - start) / step))
 
 
 def _linspace_count(start, stop, num=50, *a, **k):
-    return int(k.get("num", num))
+    # array endpoints: num values for each element of their broadcast
+    per = _count(np.broadcast_shapes(np.shape(start), np.shape(stop)))
+    return int(k.get("num", num)) * per
 
 
-def _build_np() -> SimpleNamespace:
+def _broadcast_to(array, shape, *args, **kwargs):
+    n = _count(shape)
+    if n > C.MAX_ARRAY_FLOAT64:
+        raise size_refusal(f"np.broadcast_to a view of {_fmt_count(n)} values", n * 8, shape=shape)
+    return np.broadcast_to(array, shape, *args, **kwargs)
+
+
+class CuratedNamespace(SimpleNamespace):
+    """`np` for field code: chosen functions and constants (prints as its name, never its contents)."""
+
+    def __repr__(self):
+        return self.__dict__.get("_label", "np")
+
+
+def _build_np() -> CuratedNamespace:
     ns = {}
     counters = {"zeros": _shape_count, "ones": _shape_count, "full": _shape_count,
                 "arange": _arange_count, "linspace": _linspace_count}
     for name in C.NP_FUNCTIONS:
-        fn = getattr(np, name)
+        fn = _broadcast_to if name == "broadcast_to" else getattr(np, name)
         ns[name] = _sized(name, fn, counters[name]) if name in counters else _wrap(name, fn)
     for name in C.NP_CONSTANTS:
         ns[name] = getattr(np, name)
-    ns["linalg"] = SimpleNamespace(norm=_wrap("linalg.norm", np.linalg.norm))
-    return SimpleNamespace(**ns)
+    ns["linalg"] = CuratedNamespace(norm=_wrap("linalg.norm", np.linalg.norm), _label="np.linalg")
+    return CuratedNamespace(**ns)
 
 
 NP = _build_np()
+
+_RNG_PARAMS = {"normal": ("loc", "scale"), "uniform": ("low", "high"), "integers": ("low", "high"),
+               "random": (), "standard_normal": ()}
 
 
 class SafeRng:
@@ -123,12 +198,19 @@ class SafeRng:
     def __setattr__(self, name, value):
         raise AttributeError("rng is read-only")
 
+    def __repr__(self):
+        return "rng"
+
     def _draw(self, method, args, kwargs, size_pos):
         size = kwargs.get("size", args[size_pos] if len(args) > size_pos else None)
-        if size is not None and _count(size) > C.MAX_CONSTRUCTOR_ELEMENTS:
-            raise FieldSizeError(f"rng.{method} asked for {_count(size):,} samples; at most "
-                                 f"{C.MAX_CONSTRUCTOR_ELEMENTS:,} are allowed")
-        _check_dtype(f"rng.{method}", kwargs)
+        if size is not None:
+            n = _count(size)
+        else:  # parameters broadcast against each other: (N, 1) and (1, N) draw N x N values
+            params = list(args[:size_pos]) + [kwargs[k] for k in _RNG_PARAMS[method] if k in kwargs]
+            n = _count(np.broadcast_shapes(*(np.shape(p) for p in params))) if params else 1
+        _check_dtype(f"rng.{method}", (), kwargs)
+        if n * 8 > C.MAX_ARRAY_BYTES:
+            raise size_refusal(f"rng.{method} of {_fmt_count(n)} samples", n * 8)
         return getattr(self._gen, method)(*args, **kwargs)
 
     def normal(self, *args, **kwargs):
@@ -152,12 +234,16 @@ def seeded_rng(key):
     return SafeRng(abs(int(key)))
 
 
+_BASE_CTX = tuple(f.name for f in C.CTX_REGISTRY if not f.extra)
+
+
 class FieldContext:
-    """Read-only ctx: rest-pose bounds, the rest centres, n, duration, seed and a fresh rng."""
+    """Read-only ctx: rest-pose bounds, the rest centres, n, duration, seed, a fresh rng, and the extra
+    fields (``contract.CTX_REGISTRY`` with extra=True) the caller supplied."""
 
-    __slots__ = C.CTX_FIELDS
+    __slots__ = _BASE_CTX + ("_extra",)
 
-    def __init__(self, rest_xyz: np.ndarray, duration: float, seed: int, bounds=None):
+    def __init__(self, rest_xyz: np.ndarray, duration: float, seed: int, bounds=None, extra=None):
         def put(k, v):
             object.__setattr__(self, k, v)
 
@@ -170,12 +256,42 @@ class FieldContext:
         put("duration", float(duration))
         put("seed", int(seed))
         put("rng", SafeRng(int(seed)))
+        put("_extra", dict(extra or {}))
+
+    def __getattr__(self, name):  # only for names that are not slots: the extra fields
+        extra = object.__getattribute__(self, "_extra")
+        if name in extra:
+            return extra[name]
+        if name in C.ctx_extra_fields():
+            raise AttributeError(f"ctx.{name} is not available in this call ({C.ctx_extra_fields()[name].doc}); "
+                                 "write the field without it")
+        raise AttributeError(f"ctx has no field {name}")
 
     def __setattr__(self, name, value):
         raise AttributeError("ctx is read-only")
 
     def __delattr__(self, name):
         raise AttributeError("ctx is read-only")
+
+    def __repr__(self):
+        return "ctx"
+
+
+# Types whose attributes field code can reach: a ctx name equal to one of theirs would open it.
+_ATTRIBUTE_BEARERS = (np.ndarray, np.generic, np.float32, np.int64, np.dtype, np.random.Generator, SafeRng,
+                      type(lambda: 0), type(len), int, float, bool, tuple, list, range, slice, type, object,
+                      CuratedNamespace)
+
+
+def unsafe_ctx_names(names) -> list[str]:
+    """Registry names that would widen the language beyond ctx (attributes of reachable objects)."""
+    bad = []
+    for name in names:
+        if (not name.isidentifier() or name.startswith("_") or "__" in name or name in C.NP_NAMES
+                or name in C.PREBOUND or (name not in C.ARRAY_ATTRS
+                                           and any(hasattr(t, name) for t in _ATTRIBUTE_BEARERS))):
+            bad.append(name)
+    return bad
 
 
 _WIDE_ROWS = 1024
@@ -254,22 +370,61 @@ HELPER_FUNCTIONS = {"smoothstep": smoothstep, "lerp": lerp, "ease_in_out": ease_
 # ---- builtins ------------------------------------------------------------
 
 def capped_range(*args):
-    r = range(*args)
-    if len(r) > C.MAX_RANGE_ITEMS:
-        raise FieldRuntimeError(f"range() of {len(r):,} items; at most {C.MAX_RANGE_ITEMS} are allowed "
+    """range() of at most MAX_RANGE_ITEMS items (its length computed exactly, even for 10**24)."""
+    try:
+        r = range(*args)
+    except OverflowError:
+        raise FieldRuntimeError("range() arguments are too large; loop over at most "
+                                f"{C.MAX_RANGE_ITEMS} items") from None
+    count = max(0, -((r.start - r.stop) // r.step)) if r.step > 0 else max(0, -((r.stop - r.start) // -r.step))
+    if count > C.MAX_RANGE_ITEMS:
+        raise FieldRuntimeError(f"range() of {_fmt_count(count)} items; at most {C.MAX_RANGE_ITEMS} are allowed "
                                 "(vectorise with numpy instead of looping)")
     return r
 
 
 def bounded_pow(a, b):
     """`a ** b` with a bound on Python integer results (numpy and floats pass through)."""
-    if isinstance(a, int) and isinstance(b, int) and not isinstance(a, bool):
+    if type(a) is int and type(b) is int:
         if abs(b) > C.MAX_POW_EXPONENT and abs(a) > 1:
-            raise FieldRuntimeError(f"integer power with exponent {b} (at most {C.MAX_POW_EXPONENT}); "
-                                    "use floats (e.g. 10.0 ** x) for large values")
+            raise FieldRuntimeError(f"integer power with exponent {_fmt_count(abs(b))} (at most "
+                                    f"{C.MAX_POW_EXPONENT}); use floats (e.g. 10.0 ** x) for large values")
         if b > 0 and abs(a) > 1 and abs(a).bit_length() * b > C.MAX_POW_RESULT_BITS:
-            raise FieldRuntimeError(f"integer power result over {C.MAX_POW_RESULT_BITS} bits; use floats")
+            raise FieldRuntimeError(f"integer power result over {C.MAX_POW_RESULT_BITS} bits; use floats "
+                                    "(e.g. 10.0 ** x)")
     return a ** b
+
+
+def _check_mul(a, b) -> None:
+    """Python-level `*` whose result can outgrow its operands: integer products and list repetition."""
+    ta, tb = type(a), type(b)
+    if ta is int and tb is int:
+        if a and b and a.bit_length() + b.bit_length() > C.MAX_INT_BITS:
+            raise FieldRuntimeError(f"integer product over {C.MAX_INT_BITS} bits; use floats (1e20, not 10**20) "
+                                    "and keep numbers near the scene's scale")
+        return
+    for seq, times in ((a, b), (b, a)):
+        if type(seq) in (list, tuple) and type(times) in (int, bool):
+            if len(seq) * max(times, 0) > C.MAX_SEQUENCE_ITEMS:
+                raise FieldSizeError(f"a list repeated {_fmt_count(times)} times makes "
+                                     f"{_fmt_count(len(seq) * times)} items; at most "
+                                     f"{C.MAX_SEQUENCE_ITEMS // 2**20} M are allowed: build arrays with "
+                                     "np.zeros/np.full/np.broadcast_to, per point rather than per pair")
+
+
+def bounded_mul(a, b):
+    """`a * b` (the validator rewrites every `*` to this)."""
+    if type(a) is not np.ndarray and type(b) is not np.ndarray:  # arrays: the allocation caps apply
+        _check_mul(a, b)
+    return a * b
+
+
+def bounded_imul(a, b):
+    """`a *= b` on a name: in place where the type does it in place (arrays, lists), like Python."""
+    if type(a) is not np.ndarray:
+        _check_mul(a, b)
+    a *= b
+    return a
 
 
 def _numpy_only_import(name, globals=None, locals=None, fromlist=(), level=0):
@@ -282,11 +437,21 @@ def _numpy_only_import(name, globals=None, locals=None, fromlist=(), level=0):
 SAFE_BUILTINS = {"range": capped_range, "len": len, "abs": abs, "min": min, "max": max,
                  "float": float, "int": int, "round": round, "__import__": _numpy_only_import}
 
+# Names the validator's rewrite calls (field code cannot name them: they start with `_`).
 POW_NAME = "__pvfx_pow__"
+MUL_NAME = "__pvfx_mul__"
+IMUL_NAME = "__pvfx_imul__"
+SLICE_NAME = "__pvfx_slice__"
+_REWRITE_TARGETS = {POW_NAME: bounded_pow, MUL_NAME: bounded_mul, IMUL_NAME: bounded_imul, SLICE_NAME: slice}
 
 
 def base_globals() -> dict:
     """A fresh globals dict for one execution of a field program."""
-    g = {"__builtins__": SAFE_BUILTINS, "__name__": "field", "np": NP, POW_NAME: bounded_pow}
+    g = {"__builtins__": SAFE_BUILTINS, "__name__": "field", "np": NP, **_REWRITE_TARGETS}
     g.update(HELPER_FUNCTIONS)
     return g
+
+
+_bad = unsafe_ctx_names(C.ctx_names())
+if _bad:  # a developer error: refuse to run with a ctx name that opens other objects' attributes
+    raise RuntimeError(f"contract.CTX_REGISTRY: unsafe ctx field names {_bad}")

@@ -1,12 +1,15 @@
-"""Worker processes: start (a fresh interpreter, never fork), talk, kill.
+"""Worker processes: start (a fresh interpreter, never fork), talk, kill; how many to run.
 
 A worker is ``python -s -P -m pvfx_mcp.executor.worker_main`` with a minimal
 environment (no server configuration or secrets), a Unix socket for control
-messages and shared-memory file descriptors, stdout/stderr to /dev/null.
+messages and shared-memory file descriptors, stdout/stderr to /dev/null. Its
+options (JSON on the command line) carry the parent's ctx registry and, for
+tests only, protections to leave out (``SIMULATE_MISSING``).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import select
 import signal
@@ -17,12 +20,42 @@ import threading
 import time
 from pathlib import Path
 
+from pvfx_mcp.executor import contract as C
 from pvfx_mcp.executor import ipc
 
 _PKG_PARENT = str(Path(__file__).resolve().parents[2])
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                 "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
 READY_TIMEOUT_S = 60.0
+MAX_POOL = 8
+BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
+# Tests set this to simulate a machine without some protections (names from contract.PROTECTIONS):
+# workers started afterwards skip them, and the probes report them missing.
+SIMULATE_MISSING: frozenset = frozenset()
+
+
+def default_pool_size() -> int:
+    """Field workers for this machine: one per usable CPU, fewer if memory is short, at most MAX_POOL.
+    ``PVFX_FIELD_WORKERS`` overrides it."""
+    env = os.environ.get("PVFX_FIELD_WORKERS", "").strip()
+    if env.isdigit() and int(env) > 0:
+        return min(int(env), 64)
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    try:
+        mem = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        mem = 0
+    by_memory = max(1, mem // BUSY_WORKER_BYTES) if mem > 0 else cpus
+    return max(1, min(cpus, by_memory, MAX_POOL))
+
+
+def worker_options() -> dict:
+    extra = [{"name": f.name, "kind": f.kind, "doc": f.doc, "dtype": f.dtype, "shape": list(f.shape)}
+             for f in C.ctx_registry() if f.extra]
+    return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING)}
 
 
 class WorkerGone(Exception):
@@ -39,17 +72,19 @@ def _worker_env() -> dict:
 class Worker:
     """One worker process and its channel."""
 
-    def __init__(self, memory_limit_bytes: int):
+    def __init__(self, memory_limit_bytes: int, options: dict | None = None):
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         self.sock = parent_sock
         self.segments_known: dict = {}  # segment id -> generation mapped by this worker
         self.jobs = 0
         self.ready = False
         self.landlock_abi = 0
+        self.protections: dict = {}
+        options = worker_options() if options is None else options
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-s", "-P", "-m", "pvfx_mcp.executor.worker_main",
-                 str(child_sock.fileno()), str(int(memory_limit_bytes))],
+                 str(child_sock.fileno()), str(int(memory_limit_bytes)), json.dumps(options)],
                 pass_fds=(child_sock.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL, env=_worker_env(), cwd="/", close_fds=True, start_new_session=True)
         finally:
@@ -63,6 +98,8 @@ class Worker:
         if msg.get("type") != "ready":
             raise WorkerGone("worker did not start")
         self.landlock_abi = int(msg.get("landlock_abi", 0))
+        got = msg.get("protections")
+        self.protections = {k: bool(got.get(k)) for k in C.PROTECTIONS} if isinstance(got, dict) else {}
         self.ready = True
 
     def send(self, msg: dict, fds=()) -> None:
@@ -117,8 +154,9 @@ class Worker:
 class SpareWorker:
     """Keeps one started worker in reserve so a replacement after a kill is instant."""
 
-    def __init__(self, memory_limit_bytes: int):
+    def __init__(self, memory_limit_bytes: int, on_ready=None):
         self.memory_limit_bytes = memory_limit_bytes
+        self.on_ready = on_ready  # called with each worker once it is ready (the executor logs protections)
         self._lock = threading.Lock()
         self._spare: Worker | None = None
         self._thread: threading.Thread | None = None
@@ -130,6 +168,8 @@ class SpareWorker:
             w.wait_ready()
         except (WorkerGone, TimeoutError, OSError):
             return
+        if self.on_ready is not None:
+            self.on_ready(w)
         with self._lock:
             if self._closed or self._spare is not None:
                 w.close()
@@ -153,6 +193,8 @@ class SpareWorker:
         if w is None or not w.alive():
             w = Worker(self.memory_limit_bytes)
             w.wait_ready()
+            if self.on_ready is not None:
+                self.on_ready(w)
         self.refill()
         return w
 

@@ -7,17 +7,15 @@ so a fresh rng), which makes a result depend only on (source, t, seed, inputs).
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
+from pvfx_mcp.executor import alloc_guard
 from pvfx_mcp.executor import contract as C
-from pvfx_mcp.executor.namespace import (FieldContext, FieldRuntimeError, FieldSizeError, base_globals,
-                                         context_bounds)
+from pvfx_mcp.executor.messages import clean_message
+from pvfx_mcp.executor.namespace import (SIZE_ADVICE, FieldContext, FieldRuntimeError, FieldSizeError, _fmt_bytes,
+                                         base_globals, context_bounds)
 from pvfx_mcp.executor.program import FILENAME, FieldProgram
 from pvfx_mcp.executor.outcomes import Outcome
-
-_PATH_RE = re.compile(r"(/[\w.+-]+)+/?")
 _SHAPES = {"centers": 3, "colors": 3, "opacities": None}
 _INPUT_OF = {"centers": "xyz", "colors": "rgb", "opacities": "alpha"}
 
@@ -40,11 +38,18 @@ def _user_location(tb):
     return line, func
 
 
+_OVERFLOW_HINTS = (
+    ("to float", "a Python integer is too large for a float (over about 1.8e308)"),
+    ("infinity to integer", "int() or round() of an infinite value"),
+    ("out of bounds for", "a Python integer does not fit the array's integer type (int64: about 9.2e18)"),
+    ("too large to convert", "an integer is too large for numpy or for an index (int64: about 9.2e18)"),
+    ("out of range", "a float operation overflowed (over about 1.8e308)"),
+)
+_OVERFLOW_ADVICE = "compute with floats (1e20, not 10**20) and keep values near the scene's scale"
+
+
 def _describe(exc: BaseException) -> str:
-    text = str(exc)
-    text = _PATH_RE.sub("<path>", text)
-    if len(text) > 300:
-        text = text[:300] + "..."
+    text = clean_message(str(exc))
     name = type(exc).__name__
     if isinstance(exc, ValueError) and "read-only" in text:
         return (f"{name}: {text}. Inputs and ctx arrays are read-only: copy first "
@@ -53,7 +58,30 @@ def _describe(exc: BaseException) -> str:
         return f"{name}: {text}. Assign a local before reading it"
     if isinstance(exc, RecursionError):
         return f"{name}: {text}. Recursion is not allowed"
+    if isinstance(exc, OverflowError):
+        what = next((h for key, h in _OVERFLOW_HINTS if key in text), "a number is too large for its type")
+        return f"OverflowError: {what}; {_OVERFLOW_ADVICE}"
+    if isinstance(exc, FieldRuntimeError):
+        return text
     return f"{name}: {text}" if text else name
+
+
+def memory_message(exc: MemoryError) -> str:
+    """The cap that refused (with the array's shape when numpy gave it), or the address-space limit."""
+    refusal = alloc_guard.take_refusal()
+    shape, dtype = getattr(exc, "shape", None), getattr(exc, "dtype", None)
+    what = "an array"
+    if shape is not None and dtype is not None:
+        what = f"an array of shape {tuple(int(s) for s in shape)} {np.dtype(dtype).name}"
+    if refusal is not None:
+        nbytes, kind, live = refusal
+        if kind == "array":
+            return (f"{what} needs {_fmt_bytes(nbytes)}; one array may hold at most {C.MAX_ARRAY_BYTES // 2**20} MiB "
+                    f"({C.MAX_ARRAY_FLOAT64 // 2**20} M float64 values): {SIZE_ADVICE}")
+        return (f"{what} needs {_fmt_bytes(nbytes)} while the field already holds {_fmt_bytes(live or 0)}; all "
+                f"arrays alive at once may hold at most {C.MAX_LIVE_BYTES // 2**30} GiB: drop big temporaries "
+                f"and {SIZE_ADVICE}")
+    return f"out of memory (the worker allows 3 GiB of address space); use fewer or smaller arrays: {SIZE_ADVICE}"
 
 
 def classify(exc: BaseException, default_function, t) -> FieldRunError:
@@ -61,14 +89,11 @@ def classify(exc: BaseException, default_function, t) -> FieldRunError:
     if func in (None, "<module>"):
         func = default_function if func is None else "module level"
     if isinstance(exc, FieldSizeError):
-        outcome = Outcome.MEMORY
-    elif isinstance(exc, MemoryError):
-        outcome = Outcome.MEMORY
-        msg = "MemoryError: out of memory (the worker allows 3 GiB); use fewer or smaller arrays"
-        return FieldRunError(outcome, msg, line, func, t)
-    else:
-        outcome = Outcome.ERROR
-    return FieldRunError(outcome, _describe(exc), line, func, t)
+        alloc_guard.take_refusal()
+        return FieldRunError(Outcome.MEMORY, clean_message(str(exc), limit=600), line, func, t)
+    if isinstance(exc, MemoryError):
+        return FieldRunError(Outcome.MEMORY, f"MemoryError: {memory_message(exc)}", line, func, t)
+    return FieldRunError(Outcome.ERROR, _describe(exc), line, func, t)
 
 
 def _guard_chain(fn, name):
@@ -123,11 +148,35 @@ def _check_finite(name: str, out: np.ndarray) -> None:
                             "guard divisions (+ 1e-6) and clip", function=name)
 
 
-def check_result(name: str, value, n: int, style: str) -> np.ndarray:
-    """Type/shape/dtype/finiteness checks, cast to float32, clip colours/opacities."""
+def center_limit(bounds: dict) -> tuple[float, float, float]:
+    """(R, lowest, highest) allowed centre coordinate: ctx.center -/+ MAX_CENTER_SPAN x R, R the largest of
+    the rest extent, |ctx.center| and 1 scene unit (see the contract)."""
+    center = np.asarray(bounds["center"], np.float64)
+    r = max(float(np.max(bounds["extent"])), float(np.max(np.abs(center))), 1.0)
+    span = C.MAX_CENTER_SPAN * r
+    return r, float(center.min() - span), float(center.max() + span)
+
+
+def _check_span(name: str, d: np.ndarray, limit) -> None:
+    if limit is None or name != "centers" or not d.size:
+        return
+    r, lo, hi = limit
+    if d.min() < lo or d.max() > hi:
+        far = float(max(lo - d.min(), d.max() - hi, 0.0)) + C.MAX_CENTER_SPAN * r
+        raise FieldRunError(Outcome.REJECT, f"{name} returned a point about {far:.3g} scene units from ctx.center; "
+                            f"centres must stay within {C.MAX_CENTER_SPAN:,.0f} x R = {C.MAX_CENTER_SPAN * r:.3g} of "
+                            f"it (R = {r:.3g}: the rest extent, |ctx.center| or 1 unit): anything farther is off "
+                            "every view. Scale motion with ctx.extent and clip it (np.clip); watch for integer "
+                            "overflow (astype(np.int64) of huge values)", function=name)
+
+
+def check_result(name: str, value, n: int, style: str, limit=None) -> np.ndarray:
+    """Type/shape/dtype/finiteness checks (and the centre span, given ``limit`` from center_limit), cast to
+    float32, clip colours/opacities."""
     value = _checked_shape(name, value, n)
     out = value.astype(np.float32, copy=False) if value.dtype != np.float32 else value
     _check_finite(name, out)
+    _check_span(name, out, limit)
     if name != "centers":
         out = np.clip(out, 0.0, 1.0)
     return out
@@ -136,7 +185,7 @@ def check_result(name: str, value, n: int, style: str) -> np.ndarray:
 _CHUNK_FLOATS = 1 << 17  # 512 KiB: a chunk stays in cache between its copy, check and clip
 
 
-def check_result_into(name: str, value, n: int, dst: np.ndarray) -> np.ndarray:
+def check_result_into(name: str, value, n: int, dst: np.ndarray, limit=None) -> np.ndarray:
     """check_result writing straight into ``dst`` (float32, the output segment): the same values and
     refusals, but cast, copy, check and clip run chunk by chunk while the chunk is in cache, and
     allocate nothing the size of the result."""
@@ -152,14 +201,16 @@ def check_result_into(name: str, value, n: int, dst: np.ndarray) -> np.ndarray:
         if not ok.all():
             np.copyto(dst, value, casting="unsafe")
             _check_finite(name, dst)  # raises, counting the bad values over the whole result
+        _check_span(name, d, limit)
         if clip:
             np.clip(d, 0.0, 1.0, out=d)
     return dst
 
 
 def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: float, seed: int,
-                   functions, bounds=None, out: dict | None = None) -> dict:
-    """Runs the requested functions at one t; returns {name: float32 array} (into `out` arrays if given)."""
+                   functions, bounds=None, out: dict | None = None, ctx_extra: dict | None = None) -> dict:
+    """Runs the requested functions at one t; returns {name: float32 array} (into `out` arrays if given).
+    ``ctx_extra``: the extra ctx fields (already checked against the registry), read-only."""
     g = base_globals()
     try:
         exec(program.code, g)
@@ -170,6 +221,9 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
             g[fname] = _guard_chain(g[fname], fname)
     ctx_xyz = inputs["ctx_xyz"]
     n = int(ctx_xyz.shape[0])
+    if bounds is None:
+        bounds = context_bounds(ctx_xyz)
+    limit = center_limit(bounds)
     result = {}
     for name in functions:
         fname = program.entry_names[name]
@@ -180,7 +234,7 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
                 arg = arg.reshape(n, 1)
             args = (t, arg)
         else:
-            args = (t, arg, FieldContext(ctx_xyz, duration, seed, bounds))
+            args = (t, arg, FieldContext(ctx_xyz, duration, seed, bounds, ctx_extra))
         try:
             value = fn(*args)
         except FieldRunError:
@@ -190,9 +244,9 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
         into = out.get(name) if out is not None else None
         try:
             if into is not None:
-                result[name] = check_result_into(name, value, n, into)
+                result[name] = check_result_into(name, value, n, into, limit)
             else:
-                checked = check_result(name, value, n, program.style)
+                checked = check_result(name, value, n, program.style, limit)
                 result[name] = checked if checked is not value else checked.copy()
         except FieldRunError as e:
             e.function, e.t = fname, t
@@ -216,4 +270,5 @@ def make_inputs(xyz, rgb, alpha, ctx_xyz=None) -> dict:
     return inp
 
 
-__all__ = ["evaluate_frame", "check_result", "check_result_into", "make_inputs", "FieldRunError", "context_bounds"]
+__all__ = ["evaluate_frame", "check_result", "check_result_into", "center_limit", "make_inputs", "FieldRunError",
+           "context_bounds"]

@@ -16,7 +16,7 @@ import unicodedata
 from dataclasses import dataclass
 
 from pvfx_mcp.executor import contract as C
-from pvfx_mcp.executor.namespace import POW_NAME
+from pvfx_mcp.executor.namespace import IMUL_NAME, MUL_NAME, POW_NAME, SLICE_NAME
 from pvfx_mcp.executor.outcomes import FieldRefused
 
 _FORBIDDEN_CHARS = {
@@ -36,7 +36,6 @@ _BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod, ast.Pow, 
            ast.BitAnd, ast.BitOr, ast.BitXor)
 _UNARY = (ast.UAdd, ast.USub, ast.Not, ast.Invert)
 _CMPOPS = (ast.Eq, ast.NotEq, ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.Is, ast.IsNot, ast.In, ast.NotIn)
-_OTHER_ATTRS = frozenset(C.ARRAY_ATTRS) | frozenset(C.CTX_FIELDS) | frozenset(C.RNG_METHODS)
 _RESERVED = frozenset(C.PREBOUND)
 _ENTRY = frozenset(C.ENTRY_ARITY)
 
@@ -72,6 +71,21 @@ _NODE_HINTS = {
     "Starred": "`*` unpacking is not allowed; pass arguments explicitly (np.stack([a, b, c], axis=1))",
     "Slice": "slices are only allowed inside subscripts",
 }
+
+
+_ATTRS_CACHE: dict = {}
+
+
+def _other_attrs() -> frozenset:
+    """Attributes allowed on any value but `np`: array attributes, rng methods and the ctx registry
+    (read when validating, so the registry stays the one place that says which ctx fields exist)."""
+    key = C.ctx_registry()
+    got = _ATTRS_CACHE.get(id(key))
+    if got is None or got[0] is not key:
+        got = (key, frozenset(C.ARRAY_ATTRS) | frozenset(C.ctx_names()) | frozenset(C.RNG_METHODS))
+        _ATTRS_CACHE.clear()
+        _ATTRS_CACHE[id(key)] = got
+    return got[1]
 
 
 @dataclass(frozen=True)
@@ -391,10 +405,10 @@ class _FunctionChecker:
             if e.attr not in C.NP_LINALG:
                 refuse(f"`np.linalg.{e.attr}` is not available; only np.linalg.norm is", e, rule="attribute")
             return
-        if e.attr not in _OTHER_ATTRS:
+        if e.attr not in _other_attrs():
             hint = " (write it directly on `np`, e.g. np.sin)" if e.attr in C.NP_NAMES else ""
             refuse(f"attribute `{e.attr}` is not allowed{hint}; allowed array attributes: "
-                   f"{', '.join(C.ARRAY_ATTRS)}; ctx fields: {', '.join(C.CTX_FIELDS)}; "
+                   f"{', '.join(C.ARRAY_ATTRS)}; ctx fields: {', '.join(C.ctx_names())}; "
                    f"rng methods: {', '.join(C.RNG_METHODS)}", e, rule="attribute")
         self.expr(base)
 
@@ -490,13 +504,54 @@ def _check_cycles(edges: dict) -> None:
                 stack.append((callee, iter(edges[callee])))
 
 
-class _PowRewriter(ast.NodeTransformer):
+def _call(name: str, *args) -> ast.Call:
+    return ast.Call(func=ast.Name(id=name, ctx=ast.Load()), args=list(args), keywords=[])
+
+
+def _index_expr(sl):
+    """A subscript's index as a plain expression (slices become slice() calls, as Python builds them)."""
+    if isinstance(sl, ast.Slice):
+        return _call(SLICE_NAME, *(v if v is not None else ast.Constant(None) for v in (sl.lower, sl.upper, sl.step)))
+    if isinstance(sl, ast.Tuple):
+        return ast.Tuple(elts=[_index_expr(e) for e in sl.elts], ctx=ast.Load())
+    return sl
+
+
+_TMP_CONTAINER, _TMP_INDEX = "__pvfx_container__", "__pvfx_index__"
+
+
+class _GuardRewriter(ast.NodeTransformer):
+    """`a ** b` and `a * b` become bounded calls (Python integers and list repetition can outgrow their
+    operands); `x *= y` and `c[i] *= y` keep Python's in-place semantics and evaluation order."""
+
     def visit_BinOp(self, node):
         self.generic_visit(node)
         if isinstance(node.op, ast.Pow):
-            call = ast.Call(func=ast.Name(id=POW_NAME, ctx=ast.Load()), args=[node.left, node.right], keywords=[])
-            return ast.copy_location(call, node)
+            return ast.copy_location(_call(POW_NAME, node.left, node.right), node)
+        if isinstance(node.op, ast.Mult):
+            return ast.copy_location(_call(MUL_NAME, node.left, node.right), node)
         return node
+
+    def visit_AugAssign(self, node):
+        self.generic_visit(node)
+        if not isinstance(node.op, ast.Mult):
+            return node
+        t = node.target
+        if isinstance(t, ast.Name):
+            new = ast.Assign(targets=[ast.Name(id=t.id, ctx=ast.Store())],
+                             value=_call(IMUL_NAME, ast.Name(id=t.id, ctx=ast.Load()), node.value))
+            return ast.copy_location(new, node)
+        # c[i] *= v: c and i once, then c[i] (get), v, in-place multiply, set: exactly Python's order
+        def tmp(name, ctx):
+            return ast.Name(id=name, ctx=ctx)
+
+        item = ast.Subscript(value=tmp(_TMP_CONTAINER, ast.Load()), slice=tmp(_TMP_INDEX, ast.Load()), ctx=ast.Load())
+        stmts = [ast.Assign(targets=[tmp(_TMP_CONTAINER, ast.Store())], value=t.value),
+                 ast.Assign(targets=[tmp(_TMP_INDEX, ast.Store())], value=_index_expr(t.slice)),
+                 ast.Assign(targets=[ast.Subscript(value=tmp(_TMP_CONTAINER, ast.Load()),
+                                                   slice=tmp(_TMP_INDEX, ast.Load()), ctx=ast.Store())],
+                            value=_call(IMUL_NAME, item, node.value))]
+        return [ast.copy_location(st, node) for st in stmts]
 
 
 def validate_tree(tree: ast.Module) -> ValidatedSource:
@@ -556,7 +611,7 @@ def validate_tree(tree: ast.Module) -> ValidatedSource:
         refuse("define at least one of centers(t, xyz, ctx), colors(t, rgb, ctx), opacities(t, alpha, ctx)",
                rule="entry", line=1)
     entry = {n: n for n in pvfx} if pvfx else {C.PAPER_FUNCTIONS[n]: n for n in paper}
-    tree = _PowRewriter().visit(tree)
+    tree = _GuardRewriter().visit(tree)
     ast.fix_missing_locations(tree)
     return ValidatedSource(tree=tree, functions=frozenset(entry), style="pvfx" if pvfx else "paper",
                            entry_names=entry)

@@ -1,8 +1,10 @@
 """Entry module of the field worker process (never imports the server).
 
-Started by ``pool.py`` as ``python -m pvfx_mcp.executor.worker_main FD AS_BYTES``.
+Started by ``pool.py`` as ``python -m pvfx_mcp.executor.worker_main FD AS_BYTES OPTIONS_JSON``.
 Order matters: thread-count variables before numpy, imports and a warm-up
-before the limits, then rlimits and Landlock, then the job loop.
+before the limits, then (as root) a drop to an unprivileged user, rlimits, the
+numpy allocation caps and Landlock, then a probe of what actually holds (sent
+to the parent in the ``ready`` message), then the job loop.
 """
 
 import os
@@ -11,6 +13,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
              "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS"):
     os.environ[_var] = "1"
 
+import json  # noqa: E402
 import mmap  # noqa: E402
 import resource  # noqa: E402
 import socket  # noqa: E402
@@ -19,10 +22,12 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pvfx_mcp.executor import ipc, landlock  # noqa: E402
+from pvfx_mcp.executor import alloc_guard, ipc, landlock  # noqa: E402
+from pvfx_mcp.executor import contract as C  # noqa: E402
+from pvfx_mcp.executor.namespace import unsafe_ctx_names  # noqa: E402
 from pvfx_mcp.executor.outcomes import FieldRefused, Outcome  # noqa: E402
 from pvfx_mcp.executor.program import compile_field  # noqa: E402
-from pvfx_mcp.executor.runtime import FieldRunError, evaluate_frame  # noqa: E402
+from pvfx_mcp.executor.runtime import FieldRunError, memory_message, evaluate_frame  # noqa: E402
 
 _WARMUP = b"""
 def centers(t, xyz, ctx):
@@ -33,6 +38,8 @@ def centers(t, xyz, ctx):
     z = ctx.rng.normal(0.0, 1.0, size=(ctx.n, 3)) + seeded_rng(3).uniform(0.0, 1.0, size=3)
     return xyz + 0.0 * (w + z + k) + np.concatenate([d[:1], d[1:]], axis=0) * 0.0
 """
+_NOBODY = 65534
+_DTYPES = {"float32": np.float32, "int32": np.int32}
 
 
 def _warm_up():
@@ -41,27 +48,94 @@ def _warm_up():
     xyz.setflags(write=False)
     inputs = {"xyz": xyz, "rgb": xyz, "alpha": xyz[:, 0], "ctx_xyz": xyz}
     evaluate_frame(prog, inputs, 0.5, 4.0, 7, ["centers"])
-    try:
-        np.zeros(3).reshape(2, 2)
-    except ValueError as e:  # pull in the error formatting paths
-        str(e)
+    for bad in (lambda: np.zeros(3).reshape(2, 2), lambda: 10 ** 400 * 1.0):
+        try:
+            bad()
+        except (ValueError, OverflowError) as e:  # pull in the error formatting paths
+            str(e)
 
 
-def _limit(kind, value):
+def _limit(kind, value) -> bool:
     try:
         resource.setrlimit(kind, (value, value))
+        return resource.getrlimit(kind) == (value, value)
     except (ValueError, OSError):
+        return False
+
+
+def _drop_root() -> None:
+    """As root, RLIMIT_NPROC is not enforced: become an unprivileged user first (where allowed)."""
+    if os.geteuid() != 0:
+        return
+    try:
+        os.setgroups([])
+        os.setgid(_NOBODY)
+        os.setuid(_NOBODY)
+    except OSError:
         pass
 
 
-def _lock_down(as_bytes: int) -> int:
+def _address_limit_holds(as_bytes: int) -> bool:
+    """Reserve (never touch) more than the limit: an enforced RLIMIT_AS refuses it (macOS does not)."""
+    try:
+        m = mmap.mmap(-1, as_bytes + (256 << 20), prot=mmap.PROT_READ)
+    except (OSError, OverflowError, ValueError):
+        return True
+    m.close()
+    return False
+
+
+def _cannot_fork() -> bool:
+    try:
+        pid = os.fork()
+    except OSError:
+        return True
+    if pid == 0:
+        os._exit(0)
+    os.waitpid(pid, 0)
+    return False
+
+
+def _cannot_open_files() -> bool:
+    try:
+        fd = os.open("/", os.O_RDONLY)
+    except OSError:
+        return True
+    os.close(fd)
+    return False
+
+
+def _lock_down(as_bytes: int, skip: set) -> tuple[int, dict]:
+    """Apply every protection (except those in ``skip``: a test's simulation of a machine that lacks
+    them), then probe each; returns (Landlock ABI, {protection: holds})."""
     _limit(resource.RLIMIT_CORE, 0)
-    _limit(resource.RLIMIT_FSIZE, 0)
-    _limit(resource.RLIMIT_NPROC, 0)  # no fork/exec helpers
+    _drop_root()
+    fsize = "rlimit_fsize" not in skip and _limit(resource.RLIMIT_FSIZE, 0)
+    if "rlimit_nproc" not in skip:
+        _limit(resource.RLIMIT_NPROC, 0)  # no fork/exec helpers
     _limit(resource.RLIMIT_CPU, 3600)  # a backstop; the wall-clock kill is the real bound
-    if as_bytes > 0:
+    if as_bytes > 0 and "rlimit_as" not in skip:
         _limit(resource.RLIMIT_AS, as_bytes)
-    return landlock.restrict_self()
+    live_cap = min(C.MAX_LIVE_BYTES, max(as_bytes * 2 // 3, 1 << 28)) if as_bytes > 0 else C.MAX_LIVE_BYTES
+    alloc = "alloc_cap" not in skip and alloc_guard.install(min(C.MAX_ARRAY_BYTES, live_cap), live_cap)
+    abi = landlock.restrict_self() if "landlock" not in skip else 0
+    holds = {"landlock": abi > 0 and _cannot_open_files(),
+             "rlimit_as": as_bytes > 0 and _address_limit_holds(as_bytes),
+             "rlimit_fsize": bool(fsize),
+             "rlimit_nproc": _cannot_fork(),
+             "alloc_cap": bool(alloc)}
+    return abi, holds
+
+
+def _register_ctx_fields(specs) -> None:
+    """The parent's ctx registry (its extra fields): the worker validates the same language."""
+    extra = []
+    for spec in specs or []:
+        f = C.CtxField(name=str(spec["name"]), kind=str(spec["kind"]), doc=str(spec.get("doc", "")), extra=True,
+                       dtype=str(spec.get("dtype", "")), shape=tuple(spec.get("shape", ())))
+        if f.kind in C.CTX_EXTRA_KINDS and not unsafe_ctx_names([f.name]):
+            extra.append(f)
+    C.CTX_REGISTRY = tuple(f for f in C.CTX_REGISTRY if not f.extra) + tuple(extra)
 
 
 class _Worker:
@@ -86,10 +160,26 @@ class _Worker:
 
     def view(self, ref, writable=False):
         seg = self.segments[ref["seg"]]
-        arr = np.frombuffer(seg, dtype=np.float32, count=ref["count"], offset=ref["offset"]).reshape(ref["shape"])
+        dtype = _DTYPES[ref.get("dtype", "float32")]
+        arr = np.frombuffer(seg, dtype=dtype, count=ref["count"], offset=ref["offset"]).reshape(ref["shape"])
         if not writable:
             arr.setflags(write=False)
         return arr
+
+    def ctx_extra(self, given: dict) -> dict:
+        fields = C.ctx_extra_fields()
+        out = {}
+        for name, v in (given or {}).items():
+            f = fields.get(name)
+            if f is None:
+                continue
+            if f.kind == "array":
+                out[name] = self.view(v)
+            elif f.kind == "int":
+                out[name] = int(v)
+            else:
+                out[name] = float(v)
+        return out
 
     def run(self, msg):
         try:
@@ -100,16 +190,18 @@ class _Worker:
         bounds = {k: np.asarray(v, dtype=np.float32) for k, v in msg["bounds"].items()}
         for v in bounds.values():
             v.setflags(write=False)
+        extra = self.ctx_extra(msg.get("ctx_extra"))
         functions = [f for f in msg["functions"] if f in program.functions]
         for i, t in enumerate(msg["times"]):
             outs = {name: self.view(ref, writable=True) for name, ref in msg["outputs"][i].items()}
             try:
-                evaluate_frame(program, inputs, float(t), msg["duration"], msg["seed"], functions, bounds, outs)
+                evaluate_frame(program, inputs, float(t), msg["duration"], msg["seed"], functions, bounds, outs,
+                               ctx_extra=extra)
             except FieldRunError as e:
                 return {"type": "failed", "outcome": Outcome(e.outcome).value, "message": e.message,
                         "line": e.line, "function": e.function, "t": e.t, "index": i}
-            except MemoryError:
-                return {"type": "failed", "outcome": "MEMORY", "message": "MemoryError: out of memory",
+            except MemoryError as e:
+                return {"type": "failed", "outcome": "MEMORY", "message": f"MemoryError: {memory_message(e)}",
                         "line": None, "function": None, "t": float(t), "index": i}
             if i + 1 < len(msg["times"]):
                 ipc.send(self.sock, {"type": "progress", "index": i})
@@ -131,8 +223,8 @@ class _Worker:
             elif kind == "run":
                 try:
                     reply = self.run(msg)
-                except MemoryError:
-                    reply = {"type": "failed", "outcome": "MEMORY", "message": "MemoryError: out of memory",
+                except MemoryError as e:
+                    reply = {"type": "failed", "outcome": "MEMORY", "message": f"MemoryError: {memory_message(e)}",
                              "line": None, "function": None, "t": None}
                 except Exception as e:  # a bug of ours, not user code: report it without a traceback
                     reply = {"type": "failed", "outcome": "ERROR", "line": None, "function": None, "t": None,
@@ -150,12 +242,14 @@ class _Worker:
 def main(argv) -> int:
     fd = int(argv[1])
     as_bytes = int(argv[2])
+    options = json.loads(argv[3]) if len(argv) > 3 else {}
     warnings.simplefilter("ignore")
     np.seterr(all="ignore")
     sock = socket.socket(fileno=fd)
+    _register_ctx_fields(options.get("ctx_fields"))
     _warm_up()
-    abi = _lock_down(as_bytes)
-    ipc.send(sock, {"type": "ready", "pid": os.getpid(), "landlock_abi": abi})
+    abi, holds = _lock_down(as_bytes, set(options.get("skip", ())))
+    ipc.send(sock, {"type": "ready", "pid": os.getpid(), "landlock_abi": abi, "protections": holds})
     _Worker(sock).loop()
     return 0
 
