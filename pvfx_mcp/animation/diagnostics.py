@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pvfx_mcp.executor.budget import FieldBudgetExceeded
+
 from .constraints import FLOOR_TOL_REL, ConstraintResult, centroid_speeds, check_constraints, constraint_times
 from .flicker import AttributeFlicker, measure_flicker
 from .sampling import MAX_POINTS, VISIBLE_ALPHA, FieldSamples, evaluate_samples, sample_times, subsample_index
@@ -93,6 +95,9 @@ class Diagnostics:
     phases: list[dict] = field(default_factory=list)  # {"index", "start", "end", "title", **window_stats}
     constraints: list[ConstraintResult] = field(default_factory=list)
     flicker: dict[str, AttributeFlicker] = field(default_factory=dict)
+    skipped_times: tuple[float, ...] = ()  # the call's field-time budget ran out before these (see sampling)
+    flicker_skipped: bool = False  # ... or before the flicker check
+    evaluated_times: tuple[float, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -111,6 +116,9 @@ class Diagnostics:
             "constraints": [c.to_dict() for c in self.constraints],
             "flicker": {k: v.to_dict() for k, v in self.flicker.items()},
             "ok": self.ok,
+            "partial": bool(self.skipped_times) or self.flicker_skipped,
+            "skipped_times": [round(t, 3) for t in self.skipped_times],
+            **({"evaluated_times": [round(t, 3) for t in self.evaluated_times]} if self.skipped_times else {}),
         }
 
     def summary(self) -> str:
@@ -145,6 +153,12 @@ class Diagnostics:
 
         out = [f"{self.n_selected} Gaussians selected (statistics on {self.n_points}), {self.duration:g} s, "
                f"fields: {', '.join(self.changed) or 'none changed anything'}; floor z={self.floor_z:.3f}"]
+        if self.skipped_times:
+            out.append(f"PARTIAL: the call's field-time budget ran out; {len(self.skipped_times)} sample times not "
+                       f"evaluated ({', '.join(f'{t:g}' for t in self.skipped_times[:12])}"
+                       f"{', ...' if len(self.skipped_times) > 12 else ''}), flicker not checked")
+        elif self.flicker_skipped:
+            out.append("PARTIAL: the call's field-time budget ran out before the flicker check")
         for p in self.phases:
             out += block(f"phase {p['index']} {p['start']:g}-{p['end']:g} s '{p['title']}'", p)
         out += block("overall", self.overall)
@@ -171,10 +185,11 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
             phases.append({"index": i, "start": p.start, "end": p.end, "title": p.title,
                            **window_stats(s, s.in_window(p.start, p.end), floor, tol)})
     overall = window_stats(s, np.arange(len(s.times)), floor, tol)
-    results = check_constraints(plan.constraints, s, floor_z=floor_z) if plan is not None else []
+    results = check_constraints(plan.constraints, s, floor_z=floor_z) if plan is not None and len(s.times) else []
     return Diagnostics(
         duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
         floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},
+        skipped_times=s.skipped_times, evaluated_times=tuple(float(t) for t in s.times),
     )
 
 
@@ -198,6 +213,14 @@ def compute_diagnostics(
     xyz, rgb, alpha = frozen_inputs(part)
     extra = constraint_times(plan.constraints, duration) if plan is not None else []
     times = sample_times(duration, plan.phases if plan is not None else None, extra=extra)
-    samples = evaluate_samples(program, executor, xyz, rgb, alpha, times, duration, seed)
-    fl = measure_flicker(program, executor, xyz, rgb, alpha, duration, seed) if flicker else {}
-    return summarise_samples(samples, plan, floor_z=floor_z, n_selected=len(idx), flicker=fl)
+    bounds = [0.0, duration, *(p.end for p in plan.phases)] if plan is not None else [0.0, duration]
+    samples = evaluate_samples(program, executor, xyz, rgb, alpha, times, duration, seed, key_times=[*bounds, *extra])
+    fl, flicker_skipped = {}, flicker and samples.partial
+    if flicker and not samples.partial:
+        try:
+            fl = measure_flicker(program, executor, xyz, rgb, alpha, duration, seed)
+        except FieldBudgetExceeded:  # the call's field-time budget ran out here: flicker not measured
+            flicker_skipped = True
+    out = summarise_samples(samples, plan, floor_z=floor_z, n_selected=len(idx), flicker=fl)
+    out.flicker_skipped = flicker_skipped
+    return out

@@ -34,20 +34,28 @@ def synthetic_points(n: int, seed: int = 0):
 
 
 def check(raw: bytes, n: int, times, duration: float, seed: int, timeout: float) -> dict:
+    """One outcome; ``protections`` lists the sandbox protections missing on this machine (and a note)."""
     from pvfx_mcp.executor import FieldExecutor, FieldFailure, FieldRefused, compile_field
+
+    with FieldExecutor(timeout_s=timeout, workers=1) as ex:
+        result = _run(ex, raw, n, times, duration, seed)
+        missing = ex.missing_protections()
+    result["protections"] = {"missing": missing, "note": ex.protections_note() if missing else ""}
+    return result
+
+
+def _run(ex, raw: bytes, n: int, times, duration: float, seed: int) -> dict:
+    from pvfx_mcp.executor import FieldFailure, FieldRefused, compile_field
 
     try:
         program = compile_field(raw)
     except FieldRefused as e:
         return {**e.to_dict(), "summary": str(e)}
     xyz, rgb, alpha = synthetic_points(n)
-    with FieldExecutor(timeout_s=timeout) as ex:
-        try:
-            ex.evaluate(program, xyz, rgb, alpha, times, duration, seed)
-        except FieldRefused as e:
-            return {**e.to_dict(), "summary": str(e)}
-        except FieldFailure as e:
-            return {**e.to_dict(), "summary": str(e)}
+    try:
+        ex.evaluate(program, xyz, rgb, alpha, times, duration, seed)
+    except (FieldRefused, FieldFailure) as e:
+        return {**e.to_dict(), "summary": str(e)}
     fns = ", ".join(sorted(program.functions))
     msg = f"{fns} ran at t = {', '.join(f'{t:g}' for t in times)} on {n:,} points ({program.style} style)"
     return {"outcome": "OK", "message": msg, "line": None, "functions": sorted(program.functions),
@@ -68,4 +76,6 @@ def run(args) -> int:
         print(json.dumps({k: v for k, v in result.items() if k != "summary"}))
     else:
         print(result["summary"], file=sys.stdout)
+        if result["protections"]["note"]:
+            print(f"NOTE: {result['protections']['note']}", file=sys.stdout)
     return 0 if result["outcome"] == "OK" else 1

@@ -120,7 +120,10 @@ MAX_RANGE_ITEMS = 4_096
 MAX_ARRAY_BYTES = 512 * 2**20
 MAX_ARRAY_FLOAT64 = MAX_ARRAY_BYTES // 8
 MAX_LIVE_BYTES = 2 * 2**30
-MAX_SEQUENCE_ITEMS = MAX_ARRAY_FLOAT64  # Python lists/tuples made by `*` repetition
+# Values one constructor (zeros ones full arange linspace), rng draw or broadcast_to may ask for
+# (refused from the arguments, with the function's name, before the allocator is reached).
+MAX_CONSTRUCTOR_ELEMENTS = 64 * 2**20
+MAX_SEQUENCE_ITEMS = MAX_CONSTRUCTOR_ELEMENTS  # Python lists/tuples made by `*` repetition
 MAX_INT_BITS = 4_096  # Python integers made by `*` and `**`
 MAX_POW_EXPONENT = 64
 MAX_POW_RESULT_BITS = MAX_INT_BITS
@@ -132,8 +135,6 @@ DEFAULT_TIMEOUT_S = 2.0
 # Field time one tool call may spend (time in a queue for a worker does not count).
 DEFAULT_CALL_BUDGET_S = 20.0
 DEFAULT_MEMORY_LIMIT_BYTES = 3 << 30
-# Kept for callers of the old name: the constructor cap in float64 values.
-MAX_CONSTRUCTOR_ELEMENTS = MAX_ARRAY_FLOAT64
 
 # What the worker relies on, and what is lost where a protection is missing (reported at start-up
 # and in check-field / set_field results).
@@ -223,8 +224,9 @@ Not allowed: imports, strings (other than docstrings), names starting with `_`, 
 
 Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample and {DEFAULT_CALL_BUDGET_S:g} s of field time per tool call
 (a call that runs out returns what it evaluated and says which times); one array at most
-{MAX_ARRAY_BYTES // 2**20} MiB ({MAX_ARRAY_FLOAT64 // 2**20} M float64 values) however it is made (constructors,
-broadcasting, indexing, `astype`, rng draws), all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB,
+{MAX_ARRAY_BYTES // 2**20} MiB however it is made (constructors, broadcasting, indexing, `astype`, rng draws),
+`{"`, `".join(SIZE_CHECKED)}`, rng draws and `np.broadcast_to` at most {MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values,
+all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB,
 3 GiB of address space; no file writes and no network. Python integers at most {MAX_INT_BITS} bits
 (`**` exponent at most {MAX_POW_EXPONENT}), lists made by `*` at most {MAX_SEQUENCE_ITEMS // 2**20} M items.
 """

@@ -44,16 +44,9 @@ SIZE_ADVICE = ("work per point (arrays of N or (N, 3)), not per pair of points: 
                "broadcast, np.broadcast_to or a big size= makes N x N")
 
 
-def size_refusal(what: str, nbytes: int, shape=None) -> FieldSizeError:
-    shape_txt = f" (shape {tuple(int(s) for s in shape)})" if shape is not None else ""
-    return FieldSizeError(f"{what} needs {_fmt_bytes(nbytes)}{shape_txt}; one array may hold at most "
-                          f"{C.MAX_ARRAY_BYTES // 2**20} MiB ({C.MAX_ARRAY_FLOAT64 // 2**20} M float64 values): "
-                          f"{SIZE_ADVICE}")
-
-
 def _check_result(name, value):
     if isinstance(value, np.ndarray) and value.dtype.kind not in _NUMERIC_KINDS:
-        raise TypeError(f"np.{name} produced a {value.dtype} array; only numeric arrays are allowed "
+        raise TypeError(f"np.{name} produced an array of dtype {value.dtype}; only numeric arrays are allowed "
                         "(build arrays from numbers and arrays, not other objects)")
     return value
 
@@ -62,33 +55,52 @@ def _is_dtype_like(v) -> bool:
     return isinstance(v, (type, np.dtype))
 
 
+def _dtype_spec(v) -> bool:
+    """A dtype or a sub-array dtype spec such as (np.float64, (4096, 8192))."""
+    return _is_dtype_like(v) or (isinstance(v, tuple) and len(v) == 2 and _is_dtype_like(v[0]))
+
+
 def _check_dtype_value(name, v):
-    if v is None or v in _DTYPES or v in (float, int):
+    base = v[0] if isinstance(v, tuple) else v
+    if base is None or base in _DTYPES or base in (float, int):
         return
     raise TypeError(f"np.{name}: dtype must be one of np.float32, np.float64, np.int32, np.int64")
 
 
 def _check_dtype(name, args, kwargs):
-    """dtype= and any positional dtype (np.zeros(4, np.float32)); compound dtypes such as the sub-array
-    (np.float64, (4096, 8192)) are refused wherever they appear."""
+    """dtype= and any positional dtype (np.zeros(4, np.float32)). A sub-array dtype (np.float64, (4096, 8192))
+    multiplies every element: the size checks count it (see _element_size), the element type must be allowed."""
     if "dtype" in kwargs:
         _check_dtype_value(name, kwargs["dtype"])
     for a in args:
-        if _is_dtype_like(a):
+        if _dtype_spec(a):
             _check_dtype_value(name, a)
-        elif isinstance(a, (tuple, list)) and any(_is_dtype_like(x) for x in a[:4]):
-            raise TypeError(f"np.{name}: compound dtypes are not allowed; dtype must be one of np.float32, "
-                            "np.float64, np.int32, np.int64")
 
 
-def _itemsize(args, kwargs, default=8) -> int:
+def _element_size(args, kwargs) -> tuple[int, int]:
+    """(values per element, bytes per value) of the requested dtype: a sub-array dtype
+    (np.float64, (4096, 8192)) makes every element 4096 x 8192 values."""
     dt = kwargs.get("dtype")
     if dt is None:
-        dt = next((a for a in args if _is_dtype_like(a)), None)
+        dt = next((a for a in args if _dtype_spec(a)), None)
+    if dt is None:
+        return 1, 8
     try:
-        return np.dtype(dt).itemsize if dt is not None else default
-    except TypeError:
-        return default
+        d = np.dtype(dt)
+    except (TypeError, ValueError, OverflowError, MemoryError):
+        return 1, 8
+    base = d.base if d.shape else d
+    return (math.prod(d.shape) if d.shape else 1), base.itemsize
+
+
+def check_values(what: str, values: int, value_bytes: int = 8, shape=None) -> None:
+    """Refuses a request for more than MAX_CONSTRUCTOR_ELEMENTS values or MAX_ARRAY_BYTES, before allocating."""
+    nbytes = values * value_bytes
+    if values > C.MAX_CONSTRUCTOR_ELEMENTS or nbytes > C.MAX_ARRAY_BYTES:
+        shape_txt = f" (shape {tuple(int(s) for s in shape)})" if shape is not None else ""
+        raise FieldSizeError(f"{what} asks for {_fmt_count(values)} values ({_fmt_bytes(nbytes)}){shape_txt}; one "
+                             f"array may hold at most {C.MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values and "
+                             f"{C.MAX_ARRAY_BYTES // 2**20} MiB: {SIZE_ADVICE}")
 
 
 def _wrap(name, fn):
@@ -120,9 +132,8 @@ def _sized(name, fn, count_of):
             n = count_of(*args, **kwargs)
         except (TypeError, ValueError, OverflowError):
             n = 0  # numpy reports the bad argument itself
-        nbytes = n * _itemsize(args, kwargs)
-        if nbytes > C.MAX_ARRAY_BYTES:
-            raise size_refusal(f"np.{name} of {_fmt_count(n)} values", nbytes)
+        per, value_bytes = _element_size(args, kwargs)
+        check_values(f"np.{name}", n * per, value_bytes)
         return _check_result(name, fn(*args, **kwargs))
 
     curated.__name__ = name
@@ -135,7 +146,7 @@ def _shape_count(shape, *a, **k):
 
 
 def _arange_count(*args, **kwargs):
-    a = [x for x in args if not _is_dtype_like(x)] + [kwargs[k] for k in ("start", "stop", "step") if k in kwargs]
+    a = [x for x in args if not _dtype_spec(x)] + [kwargs[k] for k in ("start", "stop", "step") if k in kwargs]
     if len(a) == 1:
         start, stop, step = 0, a[0], 1
     elif len(a) == 2:
@@ -155,9 +166,12 @@ def _linspace_count(start, stop, num=50, *a, **k):
 
 
 def _broadcast_to(array, shape, *args, **kwargs):
-    n = _count(shape)
-    if n > C.MAX_ARRAY_FLOAT64:
-        raise size_refusal(f"np.broadcast_to a view of {_fmt_count(n)} values", n * 8, shape=shape)
+    """A view, not an allocation, but every later use of it costs its full size: capped like an array."""
+    try:
+        n = _count(shape)
+    except (TypeError, ValueError, OverflowError):
+        n = 0
+    check_values("np.broadcast_to", n, int(getattr(array, "itemsize", 8)), shape=shape if n else None)
     return np.broadcast_to(array, shape, *args, **kwargs)
 
 
@@ -209,8 +223,7 @@ class SafeRng:
             params = list(args[:size_pos]) + [kwargs[k] for k in _RNG_PARAMS[method] if k in kwargs]
             n = _count(np.broadcast_shapes(*(np.shape(p) for p in params))) if params else 1
         _check_dtype(f"rng.{method}", (), kwargs)
-        if n * 8 > C.MAX_ARRAY_BYTES:
-            raise size_refusal(f"rng.{method} of {_fmt_count(n)} samples", n * 8)
+        check_values(f"rng.{method}", n)
         return getattr(self._gen, method)(*args, **kwargs)
 
     def normal(self, *args, **kwargs):

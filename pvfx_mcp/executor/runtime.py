@@ -77,7 +77,7 @@ def memory_message(exc: MemoryError) -> str:
         nbytes, kind, live = refusal
         if kind == "array":
             return (f"{what} needs {_fmt_bytes(nbytes)}; one array may hold at most {C.MAX_ARRAY_BYTES // 2**20} MiB "
-                    f"({C.MAX_ARRAY_FLOAT64 // 2**20} M float64 values): {SIZE_ADVICE}")
+                    f"(64 M float64 values): {SIZE_ADVICE}")
         return (f"{what} needs {_fmt_bytes(nbytes)} while the field already holds {_fmt_bytes(live or 0)}; all "
                 f"arrays alive at once may hold at most {C.MAX_LIVE_BYTES // 2**30} GiB: drop big temporaries "
                 f"and {SIZE_ADVICE}")

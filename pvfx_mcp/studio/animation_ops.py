@@ -11,12 +11,14 @@ from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, versi
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
-from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
+from pvfx_mcp.executor.budget import FieldBudgetExceeded
+from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress
 from pvfx_mcp.studio.facts import r, selection_facts
 
 MAX_HYPOTHESES = 8
+FIELD_CALL_BUDGET_S = DEFAULT_CALL_BUDGET_S  # field time one set_field/diagnose may spend (queue time excluded)
 
 
 class AnimationOps:
@@ -95,14 +97,36 @@ class AnimationOps:
 
     def _diagnose(self, anim: Animation, program, owner: str) -> dict:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
-        then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field."""
+        then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field.
+        All of it runs as ``owner`` within one field-time budget; when that runs out the diagnostics are
+        partial and ``field_time`` says which times were evaluated."""
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
-        self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
-        report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
-        out = report.to_dict()
-        out["summary"] = report.summary()
+        dry_times = self.default_times(anim)
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S) as scope:
+            # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
+            try:
+                self.executor.evaluate(program, xyz, rgb, alpha, dry_times, anim.duration, anim.seed)
+                dry_missing = []
+            except FieldBudgetExceeded as e:
+                dry_missing = e.times_missing
+            report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
+                                                                  anim.current_plan, anim.seed)
+        budget = scope.budget.report()
+        if report is not None:
+            out = report.to_dict()
+            out["summary"] = report.summary()
+        else:
+            per = scope.budget.per_sample_s()
+            out = {"ok": None, "partial": True, "skipped_times": [], "constraints": [], "flicker": {},
+                   "summary": (f"PARTIAL: the field-time budget of {budget['budget_s']:g} s ran out during the dry run "
+                               f"on the whole selection ({len(dry_times) - len(dry_missing)} of {len(dry_times)} "
+                               f"times evaluated" + (f", about {per:.2g} s per time sample" if per else "") +
+                               "); no diagnostics. Make the field faster (vectorise loops with numpy)")}
+        out["field_time"] = {**budget, "dry_run_times": dry_times, "dry_run_skipped": dry_missing}
+        note = self.executor.protections_note()
+        if note:
+            out["protections"] = note
         return out
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
@@ -124,11 +148,15 @@ class AnimationOps:
             updated.set_diagnostics(hyp_name, version.number, diagnostics)
             self._save_animation(updated)
             self.animations[anim.id] = updated
-        return {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
-                "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
-                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
-                "next": "render_snapshots(animation_id) to look at it, then score(...); "
-                        "diagnose(...) has every number"}
+        out = {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
+               "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
+               "summary": diagnostics["summary"], "checks": _checks(diagnostics),
+               "field_time": _field_time(diagnostics),
+               "next": "render_snapshots(animation_id) to look at it, then score(...); "
+                       "diagnose(...) has every number"}
+        if diagnostics.get("protections"):
+            out["protections"] = diagnostics["protections"]
+        return out
 
     def _program_for(self, anim: Animation, hypothesis: str, version: int | None):
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
@@ -306,6 +334,19 @@ def _hypothesis_name(name: str) -> str:
     if not name or len(name) > 32 or not all(c.isalnum() or c in "-_" for c in name):
         raise InvalidArgument(f"hypothesis names are 1-32 letters, digits, '-' or '_' (got {name!r}); e.g. 'A', 'B'")
     return name
+
+
+def _field_time(diagnostics: dict) -> dict:
+    """How much field time the call used and waited for; when the budget ran out, which times the dry run
+    (whole selection) and the diagnostics (sampled) evaluated and which they skipped."""
+    ft = dict(diagnostics.get("field_time") or {})
+    dry, dry_skipped = ft.pop("dry_run_times", []), ft.pop("dry_run_skipped", [])
+    ft["partial"] = bool(diagnostics.get("partial"))
+    if ft["partial"]:
+        ft["dry_run"] = {"evaluated": [t for t in dry if t not in dry_skipped], "skipped": dry_skipped}
+        ft["diagnostics"] = {"evaluated": diagnostics.get("evaluated_times", []),
+                             "skipped": diagnostics.get("skipped_times", [])}
+    return ft
 
 
 def _checks(diagnostics: dict) -> dict:
