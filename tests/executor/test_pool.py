@@ -1,0 +1,186 @@
+"""The worker pool: fair scheduling between owners, per-call budgets, queue time, faults."""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from pvfx_mcp.executor import FieldExecutor, FieldFailure, Outcome, compile_field
+from pvfx_mcp.executor.budget import FieldBudget, FieldBudgetExceeded
+from pvfx_mcp.executor.pool import default_pool_size
+from pvfx_mcp.executor.scheduler import FairScheduler
+
+from .conftest import synthetic_points
+
+N = 20_000
+# about 0.1-0.5 s of numpy per sample on a 2-core machine, however loaded (the tests measure, never assume)
+SLOW = compile_field("def centers(t, xyz, ctx):\n    k = 0.0\n    for i in range(1500):\n"
+                     "        k = k + np.sin(xyz[:, 0] + i).mean()\n    return xyz + t + 0.0 * k\n")
+FAST = compile_field("def centers(t, xyz, ctx):\n    return xyz + t\n")
+
+
+@pytest.fixture(scope="module")
+def pool():
+    with FieldExecutor(timeout_s=20.0, workers=2) as ex:
+        xyz, rgb, alpha = synthetic_points(N)
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7)  # start a worker
+        yield ex
+
+
+def _points():
+    return synthetic_points(N)
+
+
+def _busy(ex, deadline=30.0):
+    t0 = time.monotonic()
+    while not ex.busy_pids():
+        assert time.monotonic() - t0 < deadline, "no worker became busy"
+        time.sleep(0.01)
+    return ex.busy_pids()
+
+
+# ---- the scheduler alone ---------------------------------------------------------------
+
+def test_scheduler_caps_each_owner_and_serves_the_least_used_first():
+    s = FairScheduler(slots=2)
+    assert s.per_owner == 1
+    s.acquire("a")
+    got = []
+
+    def second_for_a():
+        try:
+            got.append(s.acquire("a", timeout=0.3))
+        except TimeoutError:
+            got.append("timed out")
+
+    t = threading.Thread(target=second_for_a, daemon=True)
+    t.start()
+    t.join()
+    assert got == ["timed out"]  # a second slot for "a" would leave none for anyone else
+    assert s.acquire("b", timeout=1.0) < 0.5  # "b" finds the other slot free
+    s.release("a", 5.0)  # "a" used 5 s
+    s.release("b", 0.1)
+    s.acquire("a")
+    s.acquire("b")
+    order = []
+    waiters = [threading.Thread(target=lambda o=o: (s.acquire(o), order.append(o)), daemon=True) for o in ("a", "c")]
+    for w in waiters:
+        w.start()
+    time.sleep(0.2)
+    assert s.should_yield("b", pending_s=0.0) is True  # "c" (no usage yet) waits behind "b" (0.1 s)
+    s.release("b", 0.0)
+    time.sleep(0.2)
+    assert order == ["c"]  # the quiet owner first, although "a" asked first
+    s.release("a", 0.0)
+    time.sleep(0.2)
+    assert order == ["c", "a"]
+
+
+def test_pool_is_sized_to_the_machine(monkeypatch):
+    cpus = len(os.sched_getaffinity(0))
+    assert 1 <= default_pool_size() <= min(cpus, 8)
+    monkeypatch.setenv("PVFX_FIELD_WORKERS", "3")
+    assert default_pool_size() == 3
+
+
+# ---- budgets ---------------------------------------------------------------------------
+
+def test_a_call_stops_at_its_budget_with_the_partial_result(pool):
+    xyz, rgb, alpha = _points()
+    times = [0.5 * i for i in range(9)]
+    with pool.scope("budget-test", budget_s=1.5) as scope:
+        t0 = time.monotonic()
+        with pytest.raises(FieldBudgetExceeded) as info:
+            pool.evaluate(SLOW, xyz, rgb, alpha, times, 4.0, 7)
+        wall = time.monotonic() - t0
+        e = info.value
+        assert e.outcome is Outcome.TIMEOUT and "budget of 1.5 s" in str(e)
+        assert e.times_done + e.times_missing == times and e.times_missing
+        assert len(e.frames) == len(e.times_done)
+        for t, fr in zip(e.times_done, e.frames):
+            np.testing.assert_allclose(fr["centers"], xyz + np.float32(t), rtol=1e-6)
+        assert scope.budget.exhausted and scope.budget.used_s <= 1.5 + 0.4
+        assert wall < 1.5 + 2.0
+        t1 = time.monotonic()
+        with pytest.raises(FieldBudgetExceeded) as again:  # the rest of the call gets nothing more
+            pool.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7)
+        assert again.value.frames == [] and time.monotonic() - t1 < 0.5
+    assert scope.budget.report()["exhausted"] is True
+    [fr] = pool.evaluate(FAST, xyz, rgb, alpha, [1.0], 4.0, 7)  # outside the scope: works (a fresh worker)
+    np.testing.assert_allclose(fr["centers"], xyz + 1.0)
+
+
+def test_waiting_for_a_worker_is_not_field_time(pool):
+    xyz, rgb, alpha = _points()
+    first = {}
+
+    def slow_call():
+        with pool.scope("same-session", budget_s=60.0):
+            first["frames"] = pool.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.1], 4.0, 7)
+
+    th = threading.Thread(target=slow_call)
+    th.start()
+    _busy(pool)
+    with pool.scope("same-session", budget_s=60.0) as scope:  # the same owner: its one slot is taken
+        pool.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7)
+    th.join()
+    b = scope.budget
+    assert b.queue_wait_s > 0.05 and b.used_s < b.queue_wait_s, b.report()
+    assert len(first["frames"]) == 2
+
+
+def test_a_slow_session_does_not_hold_up_another(pool):
+    xyz, rgb, alpha = _points()
+    done = {}
+
+    def slow_session():
+        with pool.scope("slow", budget_s=None):
+            pool.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5, 1.0, 1.5], 4.0, 7)
+        done["slow"] = time.monotonic()
+
+    th = threading.Thread(target=slow_session)
+    th.start()
+    _busy(pool)
+    with pool.scope("fast", budget_s=20.0) as scope:
+        for t in (0.0, 1.0, 2.0):
+            pool.evaluate(FAST, xyz, rgb, alpha, [t], 4.0, 7)
+    done["fast"] = time.monotonic()
+    th.join()
+    assert done["fast"] < done["slow"]  # served beside the slow field, not after it
+    assert scope.budget.queue_wait_s < 0.5, scope.budget.report()
+
+
+def test_killing_a_worker_mid_sample_is_a_clear_error_and_the_next_call_works(pool):
+    xyz, rgb, alpha = _points()
+    result = {}
+
+    def victim():
+        try:
+            with pool.scope("victim", budget_s=None):
+                pool.evaluate(SLOW, xyz, rgb, alpha, [0.0, 1.0, 2.0], 4.0, 7)
+        except FieldFailure as e:
+            result["error"] = e
+
+    th = threading.Thread(target=victim)
+    th.start()
+    [pid] = _busy(pool)
+    time.sleep(0.05)
+    os.kill(pid, signal.SIGKILL)
+    th.join(timeout=30)
+    e = result["error"]
+    assert "killed (signal 9" in e.message and "next call starts a fresh worker" in e.message
+    assert e.t in (0.0, 1.0, 2.0)
+    with pool.scope("victim", budget_s=None):
+        [fr] = pool.evaluate(FAST, xyz, rgb, alpha, [0.5], 4.0, 7)
+    np.testing.assert_allclose(fr["centers"], xyz + 0.5)
+    assert pid not in pool.busy_pids()
+
+
+def test_budgets_can_be_passed_explicitly(pool):
+    xyz, rgb, alpha = _points()
+    b = FieldBudget(30.0)
+    pool.evaluate(FAST, xyz, rgb, alpha, [0.0, 1.0], 4.0, 7, owner="explicit", budget=b)
+    assert b.samples == 2 and 0 < b.used_s < 30.0 and not b.exhausted
