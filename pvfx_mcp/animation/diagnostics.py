@@ -118,7 +118,8 @@ class Diagnostics:
             "ok": self.ok,
             "partial": bool(self.skipped_times) or self.flicker_skipped,
             "skipped_times": [round(t, 3) for t in self.skipped_times],
-            **({"evaluated_times": [round(t, 3) for t in self.evaluated_times]} if self.skipped_times else {}),
+            **({"evaluated_times": [round(t, 3) for t in self.evaluated_times], "flicker_checked": False}
+               if self.skipped_times or self.flicker_skipped else {}),
         }
 
     def summary(self) -> str:

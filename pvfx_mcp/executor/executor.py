@@ -145,7 +145,7 @@ def check_ctx_extra(ctx_extra: Mapping | None, n: int) -> tuple[dict, dict]:
                 raise InvalidArgument(f"ctx_extra: {name} must be a numeric array")
             want = tuple(n if d == "N" else d for d in f.shape)
             if len(want) != arr.ndim or any(w != "M" and w != s for w, s in zip(want, arr.shape)):
-                shape_txt = "(" + ", ".join(str(d) for d in f.shape) + ")"
+                shape_txt = "(" + ", ".join(str(d) for d in f.shape) + ("," if len(f.shape) == 1 else "") + ")"
                 raise InvalidArgument(f"ctx_extra: {name} must have shape {shape_txt} (N = {n}); got {arr.shape}")
             if f.dtype == "float32" and arr.dtype.kind == "f" and not np.isfinite(arr).all():
                 raise InvalidArgument(f"ctx_extra: {name} must be finite")

@@ -125,8 +125,12 @@ class Worker:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def exit_signal(self) -> int | None:
-        rc = self.proc.poll()
+    def exit_signal(self, wait: float = 1.0) -> int | None:
+        """The signal that ended the process (waiting up to ``wait`` s for it to be reaped), else None."""
+        try:
+            rc = self.proc.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            rc = None
         return -rc if rc is not None and rc < 0 else None
 
     def kill(self) -> None:

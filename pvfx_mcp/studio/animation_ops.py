@@ -345,13 +345,14 @@ def _field_time(diagnostics: dict) -> dict:
     if ft["partial"]:
         ft["dry_run"] = {"evaluated": [t for t in dry if t not in dry_skipped], "skipped": dry_skipped}
         ft["diagnostics"] = {"evaluated": diagnostics.get("evaluated_times", []),
-                             "skipped": diagnostics.get("skipped_times", [])}
+                             "skipped": diagnostics.get("skipped_times", []),
+                             "flicker_checked": diagnostics.get("flicker_checked", False)}
     return ft
 
 
 def _checks(diagnostics: dict) -> dict:
     """The pass/fail part of the diagnostics, compact (the summary text carries the numbers)."""
-    return {"ok": diagnostics.get("ok"),
+    return {"ok": diagnostics.get("ok"), "complete": not diagnostics.get("partial"),
             "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
                             for c in diagnostics.get("constraints", [])],
             "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}

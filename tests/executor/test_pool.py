@@ -88,22 +88,30 @@ def test_pool_is_sized_to_the_machine(monkeypatch):
 
 # ---- budgets ---------------------------------------------------------------------------
 
+def _per_sample_s(ex, prog) -> float:
+    xyz, rgb, alpha = _points()
+    t0 = time.monotonic()
+    ex.evaluate(prog, xyz, rgb, alpha, [0.0, 0.1], 4.0, 7, owner="probe")
+    return (time.monotonic() - t0) / 2
+
+
 def test_a_call_stops_at_its_budget_with_the_partial_result(pool):
     xyz, rgb, alpha = _points()
     times = [0.5 * i for i in range(9)]
-    with pool.scope("budget-test", budget_s=1.5) as scope:
+    budget = max(0.5, 3.5 * _per_sample_s(pool, SLOW))  # room for about three of the nine samples
+    with pool.scope("budget-test", budget_s=budget) as scope:
         t0 = time.monotonic()
         with pytest.raises(FieldBudgetExceeded) as info:
             pool.evaluate(SLOW, xyz, rgb, alpha, times, 4.0, 7)
         wall = time.monotonic() - t0
         e = info.value
-        assert e.outcome is Outcome.TIMEOUT and "budget of 1.5 s" in str(e)
+        assert e.outcome is Outcome.TIMEOUT and f"budget of {budget:g} s" in str(e)
         assert e.times_done + e.times_missing == times and e.times_missing
         assert len(e.frames) == len(e.times_done)
         for t, fr in zip(e.times_done, e.frames):
             np.testing.assert_allclose(fr["centers"], xyz + np.float32(t), rtol=1e-6)
-        assert scope.budget.exhausted and scope.budget.used_s <= 1.5 + 0.4
-        assert wall < 1.5 + 2.0
+        assert scope.budget.exhausted and scope.budget.used_s <= budget + 0.4
+        assert wall < budget + 2.0
         t1 = time.monotonic()
         with pytest.raises(FieldBudgetExceeded) as again:  # the rest of the call gets nothing more
             pool.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7)
