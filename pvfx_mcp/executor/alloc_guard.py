@@ -117,14 +117,16 @@ def install(max_array_bytes: int, max_live_bytes: int) -> bool:
         d_calloc = _PY_CALLOC(addr(default.allocator.calloc))
         d_realloc = _PY_REALLOC(addr(default.allocator.realloc))
 
-        def c_malloc(ctx, size):
-            return d_malloc(ctx, size) if _request_ok(size) else None
+        small = min(_LIVE_CHECK_FROM, _State.max_array)  # below this no check can refuse: the fast path
 
-        def c_calloc(ctx, nelem, elsize):
-            return d_calloc(ctx, nelem, elsize) if _request_ok(nelem * elsize) else None
+        def c_malloc(ctx, size, small=small):
+            return d_malloc(ctx, size) if size < small or _request_ok(size) else None
 
-        def c_realloc(ctx, ptr, size):
-            return d_realloc(ctx, ptr, size) if _request_ok(size) else None
+        def c_calloc(ctx, nelem, elsize, small=small):
+            return d_calloc(ctx, nelem, elsize) if nelem * elsize < small or _request_ok(nelem * elsize) else None
+
+        def c_realloc(ctx, ptr, size, small=small):
+            return d_realloc(ctx, ptr, size) if size < small or _request_ok(size) else None
 
         callbacks = (_MALLOC(c_malloc), _CALLOC(c_calloc), _REALLOC(c_realloc))
         handler = _Handler(HANDLER_NAME, 1, _Allocator(default.allocator.ctx, *callbacks, default.allocator.free))
