@@ -222,24 +222,26 @@ Statements: assignment (also tuple unpacking, `+=` etc. on names and slices), `i
 Not allowed: imports, strings (other than docstrings), names starting with `_`, lambda, comprehensions,
 `while`, `try`, `with`, `class`, `global`, `del`, recursion (other than the paper-style phase chaining).
 
-Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample and {DEFAULT_CALL_BUDGET_S:g} s of field time per tool call
-(a call that runs out returns what it evaluated and says which times); one array at most
-{MAX_ARRAY_BYTES // 2**20} MiB however it is made (constructors, broadcasting, indexing, `astype`, rng draws),
-`{"`, `".join(SIZE_CHECKED)}`, rng draws and `np.broadcast_to` at most {MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values,
-all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB,
-3 GiB of address space; no file writes and no network. Python integers at most {MAX_INT_BITS} bits
-(`**` exponent at most {MAX_POW_EXPONENT}), lists made by `*` at most {MAX_SEQUENCE_ITEMS // 2**20} M items.
+Limits: {DEFAULT_TIMEOUT_S:g} s wall-clock per time sample; {DEFAULT_CALL_BUDGET_S:g} s of field time per `set_field`
+(a call that runs out keeps what it evaluated and says which times it skipped). Memory: any one array
+at most {MAX_ARRAY_BYTES // 2**20} MiB however it is made (constructors, broadcasting, indexing, `astype`, rng draws);
+`{"`, `".join(SIZE_CHECKED)}`, rng draws and `np.broadcast_to` at most {MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values;
+all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB; 3 GiB of address space. Python integers at most
+{MAX_INT_BITS} bits (`**` exponent at most {MAX_POW_EXPONENT}); lists made by `*` at most {MAX_SEQUENCE_ITEMS // 2**20} M items.
+No file writes, no network.
 """
 
 
 CONTRACT_MARKDOWN = contract_markdown()
 
-SANDBOX_NOTES = """\
+SANDBOX_NOTES = f"""\
 Where it runs: every call runs in a separate worker process (never the server), started with
-minimal builtins and the curated namespace, inputs mapped read-only from shared memory,
-RLIMIT_AS (3 GiB default), RLIMIT_FSIZE 0, RLIMIT_CORE 0, and a wall-clock deadline after which the
-worker is SIGKILLed and replaced by a warm spare. Where the kernel has Landlock (ABI >= 1) the worker
-also loses all file-system access it did not already hold (and, with ABI >= 4, TCP bind/connect);
-where it has not, only the rlimits apply (file writes fail with EFBIG, but a file could still be
-created empty), and the AST allowlist is the only barrier against reaching `open`.
+minimal builtins and the curated namespace, inputs mapped read-only from shared memory, numpy
+allocations capped in the worker's allocator ({MAX_ARRAY_BYTES // 2**20} MiB per array, {MAX_LIVE_BYTES // 2**30} GiB alive),
+RLIMIT_AS (3 GiB default), RLIMIT_FSIZE 0, RLIMIT_CORE 0, RLIMIT_NPROC 0 (a worker started as root
+first becomes `nobody`, so that the limit holds), and a wall-clock deadline after which the worker
+is SIGKILLed and replaced by a warm spare. Where the kernel has Landlock (ABI >= 1) the worker also
+loses all file-system access it did not already hold (and, with ABI >= 4, TCP bind/connect). Each
+worker probes every protection when it starts; a missing one ({", ".join(PROTECTIONS)}) is logged at
+start-up and named in check-field and set_field results.
 """

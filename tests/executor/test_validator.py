@@ -87,3 +87,50 @@ def test_contract_markdown_quotes_the_lists():
     for name in NP_FUNCTIONS:
         assert name in CONTRACT_MARKDOWN
     assert "centers(t, xyz, ctx)" in CONTRACT_MARKDOWN and "compute_opacities" in CONTRACT_MARKDOWN
+
+
+def test_readme_quotes_the_contract_as_generated():
+    from pathlib import Path
+
+    from pvfx_mcp.executor.contract import contract_markdown
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    body = contract_markdown().split("\n", 2)[2].strip()
+    assert body in readme, "README's field-contract section is out of date: paste contract_markdown() there"
+
+
+@pytest.mark.parametrize("src,want", [
+    ("k = 3\n    k *= 4\n    return xyz * k", 12.0),  # `*=` on a name
+    ("out = xyz.copy()\n    out[:, 0:2] *= 2.0\n    return out - xyz", None),  # on a slice: in place
+    ("a = [1.0, 2.0]\n    b = a\n    a *= 2\n    return xyz * len(b)", 4.0),  # lists in place, like Python
+    ("c = [xyz.copy()]\n    c[0][:, 2] *= 3.0\n    return c[0] / xyz * 0.0 + 1.0", 1.0),
+])
+def test_guarded_multiplication_keeps_python_semantics(src, want):
+    import numpy as np
+
+    from pvfx_mcp.executor.runtime import evaluate_frame, make_inputs
+
+    prog = compile_field(f"def centers(t, xyz, ctx):\n    {src}\n")
+    xyz = np.arange(1, 13, dtype=np.float32).reshape(4, 3)
+    out = evaluate_frame(prog, make_inputs(xyz, xyz, xyz[:, 0]), 0.0, 4.0, 7, ["centers"])["centers"]
+    if want is None:
+        np.testing.assert_array_equal(out[:, :2], xyz[:, :2])
+        np.testing.assert_array_equal(out[:, 2], 0)
+    else:
+        np.testing.assert_allclose(out, xyz * want if want != 1.0 else np.ones_like(xyz))
+
+
+def test_subscript_multiply_evaluates_container_and_index_once():
+    import numpy as np
+
+    from pvfx_mcp.executor.runtime import evaluate_frame, make_inputs
+
+    # the index draws from the rng: evaluated twice it would draw different rows
+    prog = compile_field("def centers(t, xyz, ctx):\n    out = xyz.copy()\n"
+                         "    out[ctx.rng.integers(0, ctx.n, size=2)] *= 0.0\n    return out\n")
+    xyz = np.arange(1, 301, dtype=np.float32).reshape(100, 3)
+    out = evaluate_frame(prog, make_inputs(xyz, xyz, xyz[:, 0]), 0.0, 4.0, 7, ["centers"])["centers"]
+    rows = np.random.default_rng(7).integers(0, 100, size=2)
+    expect = xyz.copy()
+    expect[rows] *= 0.0
+    np.testing.assert_array_equal(out, expect)
