@@ -172,7 +172,8 @@ class FieldExecutor:
         self._seg_lock = threading.Lock()
         self._results = ResultPool(_RESULT_POOL_BYTES)
         self._out_bytes = max(64 << 20, _OUTPUT_BYTES_TOTAL // self.pool_size)
-        self._estimates: "OrderedDict[tuple, float]" = OrderedDict()  # (sha256, n) -> seconds per sample
+        self._estimates: "OrderedDict[tuple, float]" = OrderedDict()  # (sha256, n, run) -> seconds per sample
+        self._est_lock = threading.Lock()
         self._protections: dict | None = None
         self._protections_ready = threading.Event()
         self._closed = False
@@ -276,6 +277,11 @@ class FieldExecutor:
                 w.close()
             try:
                 w = self._spare.take()
+            except (WorkerGone, TimeoutError, OSError) as e:
+                with self._idle_lock:
+                    self._idle.append(None)
+                raise FieldFailure(Outcome.ERROR, "a field worker could not be started (the machine may be out of "
+                                   "memory or processes); try again") from e
             except BaseException:
                 with self._idle_lock:
                     self._idle.append(None)
@@ -392,7 +398,8 @@ class FieldExecutor:
         return refs, bounds
 
     def _slice_size(self, job: "_Job", left: int, per_chunk: int) -> int:
-        est = self._estimates.get(job.cost_key)
+        with self._est_lock:
+            est = self._estimates.get(job.cost_key)
         size = 1 if est is None else max(1, int(SLICE_TARGET_S / max(est, 1e-6)))
         return max(1, min(size, per_chunk, left))
 
@@ -491,11 +498,12 @@ class FieldExecutor:
 
     def _note_cost(self, job: "_Job", seconds: float) -> None:
         key = job.cost_key
-        old = self._estimates.get(key)
-        self._estimates[key] = seconds if old is None else 0.5 * old + 0.5 * seconds
-        self._estimates.move_to_end(key)
-        while len(self._estimates) > 512:
-            self._estimates.popitem(last=False)
+        with self._est_lock:
+            old = self._estimates.get(key)
+            self._estimates[key] = seconds if old is None else 0.5 * old + 0.5 * seconds
+            self._estimates.move_to_end(key)
+            while len(self._estimates) > 512:
+                self._estimates.popitem(last=False)
 
     def _run_chunk(self, w: Worker, msg: dict, chunk: list, job: "_Job") -> None:
         budget = job.budget
