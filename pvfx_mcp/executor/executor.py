@@ -261,7 +261,7 @@ class FieldExecutor:
     # ---- workers ---------------------------------------------------------
     def _take_worker(self, key) -> Worker:
         """An idle worker (one that holds these inputs when possible), started if needed. The caller holds
-        a scheduler slot, so there is one."""
+        a scheduler slot, so there is an entry; it gives it back with _give_back (None if this raised)."""
         if self._closed:
             raise InvalidArgument("the executor is closed")
         with self._idle_lock:
@@ -275,17 +275,11 @@ class FieldExecutor:
         if w is None or not w.alive() or w.jobs >= _RECYCLE_AFTER_JOBS:
             if w is not None:
                 w.close()
-            try:
+            try:  # (on failure the caller's _give_back(None) puts the slot's entry back)
                 w = self._spare.take()
             except (WorkerGone, TimeoutError, OSError) as e:
-                with self._idle_lock:
-                    self._idle.append(None)
                 raise FieldFailure(Outcome.ERROR, "a field worker could not be started (the machine may be out of "
                                    "memory or processes); try again") from e
-            except BaseException:
-                with self._idle_lock:
-                    self._idle.append(None)
-                raise
         with self._idle_lock:
             self._busy[w.pid] = w
         return w
