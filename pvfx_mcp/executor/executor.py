@@ -215,9 +215,9 @@ class FieldExecutor:
         self._protections_ready.set()
         missing = [k for k, ok in self._protections.items() if not ok]
         if missing:
-            log.warning("pvfx: %s", C.protections_note(missing))
+            log.warning("%s", C.protections_note(missing))
         else:
-            log.info("pvfx: field sandbox: Landlock ABI %d, rlimits, allocation caps: all in place", w.landlock_abi)
+            log.info("field sandbox: Landlock ABI %d, rlimits and allocation caps all in place", w.landlock_abi)
 
     def protections(self) -> dict:
         """{protection: holds} as the workers probed it (contract.PROTECTIONS); starts a worker if needed."""
