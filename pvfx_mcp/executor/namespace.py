@@ -30,13 +30,17 @@ class FieldSizeError(MemoryError):
 
 
 def _fmt_count(n: int) -> str:
-    return f"{n:,}" if n < 10**15 else f"{float(n):.2e}"
+    if n < 10**15:
+        return f"{n:,}"
+    return f"{float(n):.2e}" if n < 10**300 else "more than 1e300"
 
 
 def _fmt_bytes(n: int) -> str:
+    if n >= 10**15:
+        return f"{_fmt_count(n)} bytes"
     for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if n >= size:
-            return f"{n / size:.1f} {unit}" if n < 10**15 else f"{float(n):.2e} bytes"
+            return f"{n / size:.1f} {unit}"
     return f"{n} bytes"
 
 
