@@ -338,7 +338,6 @@ def memory(args, files) -> None:
 
         sampler = threading.Thread(target=sample)
         sampler.start()
-        t0 = time.monotonic()
         ends = _together([lambda: _sheet_fields(ex, "mem-a", [sway], *full, [0.0, 1.0, 2.0, 3.0]),
                           lambda: _sheet_fields(ex, "mem-b", [rainbow], *full, [0.5, 1.5, 2.5, 3.5])])
         stop.set()

@@ -35,7 +35,7 @@ def synthetic_points(n: int, seed: int = 0):
 
 def check(raw: bytes, n: int, times, duration: float, seed: int, timeout: float) -> dict:
     """One outcome; ``protections`` lists the sandbox protections missing on this machine (and a note)."""
-    from pvfx_mcp.executor import FieldExecutor, FieldFailure, FieldRefused, compile_field
+    from pvfx_mcp.executor import FieldExecutor
 
     with FieldExecutor(timeout_s=timeout, workers=1) as ex:
         result = _run(ex, raw, n, times, duration, seed)

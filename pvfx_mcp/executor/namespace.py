@@ -35,7 +35,7 @@ def _fmt_count(n: int) -> str:
     return f"{float(n):.2e}" if n < 10**300 else "more than 1e300"
 
 
-def _fmt_bytes(n: int) -> str:
+def fmt_bytes(n: int) -> str:
     if n >= 10**15:
         return f"{_fmt_count(n)} bytes"
     for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
@@ -102,7 +102,7 @@ def check_values(what: str, values: int, value_bytes: int = 8, shape=None) -> No
     nbytes = values * value_bytes
     if values > C.MAX_CONSTRUCTOR_ELEMENTS or nbytes > C.MAX_ARRAY_BYTES:
         shape_txt = f" (shape {tuple(int(s) for s in shape)})" if shape is not None else ""
-        raise FieldSizeError(f"{what} asks for {_fmt_count(values)} values ({_fmt_bytes(nbytes)}){shape_txt}; one "
+        raise FieldSizeError(f"{what} asks for {_fmt_count(values)} values ({fmt_bytes(nbytes)}){shape_txt}; one "
                              f"array may hold at most {C.MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values and "
                              f"{C.MAX_ARRAY_BYTES // 2**20} MiB: {SIZE_ADVICE}")
 

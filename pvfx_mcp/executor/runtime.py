@@ -12,10 +12,11 @@ import numpy as np
 from pvfx_mcp.executor import alloc_guard
 from pvfx_mcp.executor import contract as C
 from pvfx_mcp.executor.messages import clean_message
-from pvfx_mcp.executor.namespace import (SIZE_ADVICE, FieldContext, FieldRuntimeError, FieldSizeError, _fmt_bytes,
-                                         base_globals, context_bounds)
+from pvfx_mcp.executor.namespace import (SIZE_ADVICE, FieldContext, FieldRuntimeError, FieldSizeError,
+                                         base_globals, context_bounds, fmt_bytes)
 from pvfx_mcp.executor.program import FILENAME, FieldProgram
 from pvfx_mcp.executor.outcomes import Outcome
+
 _SHAPES = {"centers": 3, "colors": 3, "opacities": None}
 _INPUT_OF = {"centers": "xyz", "colors": "rgb", "opacities": "alpha"}
 
@@ -76,9 +77,9 @@ def memory_message(exc: MemoryError) -> str:
     if refusal is not None:
         nbytes, kind, live = refusal
         if kind == "array":
-            return (f"{what} needs {_fmt_bytes(nbytes)}; one array may hold at most {C.MAX_ARRAY_BYTES // 2**20} MiB "
+            return (f"{what} needs {fmt_bytes(nbytes)}; one array may hold at most {C.MAX_ARRAY_BYTES // 2**20} MiB "
                     f"(64 M float64 values): {SIZE_ADVICE}")
-        return (f"{what} needs {_fmt_bytes(nbytes)} while the field already holds {_fmt_bytes(live or 0)}; all "
+        return (f"{what} needs {fmt_bytes(nbytes)} while the field already holds {fmt_bytes(live or 0)}; all "
                 f"arrays alive at once may hold at most {C.MAX_LIVE_BYTES // 2**30} GiB: drop big temporaries "
                 f"and {SIZE_ADVICE}")
     return f"out of memory (the worker allows 3 GiB of address space); use fewer or smaller arrays: {SIZE_ADVICE}"
