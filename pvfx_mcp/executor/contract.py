@@ -173,8 +173,8 @@ def _ctx_lines() -> str:
              "`n`, `duration`, `seed`, and `rng`: a numpy Generator seeded with `seed`, rebuilt for every call",
              f"(the same draws every frame). rng methods: {_names(RNG_METHODS)}."]
     if extra:
-        lines.append("Only where the server knows them (reading one it did not supply is an error naming it): "
-                     + "; ".join(f"`ctx.{f.name}`: {f.doc}" for f in extra) + ".")
+        lines.append("Only where the server knows them (reading one it did not supply is an error naming it):")
+        lines += [f"- `ctx.{f.name}`: {f.doc}." for f in extra]
     return "\n".join(lines)
 
 
