@@ -186,23 +186,26 @@ def check_result(name: str, value, n: int, style: str, limit=None) -> np.ndarray
 _CHUNK_FLOATS = 1 << 17  # 512 KiB: a chunk stays in cache between its copy, check and clip
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
 def check_result_into(name: str, value, n: int, dst: np.ndarray, limit=None) -> np.ndarray:
     """check_result writing straight into ``dst`` (float32, the output segment): the same values and
     refusals, but cast, copy, check and clip run chunk by chunk while the chunk is in cache, and
-    allocate nothing the size of the result."""
+    allocate nothing the size of the result. One min and one max per chunk check finiteness (NaN and
+    Inf fall outside any finite range) and the centre span together."""
     value = _checked_shape(name, value, n)
     clip = name != "centers"
+    lo, hi = (limit[1], limit[2]) if limit is not None and name == "centers" else (-_F32_MAX, _F32_MAX)
     rows = max(1, _CHUNK_FLOATS // max(1, dst.size // max(1, n)))
-    finite = np.empty((min(rows, n),) + dst.shape[1:], dtype=bool)
     for r0 in range(0, n, rows):
         d = dst[r0:r0 + rows]
         np.copyto(d, value[r0:r0 + rows], casting="unsafe")  # the rounding (and overflow to Inf) of astype
-        ok = finite[:d.shape[0]]
-        np.isfinite(d, out=ok)
-        if not ok.all():
-            np.copyto(dst, value, casting="unsafe")
-            _check_finite(name, dst)  # raises, counting the bad values over the whole result
-        _check_span(name, d, limit)
+        if not (lo <= float(d.min()) and float(d.max()) <= hi):
+            if not np.isfinite(d).all():
+                np.copyto(dst, value, casting="unsafe")
+                _check_finite(name, dst)  # raises, counting the bad values over the whole result
+            _check_span(name, d, limit)  # raises
         if clip:
             np.clip(d, 0.0, 1.0, out=d)
     return dst
