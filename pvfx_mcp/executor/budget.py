@@ -21,7 +21,7 @@ import contextvars
 import math
 import threading
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from pvfx_mcp.executor.outcomes import FieldFailure, Outcome
 
@@ -77,7 +77,8 @@ class FieldBudgetExceeded(FieldFailure):
         self.budget = budget
         per = budget.per_sample_s()
         per_txt = f" (about {per:.2g} s per time sample)" if per else ""
-        super().__init__(Outcome.TIMEOUT, f"this call's field-time budget of {budget.seconds:g} s ran out{per_txt} "
+        limit = f"{budget.seconds:g} s" if budget.seconds is not None else "time"
+        super().__init__(Outcome.TIMEOUT, f"this call's field-time budget of {limit} ran out{per_txt} "
                          f"with {len(self.times_missing)} time(s) not evaluated; make the field faster "
                          "(vectorise loops with numpy, avoid huge intermediate arrays)", t=t)
 
@@ -86,7 +87,6 @@ class FieldBudgetExceeded(FieldFailure):
 class CallScope:
     owner: str
     budget: FieldBudget
-    extra: dict = field(default_factory=dict)
 
 
 _SCOPE: contextvars.ContextVar[CallScope | None] = contextvars.ContextVar("pvfx_field_scope", default=None)
