@@ -1,75 +1,16 @@
-"""antimatter15 ``.splat``: 32 bytes per Gaussian, little-endian, no header.
-
-    position f32 x3 | scale f32 x3 (linear) | RGBA u8 x4 | quaternion u8 x4 (w, x, y, z)
-
-Colour is the degree-0 SH colour (rgb / 255 = SH_C0 * f_dc + 0.5), alpha the
-activated opacity (a / 255). Quaternion bytes map 0 -> -1 and 255 -> 1, i.e.
-(q - 127.5) / 127.5: checked against the PLY that was converted from the same
-``.splat`` (the (q - 128) / 128 variant is off by up to 6e-3 there).
-"""
+"""antimatter15 ``.splat``: ``load_splat`` and ``save_splat`` (the format itself is ``formats/splat.py``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from pvfx_mcp.scene.formats import read_scene
+from pvfx_mcp.scene.formats.splat import RECORD
+from pvfx_mcp.scene.formats.splat import write as save_splat
+from pvfx_mcp.scene.model import GaussianCloud
 
-from pvfx_mcp.errors import SceneFormatError
-from pvfx_mcp.scene import stored
-from pvfx_mcp.scene.model import SH_C0, GaussianCloud
-from pvfx_mcp.scene.validate import check_finite, check_readable_file
-
-RECORD = np.dtype(
-    [("position", "<f4", 3), ("scale", "<f4", 3), ("rgba", "u1", 4), ("rot", "u1", 4)]
-)
-assert RECORD.itemsize == 32
+__all__ = ["RECORD", "load_splat", "save_splat"]
 
 
 def load_splat(path: str | Path) -> GaussianCloud:
-    path = Path(path)
-    check_readable_file(path)
-    size = path.stat().st_size
-    if size % RECORD.itemsize:
-        raise SceneFormatError(
-            f"{path}: {size} bytes is not a multiple of 32, so this is not an antimatter15 "
-            ".splat file (or it is truncated)"
-        )
-    rec = np.fromfile(path, dtype=RECORD)
-    means = np.ascontiguousarray(rec["position"])
-    scales = np.ascontiguousarray(rec["scale"])
-    check_finite(path, {"position": means, "scale": scales})
-    if (scales <= 0).any():
-        raise SceneFormatError(
-            f"{path}: {int((scales <= 0).any(axis=1).sum())} Gaussians have a scale <= 0; "
-            ".splat stores linear scales, which must be positive"
-        )
-    rgba = rec["rgba"].astype(np.float32) / 255.0
-    dc = ((rgba[:, :3].astype(np.float64) - 0.5) / SH_C0).astype(np.float32)
-    quats = stored.normalize_quats((rec["rot"].astype(np.float64) - 127.5) / 127.5)
-    return GaussianCloud(
-        means=means,
-        quats=quats,
-        scales=scales,
-        opacities=rgba[:, 3].copy(),
-        sh=dc[:, None, :],
-    )
-
-
-def save_splat(cloud: GaussianCloud, path: str | Path) -> Path:
-    """Write the cloud as .splat (degree-0 colour only; higher SH bands are dropped)."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise SceneFormatError(f"cannot write {path}: directory {path.parent} does not exist")
-    rec = np.empty(cloud.n, dtype=RECORD)
-    rec["position"] = cloud.means
-    rec["scale"] = cloud.scales
-    rgb = SH_C0 * cloud.sh[:, 0, :].astype(np.float64) + 0.5
-    rec["rgba"][:, :3] = np.clip(np.round(rgb * 255.0), 0, 255)
-    rec["rgba"][:, 3] = np.clip(np.round(cloud.opacities.astype(np.float64) * 255.0), 0, 255)
-    q = stored.normalize_quats(cloud.quats).astype(np.float64)
-    rec["rot"] = np.clip(np.round(q * 127.5 + 127.5), 0, 255)
-    try:
-        rec.tofile(path)
-    except OSError as exc:
-        raise SceneFormatError(f"cannot write {path}: {exc.strerror}") from None
-    return path
+    return read_scene(path).cloud
