@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "pvfx_mcp.commands.render",
     "pvfx_mcp.commands.check_field",
     "pvfx_mcp.commands.candidates",
+    "pvfx_mcp.commands.convert",
     "pvfx_mcp.commands.serve",
     "pvfx_mcp.commands.demo",
 ]

@@ -13,7 +13,10 @@ HELP = ("Play a whole session (five prompts, two hypotheses each, scores, a refi
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scene", default=None, help="a .ply/.splat to animate instead of the built-in tabletop")
+    from pvfx_mcp.scene.formats import readable_text
+
+    p.add_argument("--scene", default=None,
+                   help=f"a scene file ({readable_text()}) to animate instead of the built-in tabletop")
     p.add_argument("--up", default=None, help="the scene file's up axis (+x -x +y -y +z -z); default: detected")
     p.add_argument("--out", type=Path, default=Path("pvfx-out"), help="output folder (default ./pvfx-out)")
 

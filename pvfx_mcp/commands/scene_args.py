@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from pvfx_mcp.scene import AXES, DEFAULT_SCENE_NAMES
+from pvfx_mcp.scene import AXES, DEFAULT_SCENE_NAMES, readable_text
 
 
 def add_scene_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "scene", help=f"a .ply / .splat path, or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, builtin:NAME)"
+        "scene", help=f"a scene file ({readable_text()}), or a built-in scene ({', '.join(DEFAULT_SCENE_NAMES)}, "
+                      "builtin:NAME)"
     )
 
 

@@ -21,12 +21,13 @@ from pvfx_mcp import prompts
 from pvfx_mcp import __version__
 from pvfx_mcp.animation import Constraint, Phase
 from pvfx_mcp.errors import PvfxError
+from pvfx_mcp.scene.formats import readable_text
 from pvfx_mcp.server.results import content_blocks, owner_of, run_blocking, to_json_text, tool_errors
 from pvfx_mcp.studio import Studio
 
 INSTRUCTIONS = """\
 pvfx animates 3D Gaussian Splatting scenes from a text description.
-Workflow: load_scene (a .ply/.splat path, or 'tabletop' for the built-in scene) -> find_objects and/or
+Workflow: load_scene (a scene file: """ + readable_text() + """; or 'tabletop', the built-in scene) -> find_objects and/or
 select_gaussians (pick the object) -> propose_phases without phases (get the design instructions and the
 object's facts) -> propose_phases with timed phases -> set_field with Python field code (hypothesis 'A', then
 a variant 'B') -> render_snapshots (look at the frames) -> score each hypothesis -> refine (automatic or with the
@@ -68,14 +69,14 @@ def build_server(studio_factory) -> MCPServer:
     @tool_errors
     async def load_scene(
         ctx: Context,
-        path: Annotated[str, Field(max_length=4096, description="a .ply or .splat file below the allowed roots, "
-                                   "or 'tabletop' for the built-in procedural tabletop scene")],
+        path: Annotated[str, Field(max_length=4096, description=f"a scene file ({readable_text()}) below the allowed "
+                                   "roots, or 'tabletop' for the built-in procedural tabletop scene")],
         up: Annotated[Literal["+x", "-x", "+y", "-y", "+z", "-z"] | None,
                       Field(description="the file's up axis; omit to detect it")] = None,
         name: Annotated[str | None, Field(max_length=80)] = None,
         center: Annotated[bool, Field(description="move the scene's centre to the origin")] = False,
     ) -> ImageResult:
-        """Load a 3DGS scene (PLY or .splat, or the built-in 'tabletop').
+        """Load a 3DGS scene (a file in any format the path's description lists, or the built-in 'tabletop').
 
         Call this first. Returns the scene_id, Gaussian count, SH degree, bounding box in the canonical frame
         (+z up, +x forward), the detected up axis with its confidence, object labels if the file has them, and an

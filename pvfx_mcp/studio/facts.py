@@ -46,6 +46,8 @@ def scene_facts(scene: Scene) -> dict[str, Any]:
         names = scene.label_names or {}
         ids, counts = np.unique(scene.labels, return_counts=True)
         facts["labels"] = {names.get(int(i), str(int(i))): int(c) for i, c in zip(ids, counts)}
+    if scene.load_notes:
+        facts["load_notes"] = list(scene.load_notes)  # format read, dirty data dropped or clamped
     return facts
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pvfx_mcp.errors import InvalidArgument
-from pvfx_mcp.scene import DEFAULT_SCENE_NAMES, Scene, load_default_scene, load_scene_file
+from pvfx_mcp.scene import DEFAULT_SCENE_NAMES, Scene, load_default_scene, load_scene_file, readable_text
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SceneEntry
 from pvfx_mcp.studio.facts import scene_facts
@@ -29,7 +29,7 @@ class SceneOps:
     def load_scene(self, path: str, up: str | None = None, name: str | None = None, center: bool = False,
                    owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320) -> tuple[dict, list[ImageOut]]:
         if not isinstance(path, str) or not path.strip():
-            raise InvalidArgument("path is empty: give a .ply or .splat path, or 'tabletop' for the built-in scene")
+            raise InvalidArgument(f"path is empty: give a scene file ({readable_text()}), or 'tabletop' for the built-in scene")
         builtin = self._is_builtin(path.strip())
         if builtin is not None:
             source = f"builtin:{DEFAULT_SCENE_NAMES[0] if builtin == 'default' else builtin}"

@@ -94,7 +94,7 @@ class AllowedRoots:
     def check_read(self, path: str | os.PathLike) -> Path:
         """The resolved path if it lies below an allowed root, else PathNotAllowed."""
         if not os.fspath(path):
-            raise InvalidArgument("empty path: give the path of a .ply or .splat file")
+            raise InvalidArgument("empty path: give the path of a scene file")
         rp = _resolve(path)
         if any(rp == r or rp.is_relative_to(r) for r in self.roots):
             return rp

@@ -39,6 +39,11 @@ def need_bytes(path: Path, what: str, need: int, have: int) -> None:
         )
 
 
+def check_parent(path: Path) -> None:
+    if not path.parent.is_dir():
+        raise SceneFormatError(f"cannot write {path}: directory {path.parent} does not exist")
+
+
 def sh_from_rest(dc: np.ndarray, rest_channel_major: np.ndarray | None) -> np.ndarray:
     """(N, K, 3) SH from f_dc (N, 3) and f_rest laid out channel-major (N, 3 * (K - 1))."""
     n = dc.shape[0]

@@ -24,7 +24,7 @@ import plyfile
 
 from pvfx_mcp.errors import SceneFormatError
 from pvfx_mcp.scene import stored
-from pvfx_mcp.scene.formats.base import Decoded, file_size, sh_from_rest
+from pvfx_mcp.scene.formats.base import Decoded, check_parent, file_size, sh_from_rest
 from pvfx_mcp.scene.formats.limits import ReadLimits
 from pvfx_mcp.scene.formats.ply_header import PlyHeader, check_binary_size, read_header
 from pvfx_mcp.scene.model import GaussianCloud
@@ -198,6 +198,7 @@ def write(
     follows as a vertex property. Label names go into header comments.
     """
     path = Path(path)
+    check_parent(path)
     n = cloud.n
     k = cloud.sh.shape[1]
     extra = {name: arr for name, arr in cloud.extra.items() if not stored.is_private_key(name)}

@@ -176,14 +176,16 @@ def write_scene(
     label_names: dict[int, str] | None = None,
     comments: list[str] | tuple[str, ...] = (),
     format: str | None = None,
+    **options,
 ) -> Path:
-    """Write ``cloud`` in the format its name (or ``format``) says; the writers are the registry's."""
+    """Write ``cloud`` in the format its name (or ``format``) says; the writers are the registry's.
+
+    ``options`` go to the writer (``version=`` for spz).
+    """
     check_path_text(path)
     path = Path(path)
     fmt = BY_NAME.get(format) if format else format_for_name(path.name)
     if fmt is None or fmt.writer is None:
         what = f"format {format!r}" if format else f"{path.name!r}"
         raise SceneFormatError(f"cannot write {path}: pvfx writes {writable_text()}, not {what}")
-    if not path.parent.is_dir():
-        raise SceneFormatError(f"cannot write {path}: directory {path.parent} does not exist")
-    return fmt.writer(cloud, path, label_names=label_names, comments=comments)
+    return fmt.writer(cloud, path, label_names=label_names, comments=comments, **options)

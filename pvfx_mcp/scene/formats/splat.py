@@ -19,7 +19,7 @@ import numpy as np
 
 from pvfx_mcp.errors import SceneFormatError
 from pvfx_mcp.scene import stored
-from pvfx_mcp.scene.formats.base import Decoded, file_size
+from pvfx_mcp.scene.formats.base import Decoded, check_parent, file_size
 from pvfx_mcp.scene.formats.limits import ReadLimits
 from pvfx_mcp.scene.model import SH_C0, GaussianCloud
 
@@ -50,6 +50,7 @@ def read(path: Path, limits: ReadLimits) -> Decoded:
 def write(cloud: GaussianCloud, path: str | Path, **_ignored) -> Path:
     """Write the cloud as .splat (degree-0 colour only; higher SH bands are dropped)."""
     path = Path(path)
+    check_parent(path)
     rec = np.empty(cloud.n, dtype=RECORD)
     rec["position"] = cloud.means
     rec["scale"] = cloud.scales

@@ -34,7 +34,7 @@ import numpy as np
 
 from pvfx_mcp.errors import SceneFormatError
 from pvfx_mcp.scene import stored
-from pvfx_mcp.scene.formats.base import Decoded, file_size
+from pvfx_mcp.scene.formats.base import Decoded, check_parent, file_size
 from pvfx_mcp.scene.formats.inflate import GZIP_MAGIC, BoundedGunzip, zstd_exact
 from pvfx_mcp.scene.formats.limits import ReadLimits
 from pvfx_mcp.scene.model import GaussianCloud
@@ -302,6 +302,7 @@ def pack(cloud: GaussianCloud, version: int = WRITE_VERSION) -> tuple[bytes, dic
 def write(cloud: GaussianCloud, path: str | Path, version: int = WRITE_VERSION, **_ignored) -> Path:
     """Write ``.spz`` (v3 gzip by default; raw axes, as splat-transform and Niantic's CLI do)."""
     path = Path(path)
+    check_parent(path)
     header, arrays = pack(cloud, version)
     try:
         with open(path, "wb") as out:
