@@ -65,10 +65,13 @@ def zstd_exact(path: Path, compressed: bytes | memoryview, expected: int, what: 
                 break
             parts.append(piece)
             have += len(piece)
+        extra = reader.read(1) if have == expected else b""
     except zstandard.ZstdError as exc:
         raise SceneFormatError(f"{path}: corrupt zstd data in the {what} stream ({exc})") from None
     if have != expected:
         raise SceneFormatError(
             f"{path}: the {what} stream holds {have:,} bytes where the header promises {expected:,} (truncated?)"
         )
+    if extra:
+        raise SceneFormatError(f"{path}: the {what} stream inflates to more than the header promises ({expected:,} bytes)")
     return b"".join(parts)

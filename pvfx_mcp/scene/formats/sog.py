@@ -233,16 +233,15 @@ def _image(source, name: str, min_texels: int, max_texels: int) -> tuple[np.ndar
         raise SceneFormatError(f"{where}: SOG image {name!r} is not a WebP file")
     if data[12:16] == b"VP8 ":
         raise SceneFormatError(f"{where}: SOG image {name!r} is lossy WebP; SOG data images must be lossless")
+    declared = _webp_size(data)
+    if declared is not None:
+        _check_texels(where, name, *declared, min_texels, max_texels)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
             img = Image.open(io.BytesIO(data), formats=["WEBP"])
             w, h = img.size
-            if w * h < min_texels or w * h > max_texels:
-                raise SceneFormatError(
-                    f"{where}: SOG image {name!r} is {w} x {h} ({w * h:,} texels) where "
-                    f"{min_texels:,}..{max_texels:,} are expected"
-                )
+            _check_texels(where, name, w, h, min_texels, max_texels)
             if getattr(img, "n_frames", 1) != 1:
                 raise SceneFormatError(f"{where}: SOG image {name!r} is animated; SOG images are single frames")
             rgba = np.asarray(img.convert("RGBA"))
@@ -252,6 +251,25 @@ def _image(source, name: str, min_texels: int, max_texels: int) -> tuple[np.ndar
             Image.DecompressionBombWarning) as exc:
         raise SceneFormatError(f"{where}: SOG image {name!r} cannot be decoded ({exc})") from None
     return rgba.reshape(-1, 4), w, h
+
+
+def _webp_size(data: bytes) -> tuple[int, int] | None:
+    """Width and height from a WebP's first chunk header (VP8L or VP8X), before any decoder runs."""
+    kind = data[12:16]
+    if kind == b"VP8L" and len(data) >= 25 and data[20] == 0x2F:
+        bits = int.from_bytes(data[21:25], "little")
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if kind == b"VP8X" and len(data) >= 30:
+        return int.from_bytes(data[24:27], "little") + 1, int.from_bytes(data[27:30], "little") + 1
+    return None
+
+
+def _check_texels(where: Path, name: str, w: int, h: int, min_texels: int, max_texels: int) -> None:
+    if w * h < min_texels or w * h > max_texels:
+        raise SceneFormatError(
+            f"{where}: SOG image {name!r} is {w} x {h} ({w * h:,} texels) where {min_texels:,}..{max_texels:,} "
+            "are expected for its Gaussians"
+        )
 
 
 def _texels(count: int) -> tuple[int, int]:
