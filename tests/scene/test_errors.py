@@ -72,20 +72,36 @@ def test_bad_f_rest_count(scenes_dir, tmp_path):
     _raises(tmp_path / "r.ply", "5 f_rest_*", "0, 9, 24 or 45")
 
 
-def test_nan_and_inf_are_counted_per_property(scenes_dir, tmp_path):
+def test_nan_and_inf_are_dropped_or_clamped_and_counted(scenes_dir, tmp_path):
     data = plyfile.PlyData.read(str(scenes_dir / "plant.ply"))["vertex"].data[:1000].copy()
     data["opacity"][[1, 5, 9]] = np.nan
     data["x"][7] = np.inf
-    data["scale_2"][3] = -np.inf
+    data["scale_2"][3] = -np.inf  # a flat splat: clamped, kept
     plyfile.PlyData([plyfile.PlyElement.describe(data, "vertex")]).write(str(tmp_path / "nan.ply"))
-    msg = _raises(tmp_path / "nan.ply", "non-finite", "3 in 'opacity'", "1 in 'position (x, y, z)'", "1 in 'scale'",
-                  loader=load_ply)
-    assert "f_dc" not in msg
+    scene = load_scene_file(tmp_path / "nan.ply", up="-y")
+    notes = " ".join(scene.load_notes)
+    assert scene.cloud.n == 996, notes
+    assert "dropped 4 of 1,000 Gaussians (1 with a non-finite position, 3 with a NaN opacity)" in notes, notes
+    assert "1 zero scales (log-scale -inf) to 1e-12" in notes, notes
+    assert np.isfinite(scene.cloud.scales).all() and (scene.cloud.scales > 0).all()
     rec = np.fromfile(scenes_dir / "originals/plant.splat", dtype=np.uint8)[: 32 * 100].copy()
     pos = rec.view(np.float32).reshape(100, 8)
     pos[4, 1] = np.nan
     rec.tofile(tmp_path / "nan.splat")
-    _raises(tmp_path / "nan.splat", "1 in 'position'", loader=load_splat)
+    assert load_splat(tmp_path / "nan.splat").n == 99
+
+
+def test_nothing_usable_is_refused_with_the_reasons(scenes_dir, tmp_path):
+    data = plyfile.PlyData.read(str(scenes_dir / "plant.ply"))["vertex"].data[:50].copy()
+    data["opacity"] = np.nan
+    plyfile.PlyData([plyfile.PlyElement.describe(data, "vertex")]).write(str(tmp_path / "void.ply"))
+    _raises(tmp_path / "void.ply", "none of its 50 Gaussians is usable", "50 with a NaN opacity")
+
+
+def test_nul_in_a_path_is_a_clear_error(tmp_path):
+    for loader in (load_scene_file, load_scene, load_ply):
+        with pytest.raises(SceneFormatError, match="NUL byte"):
+            loader(str(tmp_path / "a\x00b.ply"))
 
 
 def test_splat_size_not_multiple_of_32(scenes_dir, tmp_path):
@@ -94,9 +110,21 @@ def test_splat_size_not_multiple_of_32(scenes_dir, tmp_path):
     _raises(tmp_path / "odd.splat", "not a multiple of 32")
 
 
-def test_unknown_extension(scenes_dir, tmp_path):
+def test_unknown_extension_lists_every_readable_format(scenes_dir, tmp_path):
+    (tmp_path / "plant.obj").write_bytes(b"o plant\nv 0 0 0\n")
+    msg = _raises(tmp_path / "plant.obj", "unknown scene extension '.obj'")
+    for suffix in (".ply", ".compressed.ply", ".splat", ".spz", ".sog", "meta.json"):
+        assert suffix in msg, msg
+
+
+def test_content_wins_over_a_wrong_name(scenes_dir, tmp_path):
     shutil.copy(scenes_dir / "plant.ply", tmp_path / "plant.obj")
-    _raises(tmp_path / "plant.obj", "unknown scene extension '.obj'", ".ply, .splat")
+    scene = load_scene_file(tmp_path / "plant.obj", up="-y")
+    assert scene.format == "ply" and scene.cloud.n == 113_648
+    assert "no known scene extension; read by its content as 3DGS PLY" in " ".join(scene.load_notes)
+    shutil.copy(scenes_dir / "plant.ply", tmp_path / "plant.spz")
+    scene = load_scene_file(tmp_path / "plant.spz", up="-y")
+    assert scene.format == "ply" and "not the Niantic SPZ its name says" in " ".join(scene.load_notes)
 
 
 def test_unknown_scene_name_lists_builtins():
