@@ -83,6 +83,34 @@ def _palette(cloud: GaussianCloud):
     return cen, lab, lo, hi
 
 
+def _palette_v2(cloud: GaussianCloud, files: dict, w: int, h: int) -> dict:
+    """v2 shN: a 256-entry codebook and a palette of (at most 65,536) codebook-index rows.
+
+    Small clouds get their exact unique rows. Larger ones (benchmarks) get a palette of full size and
+    layout whose entries are the first 65,536 Gaussians' rows, assigned in turn: the decoding work is
+    that of a fitted palette, the colours are not (splat-transform fits one with k-means on a GPU).
+    """
+    rest = cloud.sh[:, 1:, :].astype(np.float64)
+    coeffs = rest.shape[1]
+    book, idx = _codebook(rest)
+    flat = idx.reshape(len(idx), -1)
+    rows, labels = np.unique(flat, axis=0, return_inverse=True) if len(flat) <= 200_000 else (None, None)
+    if rows is None or len(rows) > 65536:
+        rows, labels = flat[:65536], np.arange(len(flat)) % min(65536, len(flat))
+    height = int(math.ceil(len(rows) / 64))
+    cen = np.zeros((height, 64 * coeffs, 4), np.uint8)
+    cen[..., 3] = 255
+    entries = np.arange(len(rows))
+    for j in range(coeffs):
+        cen[entries // 64, (entries % 64) * coeffs + j, :3] = rows.reshape(len(rows), coeffs, 3)[:, j]
+    labels = labels.ravel()
+    lab = np.stack([labels & 255, labels >> 8], axis=1).astype(np.uint8)
+    files["shN_centroids.webp"] = webp(cen.reshape(-1, 4), cen.shape[1], cen.shape[0])
+    files["shN_labels.webp"] = webp(lab, w, h)
+    return {"count": len(rows), "bands": {3: 1, 8: 2, 15: 3}[coeffs], "codebook": book.tolist(),
+            "files": ["shN_centroids.webp", "shN_labels.webp"]}
+
+
 def encode(cloud: GaussianCloud, version: int = 2) -> dict[str, bytes]:
     """{file name: bytes} of a SOG (meta.json and its WebP images)."""
     n = cloud.n
@@ -100,6 +128,8 @@ def encode(cloud: GaussianCloud, version: int = 2) -> dict[str, bytes]:
         files["sh0.webp"] = webp(np.concatenate([c_idx, alpha[:, None]], axis=1), w, h)
         meta.update(version=2, count=n, scales={"codebook": s_book.tolist(), "files": ["scales.webp"]},
                     sh0={"codebook": c_book.tolist(), "files": ["sh0.webp"]})
+        if cloud.sh_degree:
+            meta["shN"] = _palette_v2(cloud, files, w, h)
     else:
         meta["means"]["shape"] = [n, 3]
         s_min, s_max = log_s.min(axis=0), log_s.max(axis=0)
