@@ -36,13 +36,15 @@ def splat_transform() -> str | None:
     return tool if Path(tool).exists() else None
 
 
-def median_time(fn, repeat: int) -> float:
-    times = []
+def median_time(fn, repeat: int) -> tuple[float, float]:
+    """Median wall-clock and median CPU seconds of this process (CPU time shows the work on a busy machine)."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def prepare(size: str, work: Path) -> list[tuple[str, Path]]:
@@ -104,20 +106,22 @@ def main() -> None:
         ply_read = None
         for label, path in files:
             n = read_scene(path).cloud.n
-            t_read = median_time(lambda: read_scene(path), args.repeat)
-            t_load = median_time(lambda: load_scene_file(path), max(1, args.repeat - 1))
+            t_read, c_read = median_time(lambda: read_scene(path), args.repeat)
+            t_load, c_load = median_time(lambda: load_scene_file(path), max(1, args.repeat - 1))
             ply_read = ply_read or t_read
             ok = t_read <= TARGET_S[size] and t_load <= TARGET_S[size]
-            rows.append((size, label, n, path.stat().st_size if path.is_file() else 0, t_read, t_load,
-                         t_read / ply_read, ok))
+            rows.append((size, label, n, path.stat().st_size if path.is_file() else 0, t_read, c_read, t_load,
+                         c_load, t_read / ply_read, ok))
             if not ok:
                 failures.append(f"{size} {label}")
-            print(f"  {label:<38} {n:>9,}  read {t_read:6.2f} s  load_scene_file {t_load:6.2f} s", flush=True)
+            print(f"  {label:<38} {n:>9,}  read {t_read:6.2f} s (cpu {c_read:5.2f})  load_scene_file {t_load:6.2f} s "
+                  f"(cpu {c_load:5.2f})", flush=True)
     print()
-    print(f"{'size':<5} {'format':<38} {'gaussians':>10} {'MB':>7} {'read s':>7} {'load s':>7} {'read/ply':>8}  target")
-    for size, label, n, nbytes, t_read, t_load, ratio, ok in rows:
-        print(f"{size:<5} {label:<38} {n:>10,} {nbytes / 1e6:>7.1f} {t_read:>7.2f} {t_load:>7.2f} {ratio:>8.2f}  "
-              f"<= {TARGET_S[size]:.0f} s {'ok' if ok else 'MISSED'}")
+    print(f"{'size':<5} {'format':<38} {'gaussians':>10} {'MB':>7} {'read s':>7} {'cpu s':>6} {'load s':>7} "
+          f"{'cpu s':>6} {'read/ply':>8}  target (wall)")
+    for size, label, n, nbytes, t_read, c_read, t_load, c_load, ratio, ok in rows:
+        print(f"{size:<5} {label:<38} {n:>10,} {nbytes / 1e6:>7.1f} {t_read:>7.2f} {c_read:>6.2f} {t_load:>7.2f} "
+              f"{c_load:>6.2f} {ratio:>8.2f}  <= {TARGET_S[size]:.0f} s {'ok' if ok else 'MISSED'}")
     print("all formats within target" if not failures else "missed: " + ", ".join(failures))
 
 

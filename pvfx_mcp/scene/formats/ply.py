@@ -24,7 +24,7 @@ import plyfile
 
 from pvfx_mcp.errors import SceneFormatError
 from pvfx_mcp.scene import stored
-from pvfx_mcp.scene.formats.base import Decoded, check_parent, file_size, sh_from_rest
+from pvfx_mcp.scene.formats.base import Decoded, check_parent, file_size
 from pvfx_mcp.scene.formats.limits import ReadLimits
 from pvfx_mcp.scene.formats.ply_header import PlyHeader, check_binary_size, read_header
 from pvfx_mcp.scene.model import GaussianCloud
@@ -128,24 +128,65 @@ def _short(exc: Exception) -> str:
     return text if len(text) < 200 else text[:200] + "..."
 
 
+CHUNK_ROWS = 1 << 17  # rows copied from the file at a time: one sequential pass, cache-sized pieces
+
+
 def cloud_from_table(path: Path, data: np.ndarray) -> GaussianCloud:
-    """Activated cloud + the stored arrays (for bit-exact writes) from a 3DGS vertex table."""
+    """Activated cloud + the stored arrays (for bit-exact writes) from a 3DGS vertex table.
+
+    The table (often a memory map) is read once, front to back, in chunks: picking 40 columns one at
+    a time out of a 500 MB map would stride through the whole file 40 times.
+    """
     names = data.dtype.names
     rest_names = _f_rest_names(path, names)
-
-    def cols(keys) -> np.ndarray:
-        out = np.empty((len(data), len(keys)), np.float32)
-        for i, k in enumerate(keys):
-            out[:, i] = data[k]
-        return out
-
-    means = cols(POSITION)
-    rest = cols(rest_names) if rest_names else None
-    raw_opacity = np.array(data["opacity"], dtype=np.float32)
-    raw_scales = cols(SCALE)
-    raw_quats = cols(ROT)
+    n, k_rest = len(data), len(rest_names) // 3
     used = set(REQUIRED) | set(rest_names)
-    extra = {n: np.array(data[n]) for n in names if n not in used}
+    extra_names = [name for name in names if name not in used]
+    means = np.empty((n, 3), np.float32)
+    sh = np.empty((n, 1 + k_rest, 3), np.float32)
+    raw_opacity = np.empty(n, np.float32)
+    raw_scales = np.empty((n, 3), np.float32)
+    raw_quats = np.empty((n, 4), np.float32)
+    extra = {name: np.empty(n, data.dtype[name].newbyteorder("=")) for name in extra_names}
+    if all(data.dtype[name] == np.dtype("<f4") for name in names):
+        # The usual 3DGS layout, all little-endian float32: each chunk is a 2-D array, columns by index.
+        col = {name: i for i, name in enumerate(names)}
+        pick = {key: [col[n_] for n_ in group] for key, group in
+                (("pos", POSITION), ("dc", DC), ("rest", rest_names), ("scale", SCALE), ("rot", ROT))}
+        for s in range(0, n, CHUNK_ROWS):
+            e = min(n, s + CHUNK_ROWS)
+            block = np.array(data[s:e]).view("<f4").reshape(e - s, len(names))
+            means[s:e] = block[:, pick["pos"]]
+            sh[s:e, 0] = block[:, pick["dc"]]
+            if k_rest:
+                sh[s:e, 1:] = block[:, pick["rest"]].reshape(e - s, 3, k_rest).transpose(0, 2, 1)
+            raw_opacity[s:e] = block[:, col["opacity"]]
+            raw_scales[s:e] = block[:, pick["scale"]]
+            raw_quats[s:e] = block[:, pick["rot"]]
+            for name in extra_names:
+                extra[name][s:e] = block[:, col[name]]
+        return _activate(means, sh, raw_opacity, raw_scales, raw_quats, extra)
+    for s in range(0, n, CHUNK_ROWS):
+        e = min(n, s + CHUNK_ROWS)
+        chunk = np.array(data[s:e])
+        for i, name in enumerate(POSITION):
+            means[s:e, i] = chunk[name]
+        for i, name in enumerate(DC):
+            sh[s:e, 0, i] = chunk[name]
+        for c in range(3):
+            for j in range(k_rest):
+                sh[s:e, 1 + j, c] = chunk[rest_names[c * k_rest + j]]  # f_rest is channel-major
+        raw_opacity[s:e] = chunk["opacity"]
+        for i, name in enumerate(SCALE):
+            raw_scales[s:e, i] = chunk[name]
+        for i, name in enumerate(ROT):
+            raw_quats[s:e, i] = chunk[name]
+        for name in extra_names:
+            extra[name][s:e] = chunk[name]
+    return _activate(means, sh, raw_opacity, raw_scales, raw_quats, extra)
+
+
+def _activate(means, sh, raw_opacity, raw_scales, raw_quats, extra) -> GaussianCloud:
     extra[stored.RAW_OPACITY] = raw_opacity
     extra[stored.RAW_SCALES] = raw_scales
     extra[stored.RAW_QUATS] = raw_quats
@@ -155,7 +196,7 @@ def cloud_from_table(path: Path, data: np.ndarray) -> GaussianCloud:
             quats=stored.normalize_quats(raw_quats),
             scales=stored.exp_scales(raw_scales),
             opacities=stored.sigmoid(raw_opacity),
-            sh=sh_from_rest(cols(DC), rest),
+            sh=sh,
             extra=extra,
         )
 
