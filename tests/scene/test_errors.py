@@ -132,3 +132,15 @@ def test_unknown_scene_name_lists_builtins():
         load_scene("no_such_scene_anywhere")
     with pytest.raises(PvfxError, match="tabletop"):
         load_scene("builtin:castle")
+
+
+def test_load_notes_reach_the_scene_facts(scenes_dir, tmp_path):
+    from pvfx_mcp.studio.facts import scene_facts
+
+    data = plyfile.PlyData.read(str(scenes_dir / "plant.ply"))["vertex"].data[:200].copy()
+    data["scale_0"][:2] = np.nan
+    plyfile.PlyData([plyfile.PlyElement.describe(data, "vertex")]).write(str(tmp_path / "d.ply"))
+    facts = scene_facts(load_scene_file(tmp_path / "d.ply", up="-y"))
+    assert facts["count"] == 198
+    assert facts["load_notes"][0] == "read as PLY (binary little endian)"
+    assert "dropped 2 of 200 Gaussians (2 with a NaN, negative, infinite or huge scale)" in facts["load_notes"][1]

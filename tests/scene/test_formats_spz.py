@@ -109,3 +109,16 @@ def test_header_errors_name_the_problem(tmp_path):
         read_scene(deg)
     assert spz.layout(3, 10, 3) == {"positions": 90, "alphas": 10, "colors": 30, "scales": 30,
                                     "rotations": 40, "sh": 450}
+
+
+def test_version_1_float16_positions(tmp_path):
+    """v1 (Niantic's first layout): float16 positions, rotations as in v2."""
+    n = 3
+    pos = np.array([(0.5, -1.0, 2.0), (0.0, 0.25, -3.5), (100.0, 0.0, 1.0)], np.float16)
+    body = pos.tobytes() + bytes([128] * n) + bytes([128] * 3 * n) + bytes([160] * 3 * n) + bytes([128] * 3 * n)
+    path = tmp_path / "v1.spz"
+    path.write_bytes(gzip.compress(struct.pack("<IIIBBBB", 0x5053474E, 1, n, 0, 0, 0, 0) + body))
+    loaded = read_scene(path)
+    assert loaded.notes[0] == "read as SPZ v1"
+    np.testing.assert_array_equal(loaded.cloud.means, pos.astype(np.float32))
+    np.testing.assert_allclose(loaded.cloud.scales, 1.0)

@@ -114,9 +114,14 @@ def read_with_header(path: Path, header: PlyHeader, limits: ReadLimits) -> Decod
         names = sh_table.dtype.names
         if len(names) not in (9, 24, 45) or any(f"f_rest_{i}" not in names for i in range(len(names))):
             raise SceneFormatError(f"{path}: compressed PLY 'sh' element needs f_rest_0..8, 0..23 or 0..44")
-        raw = np.stack([sh_table[f"f_rest_{i}"] for i in range(len(names))], axis=1).astype(np.float64)
-        unit = np.where(raw == 0, 0.0, np.where(raw == 255, 1.0, (raw + 0.5) / 256.0))
-        rest = ((unit - 0.5) * 8.0).astype(np.float32)
+        if any(sh_table.dtype[f"f_rest_{i}"] != np.uint8 for i in range(len(names))):
+            raise SceneFormatError(f"{path}: compressed PLY 'sh' properties must be uchar")
+        # One byte a coefficient: 0 and 255 are the ends, the rest bucket centres; a table does the mapping.
+        byte = np.arange(256, dtype=np.float64)
+        table = ((np.where(byte == 0, 0.0, np.where(byte == 255, 1.0, (byte + 0.5) / 256.0)) - 0.5) * 8.0)
+        order = [sh_table.dtype.names.index(f"f_rest_{i}") for i in range(len(names))]
+        raw = np.asarray(sh_table).view(np.uint8).reshape(n, len(names))[:, order]
+        rest = table.astype(np.float32)[raw]
     with np.errstate(all="ignore"):
         cloud = GaussianCloud(means=means, quats=stored.normalize_quats(q), scales=stored.exp_scales(log_s),
                               opacities=opacities, sh=sh_from_rest(dc, rest))
