@@ -144,3 +144,14 @@ def test_load_notes_reach_the_scene_facts(scenes_dir, tmp_path):
     assert facts["count"] == 198
     assert facts["load_notes"][0] == "read as PLY (binary little endian)"
     assert "dropped 2 of 200 Gaussians (2 with a NaN, negative, infinite or huge scale)" in facts["load_notes"][1]
+
+
+def test_the_gaussian_cap_is_configurable(scenes_dir, monkeypatch):
+    monkeypatch.setenv("PVFX_MAX_GAUSSIANS", "100000")
+    for rel in ("plant.ply", "originals/plant.splat"):
+        _raises(scenes_dir / rel, "claims 113,648 Gaussians, more than the limit of 100,000", "PVFX_MAX_GAUSSIANS")
+    monkeypatch.setenv("PVFX_MAX_GAUSSIANS", "200000")
+    assert load_scene_file(scenes_dir / "plant.ply", up="-y").cloud.n == 113_648
+    monkeypatch.setenv("PVFX_MAX_GAUSSIANS", "lots")
+    with pytest.raises(SceneFormatError, match="PVFX_MAX_GAUSSIANS='lots' is not an integer"):
+        load_scene_file(scenes_dir / "plant.ply", up="-y")
