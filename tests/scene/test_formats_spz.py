@@ -101,7 +101,7 @@ def test_axes_are_kept_as_stored_and_a_flipped_file_loads_to_the_same_scene(scen
 def test_header_errors_name_the_problem(tmp_path):
     bad = tmp_path / "v9.spz"
     bad.write_bytes(gzip.compress(struct.pack("<IIIBBBB", 0x5053474E, 9, 10, 0, 12, 0, 0) + bytes(300)))
-    with pytest.raises(Exception, match="spz version 9 is not one pvfx reads"):
+    with pytest.raises(Exception, match="spz version 9 in a gzip stream is not one pvfx reads"):
         read_scene(bad)
     deg = tmp_path / "deg.spz"
     deg.write_bytes(gzip.compress(struct.pack("<IIIBBBB", 0x5053474E, 3, 10, 7, 12, 0, 0) + bytes(300)))

@@ -78,8 +78,10 @@ def layout(version: int, n: int, degree: int) -> dict[str, int]:
 def _check_header(path: Path, version: int, n: int, degree: int, fractional_bits: int, limits: ReadLimits,
                   allowed: range) -> None:
     if version not in allowed:
+        container = "a gzip stream" if allowed.start == 1 else "an uncompressed NGSP header"
         raise SceneFormatError(
-            f"{path}: spz version {version} is not one pvfx reads here (versions {allowed.start}-{allowed.stop - 1})"
+            f"{path}: spz version {version} in {container} is not one pvfx reads (versions 1-3 are gzip "
+            "streams, version 4 has an uncompressed NGSP header)"
         )
     if n == 0:
         raise SceneFormatError(f"{path}: the spz file holds 0 Gaussians")
