@@ -32,7 +32,7 @@ def test_bundled_and_unbundled_forms_read_alike(small, tmp_path, version):
     a, b, c = clouds.values()
     for name in ("means", "quats", "scales", "opacities", "sh"):
         assert np.array_equal(getattr(a, name), getattr(b, name)) and np.array_equal(getattr(a, name), getattr(c, name))
-    assert a.n == small.n and a.sh_degree == (2 if version == 1 else 0)
+    assert a.n == small.n and a.sh_degree == 2  # both encoders carry the SH palette (shN)
     # 16-bit positions in log space: ~1e-5 here; quaternions 8 bits a component.
     assert np.abs(a.means - small.means).max() < 1e-4
     assert np.percentile(np.abs((a.quats.astype(np.float64) * small.quats).sum(axis=1)), 1) > 0.999
