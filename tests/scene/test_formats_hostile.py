@@ -32,7 +32,11 @@ CHILD = textwrap.dedent("""
             out = {"ok": False, "error": "UNEXPECTED " + type(exc).__name__, "message": repr(exc)}
         out.update(path=path, seconds=time.perf_counter() - t0)
         print(json.dumps(out), flush=True)
-    print(json.dumps({"maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}))
+    try:  # this process's own peak: ru_maxrss would carry over the (larger) parent's from before exec
+        peak = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+    except (OSError, StopIteration):
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"maxrss_kb": peak}))
 """)
 MAX_SECONDS = 10.0
 MAX_RSS_GB = 1.5
