@@ -39,11 +39,11 @@ class SceneFormat:
 
 
 FORMATS: tuple[SceneFormat, ...] = (
+    SceneFormat("ply", "3DGS PLY", (".ply",), "standard (Inria) 3DGS PLY, binary or ASCII, SH degree 0-3",
+                ply.read, ply.write, sniff=lambda head: is_ply(head) and not compressed_ply.sniff(head),
+                writes="binary little-endian PLY with every extra property; load -> save -> load is bit-exact"),
     SceneFormat("compressed-ply", "PlayCanvas compressed PLY", (".compressed.ply",),
                 "PlayCanvas's chunked, quantised PLY", compressed_ply.read, sniff=compressed_ply.sniff),
-    SceneFormat("ply", "3DGS PLY", (".ply",), "standard (Inria) 3DGS PLY, binary or ASCII, SH degree 0-3",
-                ply.read, ply.write, sniff=is_ply,
-                writes="binary little-endian PLY with every extra property; load -> save -> load is bit-exact"),
     SceneFormat("splat", "antimatter15 .splat", (".splat",), "antimatter15 .splat (SH degree 0)",
                 splat.read, splat.write, writes="32 bytes a Gaussian; SH above degree 0 is dropped"),
     SceneFormat("spz", "Niantic SPZ", (".spz",), "Niantic SPZ, versions 1-4 (Scaniverse, web viewers)",
