@@ -20,7 +20,7 @@ MAX_HYPOTHESES = 8
 
 
 class AnimationOps:
-    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+    """Mixed into Studio: uses its registry (every change is ``update_animation``), executor and lookups."""
 
     def object_facts(self, scene_id: str, selection_id: str | None, owner: str = LOCAL_OWNER) -> dict:
         scene = self.scene(scene_id, owner)
@@ -69,19 +69,15 @@ class AnimationOps:
         if selection_id is None:  # the whole scene, stored as a selection so the animation can name it
             selection_id = self.add_selection(scene_id, mask, "all", name="all", owner=owner).id
         else:
-            selection_id = self.selection(selection_id, owner).id if selection_id in self.selections else \
-                self._selection_by_name(scene_id, selection_id, owner).id
-        with self._lock:
-            if animation_id is None:
-                anim = Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
-                                 selection_count=int(mask.sum()), description=plan.description,
-                                 duration=plan.duration, seed=seed)
-                self.animation_owner[anim.id] = owner
-            else:
-                anim = self.animations[animation_id].model_copy(deep=True)
-            anim.add_plan(plan)
-            self._save_animation(anim)
-            self.animations[anim.id] = anim
+            selection_id = self.selection(selection_id, owner).id if selection_id in self.registry.selections \
+                else self._selection_by_name(scene_id, selection_id, owner).id
+        if animation_id is None:
+            anim = self.registry.add_animation(
+                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
+                                     selection_count=int(mask.sum()), description=plan.description,
+                                     duration=plan.duration, seed=seed), plan), owner)
+        else:
+            anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
         out.update(self.field_guidance(anim, owner))
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
@@ -109,21 +105,24 @@ class AnimationOps:
                   feedback: str | None = None, owner: str = LOCAL_OWNER) -> dict:
         anim = self.animation(animation_id, owner)
         hyp_name = _hypothesis_name(hypothesis)
-        if hyp_name not in anim.hypotheses and len(anim.hypotheses) >= MAX_HYPOTHESES:
-            raise InvalidArgument(f"at most {MAX_HYPOTHESES} hypotheses per animation; reuse one of "
-                                  f"{', '.join(anim.hypotheses)}")
+        _check_room_for(anim, hyp_name)
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
         program = compile_field(code)
-        diagnostics = self._diagnose(anim, program, owner)
+        diagnostics = self._diagnose(anim, program, owner)  # slow: outside the registry's lock
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
-        with self._lock:
-            updated = self.animations[anim.id].model_copy(deep=True)
-            version = updated.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
+
+        def store(current: Animation):
+            _check_room_for(current, hyp_name)  # another call may have added hypotheses meanwhile
+            version = current.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
                                           feedback=feedback, functions=sorted(program.functions))
-            updated.set_diagnostics(hyp_name, version.number, diagnostics)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
+            # Diagnostics hold for the plan they were computed against; after a concurrent plan change
+            # diagnose() recomputes them.
+            if current.plan_revision == anim.plan_revision:
+                current.set_diagnostics(hyp_name, version.number, diagnostics)
+            return version
+
+        version = self.update_animation(anim.id, store, owner)
         return {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
                 "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
                 "summary": diagnostics["summary"], "checks": _checks(diagnostics),
@@ -201,14 +200,11 @@ class AnimationOps:
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
-        anim = self.animation(animation_id, owner)
         if by not in ("model", "user"):
             raise InvalidArgument("by must be 'model' or 'user'")
-        with self._lock:
-            updated = anim.model_copy(deep=True)
-            updated.record_score(_hypothesis_name(hypothesis), int(score), critique[:4000], by=by, version=version)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
+        name = _hypothesis_name(hypothesis)
+        self.update_animation(animation_id, lambda a: a.record_score(name, int(score), (critique or "")[:4000],
+                                                                   by=by, version=version), owner)
         return self.ranking(animation_id, owner)
 
     def ranking(self, animation_id: str, owner: str = LOCAL_OWNER) -> dict:
@@ -263,14 +259,9 @@ class AnimationOps:
                                 f"v{b}": (vb.diagnostics or {}).get("summary", "")}}
 
     def revert(self, animation_id: str, hypothesis: str, version: int, owner: str = LOCAL_OWNER) -> dict:
-        anim = self.animation(animation_id, owner)
-        with self._lock:
-            updated = anim.model_copy(deep=True)
-            new = updated.revert(_hypothesis_name(hypothesis), version)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
-        return {"animation_id": animation_id, "hypothesis": _hypothesis_name(hypothesis), "version": new.number,
-                "reverted_to": version}
+        name = _hypothesis_name(hypothesis)
+        new = self.update_animation(animation_id, lambda a: a.revert(name, version), owner)
+        return {"animation_id": animation_id, "hypothesis": name, "version": new.number, "reverted_to": version}
 
     def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
                  owner: str = LOCAL_OWNER) -> dict:
@@ -297,12 +288,23 @@ class AnimationOps:
     def list_animations(self, owner: str = LOCAL_OWNER) -> list[dict]:
         return [{"animation_id": a.id, "scene_id": a.scene_id, "description": a.description,
                  "hypotheses": list(a.hypotheses)}
-                for a in self.animations.values() if self.animation_owner.get(a.id) == owner]
+                for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _with_plan(anim: Animation, plan) -> Animation:
+    anim.add_plan(plan)
+    return anim
+
+
+def _check_room_for(anim: Animation, hypothesis: str) -> None:
+    if hypothesis not in anim.hypotheses and len(anim.hypotheses) >= MAX_HYPOTHESES:
+        raise InvalidArgument(f"at most {MAX_HYPOTHESES} hypotheses per animation; reuse one of "
+                              f"{', '.join(anim.hypotheses)}")
 
 
 def _hypothesis_name(name: str) -> str:
-    name = (name or "").strip()
+    name = (name if isinstance(name, str) else "").strip()
     if not name or len(name) > 32 or not all(c.isalnum() or c in "-_" for c in name):
         raise InvalidArgument(f"hypothesis names are 1-32 letters, digits, '-' or '_' (got {name!r}); e.g. 'A', 'B'")
     return name

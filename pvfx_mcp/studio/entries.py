@@ -30,6 +30,20 @@ class ImageOut:
     height: int
 
 
+class LoadedScene:
+    """The scene's data, loaded once on first use and shared by every copy of its entry."""
+
+    def __init__(self, scene: Scene | None = None):
+        self._lock = threading.Lock()
+        self._scene = scene
+
+    def get(self, load: Callable[[], Scene]) -> Scene:
+        with self._lock:
+            if self._scene is None:
+                self._scene = load()
+            return self._scene
+
+
 @dataclass
 class SceneEntry:
     id: str
@@ -39,10 +53,12 @@ class SceneEntry:
     up: str | None  # what the user asked for (None = detected)
     center: bool
     shared: bool = False
-    _scene: Scene | None = None
     # Candidate objects from the last find_objects call (id -> indices).
     candidates: dict[int, np.ndarray] = field(default_factory=dict)
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    data: LoadedScene = field(default_factory=LoadedScene, repr=False, compare=False)
+
+    def loaded(self, load: Callable[[], Scene]) -> Scene:
+        return self.data.get(load)
 
     def record(self) -> dict[str, Any]:
         """What persistence stores: enough to load the scene again, never its data."""

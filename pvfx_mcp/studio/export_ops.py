@@ -10,7 +10,7 @@ from pvfx_mcp.studio.entries import LOCAL_OWNER
 
 
 class ExportOps:
-    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+    """Mixed into Studio: uses its registry, jobs, workspace and lookups."""
 
     def export(self, animation_id: str, format: str = "mp4", hypothesis: str | None = None, fps: int = 24,
                width: int = 512, height: int = 512, camera: str = "fixed", view: str = "front",
@@ -50,12 +50,8 @@ class ExportOps:
         mask = np.zeros(scene.cloud.n, dtype=bool)
         mask[idx] = True
         sel = self.add_selection(info["scene_id"], mask, "imported from bundle", owner=owner)
-        with self._lock:
-            anim = bundle.animation.model_copy(deep=True)
-            anim.id = self.workspace.new_id("anim")
-            anim.scene_id, anim.selection_id = info["scene_id"], sel.id
-            self.animation_owner[anim.id] = owner
-            self._save_animation(anim)
-            self.animations[anim.id] = anim
+        anim = bundle.animation.model_copy(deep=True)
+        anim.id = self.workspace.new_id("anim")
+        anim.scene_id, anim.selection_id = info["scene_id"], sel.id
+        self.registry.add_animation(anim, owner)
         return self.describe_animation(anim.id, owner)
-

@@ -59,7 +59,7 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
     executor = studio.executor
     snapshot = anim.model_copy(deep=True)
-    scene_ref = studio.scene_entry(anim.scene_id, studio.animation_owner.get(anim.id, "local")).record()
+    scene_ref = studio.scene_entry(anim.scene_id, studio.registry.animation_owner(anim.id) or "local").record()
 
     def job(ctx):
         out_dir.mkdir(parents=True, exist_ok=True)

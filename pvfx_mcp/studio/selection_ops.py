@@ -12,7 +12,7 @@ from pvfx_mcp.studio.facts import selection_facts
 
 
 class SelectionOps:
-    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+    """Mixed into Studio: uses its registry, workspace and lookups."""
 
     def _selection_summary(self, sel: SelectionEntry, scene: Scene) -> dict:
         return {"selection_id": sel.id, "name": sel.name, "scene_id": sel.scene_id, "recipe": sel.recipe,
@@ -23,17 +23,13 @@ class SelectionOps:
         """Store a selection mask as a new named selection (acknowledged on return)."""
         self.scene_entry(scene_id, owner)
         indices = np.flatnonzero(mask).astype(np.int64)
-        with self._lock:
-            sel_id = self.workspace.new_id("sel")
-            label = (name or f"selection {len(self.selections) + 1}")[:80]
-            sel = SelectionEntry(id=sel_id, scene_id=scene_id, name=label, owner=owner, indices=indices,
-                                 recipe=recipe[:500])
-            self.workspace.save_selection(scene_id, sel_id, indices, sel.record(), n_total=len(mask))
-            self.selections[sel_id] = sel
-        return sel
+        label = (name or f"selection {sum(1 for s in self.registry.selection_list() if s.owner == owner) + 1}")[:80]
+        sel = SelectionEntry(id=self.workspace.new_id("sel"), scene_id=scene_id, name=label, owner=owner,
+                             indices=indices, recipe=recipe[:500])
+        return self.registry.add_selection(sel, n_total=len(mask))
 
     def _selection_by_name(self, scene_id: str, name: str, owner: str) -> SelectionEntry:
-        named = [s for s in self.selections.values() if s.scene_id == scene_id and s.name == name
+        named = [s for s in self.registry.selection_list() if s.scene_id == scene_id and s.name == name
                  and s.owner == owner]
         if not named:
             self.selection(name, owner)  # raises with the list of known ids
@@ -44,7 +40,7 @@ class SelectionOps:
         scene = self.scene(scene_id, owner)
         if selection is None:
             return np.ones(scene.cloud.n, dtype=bool)
-        sel = self.selections.get(selection) or self._selection_by_name(scene_id, selection, owner)
+        sel = self.registry.selections.get(selection) or self._selection_by_name(scene_id, selection, owner)
         self.selection(sel.id, owner)
         if sel.scene_id != scene_id:
             raise InvalidArgument(f"selection {sel.id} belongs to scene {sel.scene_id}, not {scene_id}")
@@ -123,8 +119,8 @@ class SelectionOps:
         sheet = contact_sheet([(mv.image, mv.view) for mv in views], columns=len(views),
                               title=f"{len(found.candidates)} candidate objects (numbers = candidate ids)")
         image = snapshots._encode(sheet, "set of marks: " + ", ".join(mv.view for mv in views))
-        with self._lock:
-            entry.candidates = {c.id: np.flatnonzero(c.mask) for c in found.candidates}
+        candidates = {c.id: np.flatnonzero(c.mask) for c in found.candidates}
+        self.registry.update_scene(scene_id, lambda e: setattr(e, "candidates", candidates))
         info = {"scene_id": scene_id, **found.as_dict(),
                 "next": "select_gaussians(scene_id, candidate=N) for the object the user means"}
         return info, [image]

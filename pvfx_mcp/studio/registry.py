@@ -1,0 +1,166 @@
+"""The studio's state: every scene, selection and animation with its owner, and the one way to change them.
+
+Reads return the current object. Objects are never changed in place once
+published: a change is a read-modify-write under one lock
+(``update_animation(id, fn)``, ``update_scene(id, fn)``): ``fn`` gets a fresh
+copy of the *current* object, the copy is written to the workspace, and only
+then does it replace the old one. So
+
+* no acknowledged change can be lost to a concurrent one (every writer starts
+  from the latest state, not from what it read before it waited),
+* a reader keeps a consistent snapshot while writers work,
+* a change whose save fails (a full disk) leaves memory and disk as they were.
+
+Keep ``fn`` short (model edits only): slow work (field evaluation, renders)
+runs before the update, outside the lock.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import threading
+from types import MappingProxyType
+from typing import Callable, Mapping, TypeVar
+
+import numpy as np
+
+from pvfx_mcp.animation import Animation
+from pvfx_mcp.errors import NotFoundError
+from pvfx_mcp.studio.entries import LOCAL_OWNER, SceneEntry, SelectionEntry
+from pvfx_mcp.workspace import Workspace
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+
+class Registry:
+    def __init__(self, workspace: Workspace):
+        self.workspace = workspace
+        self.lock = threading.RLock()
+        self._scenes: dict[str, SceneEntry] = {}
+        self._selections: dict[str, SelectionEntry] = {}
+        self._animations: dict[str, Animation] = {}
+        self._animation_owner: dict[str, str] = {}
+
+    # ------------------------------------------------------------------ read-only views
+    @property
+    def scenes(self) -> Mapping[str, SceneEntry]:
+        return MappingProxyType(self._scenes)
+
+    @property
+    def selections(self) -> Mapping[str, SelectionEntry]:
+        return MappingProxyType(self._selections)
+
+    @property
+    def animations(self) -> Mapping[str, Animation]:
+        return MappingProxyType(self._animations)
+
+    def animation_owner(self, animation_id: str) -> str | None:
+        return self._animation_owner.get(animation_id)
+
+    def scene_list(self) -> list[SceneEntry]:
+        with self.lock:
+            return list(self._scenes.values())
+
+    def selection_list(self) -> list[SelectionEntry]:
+        with self.lock:
+            return list(self._selections.values())
+
+    def animation_list(self) -> list[tuple[Animation, str]]:
+        """(animation, owner) pairs, in creation order."""
+        with self.lock:
+            return [(a, self._animation_owner.get(a.id, "")) for a in self._animations.values()]
+
+    # ------------------------------------------------------------------ scenes
+    def add_scene(self, entry: SceneEntry) -> SceneEntry:
+        with self.lock:
+            self.workspace.save_scene_record(entry.id, entry.record())
+            self._scenes[entry.id] = entry
+        return entry
+
+    def update_scene(self, scene_id: str, fn: Callable[[SceneEntry], T]) -> T:
+        """``fn(copy)`` changes a copy of the current entry; the copy is saved, then published."""
+        with self.lock:
+            current = self._scenes.get(scene_id)
+            if current is None:
+                raise NotFoundError(f"unknown scene_id {scene_id!r}")
+            # A shallow copy: the loaded Scene and its load lock are shared, the small fields are the copy's.
+            updated = dataclasses.replace(current, candidates=dict(current.candidates))
+            result = fn(updated)
+            if updated.record() != current.record():
+                self.workspace.save_scene_record(scene_id, updated.record())
+            self._scenes[scene_id] = updated
+            return result
+
+    # ------------------------------------------------------------------ selections (immutable once made)
+    def add_selection(self, sel: SelectionEntry, n_total: int) -> SelectionEntry:
+        with self.lock:
+            self.workspace.save_selection(sel.scene_id, sel.id, sel.indices, sel.record(), n_total=n_total)
+            self._selections[sel.id] = sel
+        return sel
+
+    # ------------------------------------------------------------------ animations
+    def add_animation(self, anim: Animation, owner: str) -> Animation:
+        """Publish a new animation (an id not used before) owned by ``owner``."""
+        with self.lock:
+            if anim.id in self._animations:
+                raise ValueError(f"animation {anim.id} exists already")  # a bug: ids come from new_id
+            self._save_animation(anim, owner)
+            self._animations[anim.id] = anim
+            self._animation_owner[anim.id] = owner
+        return anim
+
+    def update_animation(self, animation_id: str, fn: Callable[[Animation], T]) -> T:
+        """The one way to change an animation: ``fn(copy)`` edits a deep copy of the current version
+        (raising leaves everything as it was); the copy is saved, then published. Returns what ``fn`` returns."""
+        with self.lock:
+            current = self._animations.get(animation_id)
+            if current is None:
+                raise NotFoundError(f"unknown animation_id {animation_id!r}")
+            updated = current.model_copy(deep=True)
+            result = fn(updated)
+            self._save_animation(updated, self._animation_owner[animation_id])
+            self._animations[animation_id] = updated
+            return result
+
+    def _save_animation(self, anim: Animation, owner: str) -> None:
+        # The owner travels beside the model (bundles exported later carry no owner).
+        envelope = {"owner": owner, "animation": anim.model_dump(mode="json")}
+        self.workspace.save_animation(anim.id, json.dumps(envelope))
+
+    # ------------------------------------------------------------------ restart
+    def restore(self) -> None:
+        """Bring back everything a previous process acknowledged (scenes load lazily)."""
+        state = self.workspace.load_all()
+        with self.lock:
+            for scene_id, rec in state.scenes.items():
+                try:
+                    self._scenes[scene_id] = SceneEntry(
+                        id=scene_id, name=str(rec.get("name", scene_id)), owner=str(rec.get("owner", LOCAL_OWNER)),
+                        source=str(rec["source"]), up=rec.get("up"), center=bool(rec.get("center", False)),
+                        shared=bool(rec.get("shared", False)))
+                except (KeyError, TypeError, AttributeError) as exc:
+                    log.warning("skipping unreadable scene record %s: %s", scene_id, exc)
+            for (scene_id, sel_id), sel in state.selections.items():
+                meta = sel.meta if isinstance(sel.meta, dict) else {}
+                self._selections[sel_id] = SelectionEntry(
+                    id=sel_id, scene_id=scene_id, name=str(meta.get("name", sel_id)),
+                    owner=str(meta.get("owner", LOCAL_OWNER)), indices=np.asarray(sel.indices, dtype=np.int64),
+                    recipe=str(meta.get("recipe", "")))
+            for anim_id, text in state.animations.items():
+                try:
+                    envelope = json.loads(text)
+                    anim = Animation.model_validate(envelope["animation"])
+                    owner = str(envelope.get("owner", LOCAL_OWNER))
+                except Exception as exc:  # a record from an incompatible version: keep going
+                    log.warning("skipping unreadable animation %s: %s", anim_id, exc)
+                    continue
+                self._animations[anim.id] = anim
+                self._animation_owner[anim.id] = owner
+        if self._scenes:
+            log.info("restored %d scenes, %d selections, %d animations", len(self._scenes),
+                     len(self._selections), len(self._animations))
+
