@@ -8,6 +8,7 @@ several clients drop text or images when structured content is present.
 
 from __future__ import annotations
 
+import inspect
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 
@@ -45,16 +46,12 @@ ImageResult = list[TextContent | ImageContent]
 def build_server(studio_factory) -> MCPServer:
     """An MCPServer whose lifespan creates one Studio (workspace, executor) per process."""
 
-    holder: dict[str, Studio] = {}
-
     @asynccontextmanager
     async def lifespan(server: MCPServer):
         studio = studio_factory()
-        holder["studio"] = studio
         try:
             yield {"studio": studio}
         finally:
-            holder.pop("studio", None)
             studio.close()
 
     mcp = MCPServer("pvfx", version=__version__, instructions=INSTRUCTIONS, lifespan=lifespan,
@@ -63,9 +60,19 @@ def build_server(studio_factory) -> MCPServer:
     def studio_of(ctx: Context) -> Studio:
         return ctx.request_context.lifespan_context["studio"]
 
+    def tool(title: str, hints: ToolAnnotations):
+        """Register a tool: readable errors, a title, and its docstring without the source's indentation."""
+
+        def register(fn):
+            annotations = hints.model_copy(update={"title": title})
+            mcp.tool(title=title, description=inspect.cleandoc(fn.__doc__ or ""), annotations=annotations)(
+                tool_errors(fn))
+            return fn
+
+        return register
+
     # ------------------------------------------------------------------ scenes
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Load a 3DGS scene", WRITE)
     async def load_scene(
         ctx: Context,
         path: Annotated[str, Field(max_length=4096, description="a .ply or .splat file below the allowed roots, "
@@ -84,28 +91,24 @@ def build_server(studio_factory) -> MCPServer:
                                           owner=owner_of(ctx))
         return content_blocks(info, images)
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("List scenes", READ)
     async def list_scenes(ctx: Context) -> dict[str, Any]:
         """List the scenes loaded in this session with their selections and animations."""
         return {"scenes": studio_of(ctx).list_scenes(owner_of(ctx))}
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Describe a scene", READ)
     async def describe_scene(ctx: Context, scene_id: str) -> dict[str, Any]:
         """A scene's facts (count, bounds, up axis, labels), its selections and its animations."""
         return await run_blocking(ctx, studio_of(ctx).describe_scene, scene_id, owner_of(ctx))
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Share a scene", WRITE)
     async def share_scene(ctx: Context, scene_id: str, shared: bool = True) -> dict[str, Any]:
         """Let other clients of this server (other HTTP sessions) see and use a scene you loaded, with its
         selections and animations; shared=false makes it private again."""
-        return studio_of(ctx).share_scene(scene_id, shared, owner=owner_of(ctx))
+        return await run_blocking(ctx, studio_of(ctx).share_scene, scene_id, shared, owner=owner_of(ctx))
 
     # ------------------------------------------------------------------ selection
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Find objects", WRITE)
     async def find_objects(
         ctx: Context, scene_id: str,
         size: Annotated[int, Field(ge=128, le=512)] = 320,
@@ -119,8 +122,7 @@ def build_server(studio_factory) -> MCPServer:
                                           owner=owner_of(ctx))
         return content_blocks(info, images)
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Select Gaussians", WRITE)
     async def select_gaussians(
         ctx: Context, scene_id: str,
         all: Annotated[bool, Field(description="select every Gaussian")] = False,
@@ -148,8 +150,7 @@ def build_server(studio_factory) -> MCPServer:
             name=name, preview=preview, owner=owner_of(ctx))
         return content_blocks(info, images)
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Refine a selection", WRITE)
     async def refine_selection(
         ctx: Context, selection_id: str,
         action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
@@ -177,8 +178,7 @@ def build_server(studio_factory) -> MCPServer:
         return content_blocks(info, images)
 
     # ------------------------------------------------------------------ animation
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Plan an animation's phases", WRITE)
     async def propose_phases(
         ctx: Context,
         description: Annotated[str, Field(max_length=2000, description="what the user asked for")],
@@ -205,8 +205,7 @@ def build_server(studio_factory) -> MCPServer:
             selection_id=selection_id, animation_id=animation_id, owner=owner_of(ctx))
         return out
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Set field code", WRITE)
     async def set_field(
         ctx: Context, animation_id: str,
         code: Annotated[str, Field(max_length=20000, description="Python source defining centers(t, xyz, ctx), "
@@ -224,8 +223,7 @@ def build_server(studio_factory) -> MCPServer:
                                  parent_version=parent_version, feedback=feedback, owner=owner_of(ctx))
         return out
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Render snapshots", READ)
     async def render_snapshots(
         ctx: Context,
         animation_id: str | None = None,
@@ -245,8 +243,7 @@ def build_server(studio_factory) -> MCPServer:
             owner=owner_of(ctx), progress=None)
         return content_blocks(info, images)
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Score a hypothesis", WRITE)
     async def score(
         ctx: Context, animation_id: str, hypothesis: str,
         score: Annotated[int, Field(ge=0, le=100)],
@@ -256,11 +253,10 @@ def build_server(studio_factory) -> MCPServer:
     ) -> dict[str, Any]:
         """Record a 0-100 score and critique for a hypothesis' current version (or `version`). Returns the ranking
         and the current best hypothesis."""
-        return studio_of(ctx).score(animation_id, hypothesis, score, critique, by=by, version=version,
-                                                 owner=owner_of(ctx))
+        return await run_blocking(ctx, studio_of(ctx).score, animation_id, hypothesis, score, critique, by=by,
+                                  version=version, owner=owner_of(ctx))
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Refine a hypothesis", READ)
     async def refine(
         ctx: Context, animation_id: str,
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
@@ -275,49 +271,42 @@ def build_server(studio_factory) -> MCPServer:
                                          feedback=feedback, views=views, owner=owner_of(ctx), progress=None)
         return content_blocks(out, images)
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Diagnose a version", READ)
     async def diagnose(ctx: Context, animation_id: str, hypothesis: str = "A",
                        version: Annotated[int | None, Field(ge=1)] = None) -> dict[str, Any]:
         """The diagnostics of a version: per phase numbers, constraint checks, flicker."""
         return await run_blocking(ctx, studio_of(ctx).diagnose, animation_id, hypothesis,
                                                version=version, owner=owner_of(ctx))
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("List animations", READ)
     async def list_animations(ctx: Context) -> dict[str, Any]:
         """The animations of this session with their hypotheses."""
         return {"animations": studio_of(ctx).list_animations(owner_of(ctx))}
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Describe an animation", READ)
     async def describe_animation(ctx: Context, animation_id: str) -> dict[str, Any]:
         """An animation's plan, hypotheses (versions, latest scores) and ranking."""
         return studio_of(ctx).describe_animation(animation_id, owner_of(ctx))
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("List versions", READ)
     async def list_versions(ctx: Context, animation_id: str, hypothesis: str = "A") -> dict[str, Any]:
         """The versions of a hypothesis: number, parent, origin (initial/auto_refine/feedback/revert), scores."""
         return studio_of(ctx).versions(animation_id, hypothesis, owner_of(ctx))
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Compare two versions", READ)
     async def compare_versions(ctx: Context, animation_id: str, hypothesis: str,
                                a: Annotated[int, Field(ge=1)], b: Annotated[int, Field(ge=1)]) -> dict[str, Any]:
         """Code diff and diagnostics side by side for two versions of a hypothesis."""
         return studio_of(ctx).compare_versions(animation_id, hypothesis, a, b, owner_of(ctx))
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Revert to a version", WRITE)
     async def revert_version(ctx: Context, animation_id: str, hypothesis: str,
                              version: Annotated[int, Field(ge=1)]) -> dict[str, Any]:
         """Make an earlier version current again (stored as a new version copying its code)."""
-        return studio_of(ctx).revert(animation_id, hypothesis, version, owner_of(ctx))
+        return await run_blocking(ctx, studio_of(ctx).revert, animation_id, hypothesis, version, owner_of(ctx))
 
     # ------------------------------------------------------------------ exports and jobs
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Export an animation", WRITE)
     async def export_animation(
         ctx: Context, animation_id: str,
         format: Literal["mp4", "gif", "ply_frames", "bundle"] = "mp4",
@@ -331,18 +320,16 @@ def build_server(studio_factory) -> MCPServer:
         """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame), or
         a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle). Runs as a background job:
         returns a job_id at once; poll job_status."""
-        return studio_of(ctx).export(animation_id, format=format, hypothesis=hypothesis, fps=fps,
-                                                  width=width, height=height, camera=camera, view=view,
-                                                  owner=owner_of(ctx))
+        return await run_blocking(ctx, studio_of(ctx).export, animation_id, format=format, hypothesis=hypothesis,
+                                  fps=fps, width=width, height=height, camera=camera, view=view,
+                                  owner=owner_of(ctx))
 
-    @mcp.tool(annotations=READ)
-    @tool_errors
+    @tool("Export job status", READ)
     async def job_status(ctx: Context, job_id: str) -> dict[str, Any]:
         """State (queued/running/done/failed/cancelled), progress and result paths of an export job."""
         return studio_of(ctx).job_status(job_id, owner_of(ctx))
 
-    @mcp.tool(annotations=WRITE)
-    @tool_errors
+    @tool("Import a bundle", WRITE)
     async def import_bundle(ctx: Context, path: Annotated[str, Field(max_length=4096)]) -> dict[str, Any]:
         """Load an animation bundle written by export_animation(format='bundle'): its scene, selection, plan,
         every version and score come back as a new animation."""
@@ -361,30 +348,40 @@ def build_server(studio_factory) -> MCPServer:
         mcp.prompt(name=stage, description=summary)(_stage_prompt(stage))
 
     # ------------------------------------------------------------------ resources
-    @mcp.resource("pvfx://scenes", mime_type="application/json", description="Scenes loaded in this workspace")
-    def scenes_resource() -> str:
-        studio = _current_studio(mcp)
-        return to_json_text(studio.list_scenes() if studio else [])
+    # Resources are read as the caller's owner, like tools: each is a template, since the SDK passes a
+    # Context (and so the caller's headers) to templates only.
+    async def read_as_caller(ctx: Context, method: str, *args) -> Any:
+        try:
+            return await run_blocking(ctx, getattr(studio_of(ctx), method), *args, owner=owner_of(ctx))
+        except PvfxError as exc:
+            raise ResourceNotFoundError(str(exc)) from None
 
-    @mcp.resource("pvfx://scene/{scene_id}", mime_type="application/json", description="A scene's facts")
-    def scene_resource(scene_id: str) -> str:
-        return to_json_text(_resource_call(mcp, "describe_scene", scene_id))
+    @mcp.resource("pvfx://scenes{?name}", name="scenes", title="Scenes in this session", mime_type="application/json",
+                  description="The scenes this client loaded (or that were shared with it), with their selections "
+                              "and animations; ?name=TEXT keeps those whose name contains TEXT")
+    async def scenes_resource(ctx: Context, name: str = "") -> str:
+        scenes = await read_as_caller(ctx, "list_scenes")
+        return to_json_text([s for s in scenes if name.lower() in s["name"].lower()])
 
-    @mcp.resource("pvfx://animation/{animation_id}", mime_type="application/json",
-                  description="An animation: plan, hypotheses, versions, scores")
-    def animation_resource(animation_id: str) -> str:
-        return to_json_text(_resource_call(mcp, "describe_animation", animation_id))
+    @mcp.resource("pvfx://scene/{scene_id}", name="scene", title="A scene's facts", mime_type="application/json",
+                  description="A scene's facts (count, bounds, up axis, labels), selections and animations")
+    async def scene_resource(ctx: Context, scene_id: str) -> str:
+        return to_json_text(await read_as_caller(ctx, "describe_scene", scene_id))
 
-    @mcp.resource("pvfx://render/{object_id}/latest", mime_type="image/jpeg",
-                  description="The latest contact sheet rendered for a scene or animation")
-    def render_resource(object_id: str) -> bytes:
-        studio = _current_studio(mcp)
-        data = studio.latest_render(object_id) if studio else None
+    @mcp.resource("pvfx://animation/{animation_id}", name="animation", title="An animation",
+                  mime_type="application/json", description="An animation: plan, hypotheses, versions, scores")
+    async def animation_resource(ctx: Context, animation_id: str) -> str:
+        return to_json_text(await read_as_caller(ctx, "describe_animation", animation_id))
+
+    @mcp.resource("pvfx://render/{object_id}/latest", name="latest render", title="Latest render",
+                  mime_type="image/jpeg",
+                  description="The latest contact sheet rendered for one of your scenes or animations")
+    async def render_resource(ctx: Context, object_id: str) -> bytes:
+        data = await read_as_caller(ctx, "latest_render", object_id)
         if data is None:
-            raise ResourceNotFoundError(f"no render for {object_id} yet")
+            raise ResourceNotFoundError(f"no render for {object_id} yet: call render_snapshots first")
         return data
 
-    mcp._pvfx_studio_holder = holder  # resources have no request context: they read the process's Studio
     return mcp
 
 
@@ -392,17 +389,3 @@ def _contract() -> str:
     from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
 
     return CONTRACT_MARKDOWN
-
-
-def _current_studio(mcp) -> Studio | None:
-    return mcp._pvfx_studio_holder.get("studio")
-
-
-def _resource_call(mcp, method: str, object_id: str) -> Any:
-    studio = _current_studio(mcp)
-    if studio is None:
-        raise ResourceNotFoundError(object_id)
-    try:
-        return getattr(studio, method)(object_id)
-    except PvfxError as exc:
-        raise ResourceNotFoundError(str(exc)) from None

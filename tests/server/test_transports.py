@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import shutil
@@ -10,7 +11,7 @@ import sys
 
 import httpx2 as httpx
 import pytest
-from mcp import Client, StdioServerParameters
+from mcp import Client, MCPError, StdioServerParameters
 from mcp.client.streamable_http import streamable_http_client
 
 from tests.server.common import PHASES, RISE_AND_FADE, result_json, serve_args
@@ -105,3 +106,39 @@ def test_mcp_inspector_cli(workspace_dir, tmp_path):
     assert rc == 5 and "nonexistent" in out  # a tool error the model can read
     rc, out = call("--method", "prompts/get", "--prompt-name", "field_code")
     assert rc == 0 and "centers(t, xyz, ctx)" in out
+
+
+@pytest.mark.anyio
+@pytest.mark.parametrize("mode", ["legacy", "auto"])
+async def test_http_resources_are_read_as_the_caller(http_server, mode):
+    """Over HTTP a resource shows the caller's own objects, and nobody reads another client's render by id."""
+    url, token = http_server
+
+    def client(session):
+        headers = {"Authorization": f"Bearer {token}"}
+        if mode == "auto":  # stateless era: the client names its namespace
+            headers["X-Pvfx-Session"] = session
+        return Client(streamable_http_client(url, http_client=httpx.AsyncClient(headers=headers, timeout=120)),
+                      mode=mode)
+
+    async with client("alice") as a, client("bob") as b:
+        scene_a = result_json(await a.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        r = await a.call_tool("render_snapshots", {"scene_id": scene_a, "size": 96})
+        assert not r.is_error, r.content[0].text
+        mine = json.loads((await a.read_resource("pvfx://scenes")).contents[0].text)
+        assert [s["scene_id"] for s in mine] == [scene_a]
+        assert json.loads((await a.read_resource("pvfx://scenes?name=table")).contents[0].text) == mine
+        assert json.loads((await a.read_resource("pvfx://scenes?name=nothing-like-it")).contents[0].text) == []
+        render = (await a.read_resource(f"pvfx://render/{scene_a}/latest")).contents[0]
+        assert render.mime_type == "image/jpeg" and base64.b64decode(render.blob)[:2] == b"\xff\xd8"
+        assert json.loads((await a.read_resource(f"pvfx://scene/{scene_a}")).contents[0].text)["count"] > 50000
+
+        assert json.loads((await b.read_resource("pvfx://scenes")).contents[0].text) == []
+        for uri in (f"pvfx://render/{scene_a}/latest", f"pvfx://scene/{scene_a}"):
+            with pytest.raises(MCPError) as err:
+                await b.read_resource(uri)
+            assert scene_a in str(err.value) and "unknown" in str(err.value)
+        # Shared on purpose, it is readable.
+        await a.call_tool("share_scene", {"scene_id": scene_a})
+        assert [s["scene_id"] for s in json.loads((await b.read_resource("pvfx://scenes")).contents[0].text)] == [scene_a]
+        assert (await b.read_resource(f"pvfx://render/{scene_a}/latest")).contents[0].blob
