@@ -30,15 +30,23 @@ class SceneOps:
         # The one entry point for files and built-in scenes (it applies `up` and `center` to both).
         return load_scene(source, up=up, center=center)
 
-    def load_scene(self, path: str, up: str | None = None, name: str | None = None, center: bool = False,
-                   owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320) -> tuple[dict, list[ImageOut]]:
+    def open_scene(self, path: str, up: str | None = None, center: bool = False) -> tuple[str, Scene]:
+        """(source, Scene) for a path below the allowed roots or a built-in name; registers nothing."""
         if not isinstance(path, str) or not path.strip():
             raise InvalidArgument("path is empty: give a .ply or .splat path, or 'tabletop' for the built-in scene")
         source = self._builtin_source(path.strip()) or str(self.policy.check_read(path.strip()))
-        scene = self._load(source, up, center)
+        return source, self._load(source, up, center)
+
+    def register_scene(self, source: str, scene: Scene, up: str | None, center: bool, name: str | None,
+                       owner: str) -> SceneEntry:
         entry = SceneEntry(id=self.workspace.new_id("scn"), name=(name or scene.name or Path(source).stem)[:80],
                            owner=owner, source=source, up=up, center=center, data=LoadedScene(scene))
-        self.registry.add_scene(entry)
+        return self.registry.add_scene(entry)
+
+    def load_scene(self, path: str, up: str | None = None, name: str | None = None, center: bool = False,
+                   owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320) -> tuple[dict, list[ImageOut]]:
+        source, scene = self.open_scene(path, up, center)
+        entry = self.register_scene(source, scene, up, center, name, owner)
         info = {"scene_id": entry.id, "name": entry.name, "source": source, **scene_facts(scene)}
         images = [snapshots.scene_overview(scene, size=size)] if overview else []
         return info, images

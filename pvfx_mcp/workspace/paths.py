@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -95,14 +96,69 @@ class AllowedRoots:
         """The resolved path if it lies below an allowed root, else PathNotAllowed."""
         if not os.fspath(path):
             raise InvalidArgument("empty path: give the path of a .ply or .splat file")
+        if "\x00" in os.fspath(path):
+            raise InvalidArgument(f"path {os.fspath(path)!r} contains a NUL character; give a plain file path")
         rp = _resolve(path)
         if any(rp == r or rp.is_relative_to(r) for r in self.roots):
+            check_file_type(rp)
             return rp
         shown = ", ".join(str(r) for r in self.roots) or "none"
         raise PathNotAllowed(
             f"{path} (resolved to {rp}) is outside the allowed roots ({shown}); "
             f"start the server with --allow-root DIR or set {ENV_ALLOWED_ROOTS}"
         )
+
+
+def _kind(mode: int) -> str | None:
+    """What a non-file, non-folder is (None for regular files and folders, which readers may open)."""
+    for test, name in ((stat.S_ISFIFO, "named pipe (FIFO)"), (stat.S_ISSOCK, "socket"),
+                       (stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device")):
+        if test(mode):
+            return name
+    return None if stat.S_ISREG(mode) or stat.S_ISDIR(mode) else "special file"
+
+
+def check_file_type(path: str | os.PathLike) -> None:
+    """Refuse pipes, sockets and devices before anything opens them (opening a FIFO blocks until a
+    writer comes; /dev/zero never ends). ``stat`` does not open the file, so it cannot block."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return  # missing or unreadable: the reader says so in its own words
+    kind = _kind(mode)
+    if kind is not None:
+        raise PathNotAllowed(f"{path} is a {kind}, not a file: give the path of a saved file")
+
+
+def open_regular_file(path: str | os.PathLike, max_bytes: int, what: str = "file"):
+    """Open a regular file for reading (binary), refusing other file types and files over ``max_bytes``.
+
+    The type is checked on the opened descriptor (no window for a swap to a FIFO after the check);
+    ``O_NONBLOCK`` keeps the open itself from waiting on a pipe."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise PvfxError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise PvfxError(f"{path} is a folder, not a {what}") from None
+    except (OSError, ValueError) as exc:
+        raise PvfxError(f"{path}: cannot open the {what} ({getattr(exc, 'strerror', None) or exc})") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise PvfxError(f"{path} is a folder, not a {what}")
+        kind = _kind(st.st_mode)
+        if kind is not None:
+            raise PathNotAllowed(f"{path} is a {kind}, not a {what}: give the path of a saved file")
+        if st.st_size > max_bytes:
+            raise PvfxError(f"{path}: {st.st_size:,} bytes is more than a {what} may have ({max_bytes:,})")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def check_output_name(name: str) -> list[str]:

@@ -98,3 +98,40 @@ def test_safe_output_names(tmp_path):
     (base / "out").symlink_to(tmp_path, target_is_directory=True)
     with pytest.raises(PathNotAllowed):
         safe_output_path(base, "out/x.mp4")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes are POSIX")
+def test_pipes_and_devices_are_refused_before_anything_opens_them(tree):
+    import threading
+
+    from pvfx_mcp.errors import InvalidArgument, PvfxError
+    from pvfx_mcp.workspace.paths import open_regular_file
+
+    root, _ = tree
+    fifo = root / "scenes" / "pipe.ply"
+    os.mkfifo(fifo)
+    roots = AllowedRoots.of([root, "/dev"])
+    done, failures = threading.Event(), []
+
+    def refuse():
+        try:
+            for path in (fifo, "/dev/zero"):
+                with pytest.raises(PathNotAllowed, match="named pipe|character device"):
+                    roots.check_read(path)
+                with pytest.raises(PathNotAllowed, match="named pipe|character device"):
+                    open_regular_file(path, 1000, "bundle")
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            failures.append(exc)
+        done.set()
+
+    t = threading.Thread(target=refuse, daemon=True)  # a blocking open would hang here, not the suite
+    t.start()
+    assert done.wait(10), "opening a pipe blocked"
+    assert not failures, failures
+    with pytest.raises(InvalidArgument, match="NUL"):
+        roots.check_read(str(root / "scenes") + "/x\x00.ply")
+    with pytest.raises(PvfxError, match="more than"):
+        open_regular_file(root / "scenes" / "plant.ply", 2, "bundle")
+    with pytest.raises(PvfxError, match="folder"):
+        open_regular_file(root / "scenes", 100, "bundle")
+    assert open_regular_file(root / "scenes" / "plant.ply", 100).read() == b"ply"
