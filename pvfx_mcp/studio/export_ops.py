@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument, NotFoundError
@@ -25,43 +27,29 @@ class ExportOps:
         out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
         job = exports.make_job(self, anim, hyp.name, ver.number, program, scene, mask, format=format, fps=fps,
                                width=width, height=height, camera=camera, view=view, out_dir=out_dir)
-        job_id = self.jobs.submit(f"export {format}", job)
-        self.job_owner[job_id] = owner
+        output = exports.output_path(out_dir, animation_id, hyp.name, ver.number, format)
+        job_id = self.jobs.submit(f"export {format}", job, meta={"owner": owner, "output": str(output),
+                                                                 "animation_id": animation_id, "format": format})
         return {"job_id": job_id, "format": format, "hypothesis": hyp.name, "version": ver.number,
                 "output_dir": str(out_dir), "next": f"job_status(job_id='{job_id}') until state is 'done'"}
 
     def job_status(self, job_id: str, owner: str = LOCAL_OWNER) -> dict:
-        if self.job_owner.get(job_id) != owner:
-            raise NotFoundError(f"unknown job_id {job_id!r} (jobs are kept in memory until the server restarts)")
+        meta = self.jobs.meta(job_id) if isinstance(job_id, str) else None
+        if meta is None or meta.get("owner") != owner:
+            raise NotFoundError(f"unknown job_id {job_id!r}: give a job_id that export_animation returned")
         return self.jobs.status(job_id)
 
-    def import_bundle(self, path: str, owner: str = LOCAL_OWNER) -> dict:
-        from pvfx_mcp.export.bundle import load_bundle
-        from pvfx_mcp.studio.animation_ops import MAX_HYPOTHESES
+    def _finished_outputs(self, record: dict) -> list[str]:
+        """Complete files an interrupted export left: its output file, or the finished frames in its
+        folder (temp files of unfinished writes are never listed)."""
+        from pvfx_mcp.workspace.atomic import is_temp_name
 
-        if not isinstance(path, str) or not path.strip():
-            raise InvalidArgument("path is empty: give the path of a .pvfx.zip bundle (export_animation format='bundle')")
-        resolved = self.policy.check_read(path.strip())
-        bundle = load_bundle(resolved)
-        anim = bundle.animation
-        if len(anim.hypotheses) > MAX_HYPOTHESES:
-            raise InvalidArgument(f"{path}: the bundle has {len(anim.hypotheses)} hypotheses; at most "
-                                  f"{MAX_HYPOTHESES} per animation")
-        scene_ref = bundle.scene
-        up, center = scene_ref.get("up"), bool(scene_ref.get("center"))
-        source, scene = self.open_scene(scene_ref["source"], up, center)
-        n = scene.cloud.n
-        idx = bundle.selection if bundle.selection is not None else np.arange(n, dtype=np.int64)
-        if len(idx) and (idx.min() < 0 or idx.max() >= n):
-            raise InvalidArgument(f"{path}: the bundle's selection does not fit scene {scene_ref['source']} "
-                                  f"({n} Gaussians; indices {int(idx.min())}..{int(idx.max())})")
-        mask = np.zeros(n, dtype=bool)
-        mask[idx] = True
-        # Everything is checked: only now does anything become state.
-        scene_id = self.register_scene(source, scene, up, center, scene_ref.get("name"), owner).id
-        sel = self.add_selection(scene_id, mask, "imported from bundle", owner=owner)
-        anim = anim.model_copy(deep=True)
-        anim.id = self.workspace.new_id("anim")
-        anim.scene_id, anim.selection_id, anim.selection_count = scene_id, sel.id, int(mask.sum())
-        self.registry.add_animation(anim, owner)
-        return self.describe_animation(anim.id, owner)
+        output = (record.get("meta") or {}).get("output")
+        if not output:
+            return []
+        path = Path(str(output))
+        if not path.resolve().is_relative_to(self.workspace.export_dir().resolve()):
+            return []
+        since = float(record.get("started") or record.get("created") or 0)  # not an earlier run's files
+        files = [path] if path.is_file() else sorted(path.glob("*")) if path.is_dir() else []
+        return [str(p) for p in files if p.is_file() and not is_temp_name(p.name) and p.stat().st_mtime >= since]

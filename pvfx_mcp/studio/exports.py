@@ -47,6 +47,14 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
     return snapshots.motion_bounds(scene.cloud.means[mask], pts)
 
 
+OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip"}
+
+
+def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, format: str) -> Path:
+    """Where an export's file (or, for PLY frames, its folder) goes."""
+    return out_dir / f"{anim_id}_{hypothesis}_v{version}{OUTPUT_SUFFIX[format]}"
+
+
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
              width: int, height: int, camera: str, view: str, out_dir: Path):
     duration, seed = anim.duration, anim.seed
@@ -63,25 +71,25 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
 
     def job(ctx):
         out_dir.mkdir(parents=True, exist_ok=True)
-        stem = f"{anim.id}_{hypothesis}_v{version}"
+        out = output_path(out_dir, anim.id, hypothesis, version, format)
         if format == "bundle":
-            path = write_bundle(out_dir / f"{stem}.pvfx.zip", snapshot, scene_ref, selection=mask,
+            path = write_bundle(out, snapshot, scene_ref, selection=mask,
                                 extras={"hypothesis": hypothesis, "version": version})
             ctx.progress(1, 1, "bundle written")
             return {"files": [str(path)]}
         frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
         if format == "ply_frames":
-            paths = write_ply_frames(frames, out_dir / f"{stem}_ply", to_file=scene.frame.to_file,
+            paths = write_ply_frames(frames, out, to_file=scene.frame.to_file,
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
             return {"files": [str(paths[0].parent)], "frames": len(paths)}
         bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
         cams = _cameras(bounds, camera, view, width, height, len(times))
         images = (snapshots.render_cloud(f, cams[i], scene) for i, f in enumerate(frames))
         if format == "mp4":
-            path = write_mp4(images, out_dir / f"{stem}.mp4", fps=fps, total=len(times), progress=ctx.progress,
+            path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)
         else:
-            path = write_gif(images, out_dir / f"{stem}.gif", fps=fps, total=len(times), progress=ctx.progress,
+            path = write_gif(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)
         return {"files": [str(path)], "frames": len(times), "fps": fps}
 

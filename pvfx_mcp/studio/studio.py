@@ -46,8 +46,9 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
         self.registry.restore()
         from pvfx_mcp.export.jobs import JobRunner
 
-        self.jobs = JobRunner()
-        self.job_owner: dict[str, str] = {}
+        # Job records live in the workspace: after a restart job_status still knows them.
+        self.jobs = JobRunner(persist=workspace.save_job)
+        self.jobs.restore(workspace.load_jobs(), list_written=self._finished_outputs)
 
     # Read-only views (changes go through the registry).
     @property

@@ -13,6 +13,7 @@ from pvfx_mcp.workspace.store import (
     SelectionRecord,
     Workspace,
     WorkspaceState,
+    WorkspaceWriteError,
     check_id,
     default_workspace_root,
 )
@@ -25,6 +26,7 @@ __all__ = [
     "SelectionRecord",
     "Workspace",
     "WorkspaceState",
+    "WorkspaceWriteError",
     "atomic_write_bytes",
     "atomic_write_text",
     "check_id",

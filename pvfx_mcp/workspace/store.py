@@ -14,14 +14,18 @@ half-written file)::
                                         built-in default by name
     selections/<scene_id>/<sel_id>.npz  indices (or packed bits) + meta JSON (name, recipe)
     animations/<anim_id>.json           {"owner": ..., "animation": Animation.model_dump(mode="json")}
+    jobs/<job_id>.json                  export job records (state, progress, owner, output folder)
     exports/                            videos, PLY frames, bundles
     renders/                            latest renders
 
-A record counts as acknowledged once its ``save_*`` call returned.
+A record counts as acknowledged once its ``save_*`` call returned. A save that
+fails (a full disk, a read-only folder) raises ``WorkspaceWriteError`` and
+leaves the previous record in place.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
@@ -48,6 +52,28 @@ FORMAT = "pvfx-workspace"
 FORMAT_VERSION = 1
 
 _ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+
+
+class WorkspaceWriteError(PvfxError):
+    """The workspace could not store a record (disk full, permissions): nothing was changed."""
+
+
+def _saves(what: str):
+    """Turn an OSError of a save into a WorkspaceWriteError that says what to do."""
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def save(self, *args, **kwargs):
+            try:
+                return fn(self, *args, **kwargs)
+            except OSError as exc:
+                reason = exc.strerror or type(exc).__name__
+                raise WorkspaceWriteError(
+                    f"could not save the {what} in the workspace {self.root} ({reason}); nothing was changed. "
+                    f"Free some disk space (or set {ENV_WORKSPACE} to another folder) and call again") from None
+        return save
+
+    return wrap
 
 
 def default_workspace_root(environ: dict[str, str] | None = None) -> Path:
@@ -84,7 +110,7 @@ class Workspace:
         self._lock = threading.Lock()
         self._issued: set[str] = set()
         try:
-            for sub in ("scenes", "selections", "animations", "exports", "renders"):
+            for sub in ("scenes", "selections", "animations", "jobs", "exports", "renders"):
                 (self.root / sub).mkdir(parents=True, exist_ok=True)
             marker = self.root / "workspace.json"
             if not marker.exists():
@@ -107,6 +133,7 @@ class Workspace:
         """Where an export called ``name`` goes (checked by the path policy)."""
         return safe_output_path(self.export_dir(), name, suffixes)
 
+    @_saves("render")
     def save_render(self, name: str, data: bytes) -> Path:
         """Keep a render's encoded bytes (PNG/JPEG) under ``renders/``, atomically."""
         return atomic_write_bytes(safe_output_path(self.render_dir(), name, (".png", ".jpg", ".jpeg")), data)
@@ -142,6 +169,7 @@ class Workspace:
         return any((d / f"{ident}.npz").exists() for d in (self.root / "selections").iterdir() if d.is_dir())
 
     # --- scenes --------------------------------------------------------
+    @_saves("scene record")
     def save_scene_record(self, scene_id: str, record: dict[str, Any]) -> None:
         """``record``: e.g. {"source": "/abs/plant.ply" or "builtin:NAME", "up": "-y", "center": false}."""
         atomic_write_text(self._scene_path(scene_id), json.dumps(record, sort_keys=True))
@@ -155,6 +183,7 @@ class Workspace:
                 atomic_unlink(p)
 
     # --- selections ----------------------------------------------------
+    @_saves("selection")
     def save_selection(
         self,
         scene_id: str,
@@ -213,6 +242,7 @@ class Workspace:
         return self._read_selection(path)
 
     # --- animations ----------------------------------------------------
+    @_saves("animation")
     def save_animation(self, anim_id: str, json_text: str) -> None:
         """``json_text`` is ``Animation.model_dump_json()``; checked to be JSON."""
         try:
@@ -223,6 +253,32 @@ class Workspace:
 
     def delete_animation(self, anim_id: str) -> None:
         atomic_unlink(self._animation_path(anim_id))
+
+    # --- jobs ----------------------------------------------------------
+    def _job_path(self, job_id: str) -> Path:
+        return self.root / "jobs" / f"{check_id(job_id, 'job id')}.json"
+
+    @_saves("job record")
+    def save_job(self, job_id: str, record: dict[str, Any] | None) -> None:
+        """Store a job's record (``None`` forgets it)."""
+        if record is None:
+            atomic_unlink(self._job_path(job_id))
+        else:
+            atomic_write_text(self._job_path(job_id), json.dumps(record, sort_keys=True, default=str))
+
+    def load_jobs(self) -> list[dict[str, Any]]:
+        out = []
+        folder = self.root / "jobs"
+        for p in sorted(folder.glob("*.json")) if folder.is_dir() else ():
+            if is_temp_name(p.name):
+                continue
+            try:
+                rec = json.loads(p.read_text("utf-8"))
+                if isinstance(rec, dict) and rec.get("job_id") == p.stem:
+                    out.append(rec)
+            except (OSError, ValueError):
+                continue
+        return out
 
     # --- reload --------------------------------------------------------
     def load_all(self) -> WorkspaceState:

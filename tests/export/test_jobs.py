@@ -101,3 +101,42 @@ def test_submit_is_thread_safe(runner):
         t.join()
     assert len(set(ids)) == 100
     assert all(runner.wait(j, 30)["result"] == 42 for j in ids)
+
+
+def test_records_survive_a_restart(tmp_path, monkeypatch):
+    """Every state change is saved; a runner made from the saved records knows every job, and one that was
+    running when its process stopped says so, with the files it had finished."""
+    from pvfx_mcp.export import jobs
+
+    monkeypatch.setattr(jobs, "PERSIST_EVERY_S", 0.0)  # save every progress report (default: once a second)
+    saved: dict[str, dict] = {}
+    first = JobRunner(persist=lambda job_id, rec: saved.__setitem__(job_id, rec) if rec else saved.pop(job_id))
+    started, hold = threading.Event(), threading.Event()
+
+    def long_job(ctx):
+        for i in range(3):
+            (tmp_path / f"frame_{i}.ply").write_bytes(b"ply")
+        ctx.progress(3, 10, "frame 3")
+        started.set()
+        hold.wait(30)
+        return {"files": []}
+
+    done = first.submit("quick", lambda ctx: {"files": ["a.mp4"]}, meta={"owner": "alice"})
+    assert first.wait(done, 10)["state"] == "done"
+    running = first.submit("long", long_job, meta={"owner": "bob"})
+    assert started.wait(10)
+    assert saved[done]["state"] == "done" and saved[running]["state"] == "running"  # what a SIGKILL leaves
+
+    second = JobRunner(persist=lambda job_id, rec: saved.__setitem__(job_id, rec))
+    frozen = {k: dict(v) for k, v in saved.items()}
+    assert second.restore(list(frozen.values()),
+                          list_written=lambda rec: sorted(str(p) for p in tmp_path.glob("frame_*"))) == [running]
+    assert second.status(done)["result"] == {"files": ["a.mp4"]} and second.meta(done) == {"owner": "alice"}
+    st = second.status(running)
+    assert st["state"] == "interrupted" and st["done"] == 3 and st["total"] == 10
+    assert st["result"] == {"files": [str(tmp_path / f"frame_{i}.ply") for i in range(3)], "complete": False}
+    assert "3 finished file(s)" in st["message"]
+    assert saved[running]["state"] == "interrupted"  # and that is saved too
+    hold.set()
+    first.shutdown()
+    second.shutdown()
