@@ -53,3 +53,34 @@ class ExportOps:
         since = float(record.get("started") or record.get("created") or 0)  # not an earlier run's files
         files = [path] if path.is_file() else sorted(path.glob("*")) if path.is_dir() else []
         return [str(p) for p in files if p.is_file() and not is_temp_name(p.name) and p.stat().st_mtime >= since]
+
+    def import_bundle(self, path: str, owner: str = LOCAL_OWNER) -> dict:
+        from pvfx_mcp.export.bundle import load_bundle
+        from pvfx_mcp.studio.animation_ops import MAX_HYPOTHESES
+
+        if not isinstance(path, str) or not path.strip():
+            raise InvalidArgument("path is empty: give the path of a .pvfx.zip bundle (export_animation format='bundle')")
+        resolved = self.policy.check_read(path.strip())
+        bundle = load_bundle(resolved)
+        anim = bundle.animation
+        if len(anim.hypotheses) > MAX_HYPOTHESES:
+            raise InvalidArgument(f"{path}: the bundle has {len(anim.hypotheses)} hypotheses; at most "
+                                  f"{MAX_HYPOTHESES} per animation")
+        scene_ref = bundle.scene
+        up, center = scene_ref.get("up"), bool(scene_ref.get("center"))
+        source, scene = self.open_scene(scene_ref["source"], up, center)
+        n = scene.cloud.n
+        idx = bundle.selection if bundle.selection is not None else np.arange(n, dtype=np.int64)
+        if len(idx) and (idx.min() < 0 or idx.max() >= n):
+            raise InvalidArgument(f"{path}: the bundle's selection does not fit scene {scene_ref['source']} "
+                                  f"({n} Gaussians; indices {int(idx.min())}..{int(idx.max())})")
+        mask = np.zeros(n, dtype=bool)
+        mask[idx] = True
+        # Everything is checked: only now does anything become state.
+        scene_id = self.register_scene(source, scene, up, center, scene_ref.get("name"), owner).id
+        sel = self.add_selection(scene_id, mask, "imported from bundle", owner=owner)
+        anim = anim.model_copy(deep=True)
+        anim.id = self.workspace.new_id("anim")
+        anim.scene_id, anim.selection_id, anim.selection_count = scene_id, sel.id, int(mask.sum())
+        self.registry.add_animation(anim, owner)
+        return self.describe_animation(anim.id, owner)
