@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 import zipfile
 from pathlib import Path
 
@@ -88,6 +89,10 @@ def live(tmp_path_factory):
         s.call("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
         s.call("set_field", {"animation_id": anim, "code": SPIN, "hypothesis": "B"})
         s.remember(s.call("export_animation", {"animation_id": anim, "format": "bundle"}))
+        for _ in range(600):  # the bundle the parser tests start from
+            if json.loads(s.call("job_status", {"job_id": s.ids[3]}).content[0].text)["state"] == "done":
+                break
+            time.sleep(0.1)
         yield s
 
 
