@@ -31,7 +31,8 @@ class ImageOut:
 
 
 class LoadedScene:
-    """The scene's data, loaded once on first use and shared by every copy of its entry."""
+    """The scene's data, loaded on first use and shared by every copy of its entry. The registry may
+    ``drop`` it to stay within its memory budget; the next use loads it again from the source."""
 
     def __init__(self, scene: Scene | None = None):
         self._lock = threading.Lock()
@@ -42,6 +43,21 @@ class LoadedScene:
             if self._scene is None:
                 self._scene = load()
             return self._scene
+
+    def drop(self) -> None:
+        with self._lock:
+            self._scene = None  # callers still holding the Scene keep it alive until they finish
+
+    @property
+    def nbytes(self) -> int:
+        scene = self._scene
+        if scene is None:
+            return 0
+        c = scene.cloud
+        arrays = [c.means, c.quats, c.scales, c.opacities, c.sh, *c.extra.values()]
+        if scene.labels is not None:
+            arrays.append(scene.labels)
+        return int(sum(getattr(a, "nbytes", 0) for a in arrays))
 
 
 @dataclass
@@ -56,9 +72,6 @@ class SceneEntry:
     # Candidate objects from the last find_objects call (id -> indices).
     candidates: dict[int, np.ndarray] = field(default_factory=dict)
     data: LoadedScene = field(default_factory=LoadedScene, repr=False, compare=False)
-
-    def loaded(self, load: Callable[[], Scene]) -> Scene:
-        return self.data.get(load)
 
     def record(self) -> dict[str, Any]:
         """What persistence stores: enough to load the scene again, never its data."""

@@ -11,6 +11,11 @@ then does it replace the old one. So
 * a reader keeps a consistent snapshot while writers work,
 * a change whose save fails (a full disk) leaves memory and disk as they were.
 
+Loaded scene data is a cache (scenes are stored by reference): past
+``scene_memory_bytes`` (``$PVFX_SCENE_MEMORY_MB``, default 2048) the least
+recently used scenes' data is dropped and loaded again from the source on
+next use, so a long-running server that loads many scenes stays bounded.
+
 Keep ``fn`` short (model edits only): slow work (field evaluation, renders)
 runs before the update, outside the lock.
 """
@@ -20,25 +25,39 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import os
 import threading
+from collections import OrderedDict
 from types import MappingProxyType
 from typing import Callable, Mapping, TypeVar
 
 import numpy as np
 
 from pvfx_mcp.animation import Animation
+from pvfx_mcp.scene import Scene
 from pvfx_mcp.errors import NotFoundError
-from pvfx_mcp.studio.entries import LOCAL_OWNER, SceneEntry, SelectionEntry
+from pvfx_mcp.studio.entries import LOCAL_OWNER, LoadedScene, SceneEntry, SelectionEntry
 from pvfx_mcp.workspace import Workspace
 
 log = logging.getLogger(__name__)
 
 T = TypeVar("T")
+ENV_SCENE_MEMORY = "PVFX_SCENE_MEMORY_MB"
+
+
+def scene_memory_budget() -> int:
+    try:
+        return max(1, int(os.environ.get(ENV_SCENE_MEMORY, "2048"))) * 2**20
+    except ValueError:
+        return 2048 * 2**20
 
 
 class Registry:
-    def __init__(self, workspace: Workspace):
+    def __init__(self, workspace: Workspace, scene_memory_bytes: int | None = None):
         self.workspace = workspace
+        self.scene_memory_bytes = scene_memory_bytes or scene_memory_budget()
+        self._loaded: OrderedDict[str, LoadedScene] = OrderedDict()  # least recently used first
+        self._cache_lock = threading.Lock()
         self.lock = threading.RLock()
         self._scenes: dict[str, SceneEntry] = {}
         self._selections: dict[str, SelectionEntry] = {}
@@ -79,7 +98,28 @@ class Registry:
         with self.lock:
             self.workspace.save_scene_record(entry.id, entry.record())
             self._scenes[entry.id] = entry
+        self._used(entry.id, entry.data)
         return entry
+
+    def loaded_scene(self, entry: SceneEntry, load: Callable[[], Scene]) -> Scene:
+        """The entry's scene data (loaded now if it is not in memory), marked as just used."""
+        scene = entry.data.get(load)
+        self._used(entry.id, entry.data)
+        return scene
+
+    def _used(self, scene_id: str, data: LoadedScene) -> None:
+        with self._cache_lock:
+            self._loaded.pop(scene_id, None)
+            self._loaded[scene_id] = data
+            total = sum(d.nbytes for d in self._loaded.values())
+            for old_id in list(self._loaded):
+                if total <= self.scene_memory_bytes or old_id == scene_id:
+                    break
+                old = self._loaded.pop(old_id)
+                total -= old.nbytes
+                old.drop()
+                log.info("dropped scene %s's data from memory (over %d MiB); it reloads on next use",
+                         old_id, self.scene_memory_bytes >> 20)
 
     def update_scene(self, scene_id: str, fn: Callable[[SceneEntry], T]) -> T:
         """``fn(copy)`` changes a copy of the current entry; the copy is saved, then published."""

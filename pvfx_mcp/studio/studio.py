@@ -95,7 +95,7 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
 
     def scene(self, scene_id: str, owner: str = LOCAL_OWNER) -> Scene:
         entry = self.scene_entry(scene_id, owner)
-        return entry.loaded(lambda: self._load(entry.source, entry.up, entry.center))
+        return self.registry.loaded_scene(entry, lambda: self._load(entry.source, entry.up, entry.center))
 
     def selection(self, selection_id: str, owner: str = LOCAL_OWNER) -> SelectionEntry:
         sel = self.registry.selections.get(selection_id) if isinstance(selection_id, str) else None

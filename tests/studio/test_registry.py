@@ -154,3 +154,27 @@ def test_every_kind_of_mutation_at_once(studio, make_studio):
     assert set(again.selections) == set(studio.selections)
     assert {e["scene_id"]: e["shared"] for e in again.list_scenes()} == \
         {e["scene_id"]: e["shared"] for e in studio.list_scenes()}
+
+
+def test_scene_data_beyond_the_memory_budget_is_dropped_and_reloaded(studio):
+    studio.registry.scene_memory_bytes = 10 * 2**20  # one tabletop (7 MB), not two
+    first = studio.load_scene("tabletop", up="+y", center=True, overview=False)[0]
+    sel = studio.select(first["scene_id"], label="vase", preview=False)[0]
+    second = studio.load_scene("tabletop", overview=False)[0]
+    assert studio.scene_entry(first["scene_id"]).data.nbytes == 0  # dropped: only the second is in memory
+    assert studio.scene_entry(second["scene_id"]).data.nbytes > 5 * 2**20
+    again = studio.describe_scene(first["scene_id"])  # loads it again, with its own up axis and centring
+    assert again["count"] == first["count"] and again["bbox_min"] == first["bbox_min"]
+    assert studio.resolve_selection(first["scene_id"], sel["selection_id"]).sum() == sel["count"]
+    assert studio.scene_entry(second["scene_id"]).data.nbytes == 0
+
+
+def test_builtin_scene_honours_up_and_center(studio):
+    plain = studio.load_scene("tabletop", overview=False)[0]
+    turned = studio.load_scene("tabletop", up="+y", overview=False)[0]
+    centred = studio.load_scene("builtin:tabletop", center=True, overview=False)[0]
+    assert turned["up_axis_in_file"] == "+y" and plain["up_axis_in_file"] == "+z"
+    assert turned["extent"] != plain["extent"]  # y became the vertical axis
+    assert abs(sum(centred["bbox_min"][:2]) + sum(centred["bbox_max"][:2])) < 1e-3  # centred on the origin
+    with pytest.raises(InvalidArgument, match="no built-in scene"):
+        studio.load_scene("builtin:nope", overview=False)
