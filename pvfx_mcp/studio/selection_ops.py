@@ -111,7 +111,6 @@ class SelectionOps:
         from pvfx_mcp import selection as S
 
         scene = self.scene(scene_id, owner)
-        entry = self.scene_entry(scene_id, owner)
         found = S.find_candidates(scene.cloud)
         views = S.set_of_marks(scene.cloud, found, size=size)
         from pvfx_mcp.imaging import contact_sheet
