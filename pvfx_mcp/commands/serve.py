@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import hmac
 import logging
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -60,13 +62,54 @@ class BearerAuth:
         await self.app(scope, receive, send)
 
 
+def warn_missing_roots(roots: list[str] | None) -> list[str]:
+    """Warn (stderr) about allowed roots that are not folders: load_scene could read nothing there."""
+    from pvfx_mcp.workspace.paths import roots_from_env
+
+    given = [("--allow-root", Path(os.path.expanduser(r))) for r in roots or ()]
+    given += [("PVFX_ALLOWED_ROOTS", r) for r in roots_from_env()]
+    warnings = []
+    for source, root in given:
+        if not root.is_dir():
+            what = "is not a folder" if root.exists() else "does not exist"
+            warnings.append(f"pvfx-mcp serve: warning: {source} {root} {what}; load_scene can read nothing there")
+    for w in warnings:
+        print(w, file=sys.stderr)
+    return warnings
+
+
+def bind_socket(host: str, port: int) -> socket.socket:
+    """Bind the HTTP port before the server starts, so a taken port is one clear error (PortTaken)."""
+    try:
+        family, kind, proto, _, addr = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except socket.gaierror as exc:
+        raise PortTaken(f"cannot listen on {host!r}: {exc.strerror or exc}; give --host an address such as "
+                        "127.0.0.1") from None
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(addr)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise PortTaken(f"port {port} on {host} is already in use (another pvfx-mcp serve?); stop it or "
+                            f"choose another port with --port") from None
+        raise PortTaken(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    return sock
+
+
+class PortTaken(Exception):
+    """The HTTP address cannot be bound (in use, not permitted, unknown host)."""
+
+
 def run(args: argparse.Namespace) -> int:
     from pvfx_mcp.server import build_server
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    server = build_server(make_studio_factory(args.workspace, args.allow_root))
+    warn_missing_roots(args.allow_root)
     if not args.http:
+        server = build_server(make_studio_factory(args.workspace, args.allow_root))
         server.run()  # stdio: stdout is the wire; logs go to stderr
         return 0
     import uvicorn
@@ -74,9 +117,16 @@ def run(args: argparse.Namespace) -> int:
     if args.host not in ("127.0.0.1", "localhost", "::1") and not args.token:
         print("pvfx-mcp serve: refusing to listen beyond loopback without --token", file=sys.stderr)
         return 2
+    try:
+        sock = bind_socket(args.host, args.port)
+    except PortTaken as exc:
+        print(f"pvfx-mcp serve: error: {exc}", file=sys.stderr)
+        return 2
+    server = build_server(make_studio_factory(args.workspace, args.allow_root))
     app = server.streamable_http_app(streamable_http_path=args.path, host=args.host)
     if args.token:
         app = BearerAuth(app, args.token)
     print(f"pvfx MCP server on http://{args.host}:{args.port}{args.path}", file=sys.stderr)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level.lower())
+    config = uvicorn.Config(app, log_level=args.log_level.lower())
+    uvicorn.Server(config).run(sockets=[sock])
     return 0
