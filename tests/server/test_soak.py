@@ -51,13 +51,15 @@ class Memory(threading.Thread):
     def __init__(self, pid: int):
         super().__init__(daemon=True)
         self.root = psutil.Process(pid)
-        self.samples: list[tuple[float, int]] = []
+        self.samples: list[tuple[float, int]] = []  # (time, RSS of the tree)
+        self.server: list[tuple[float, int]] = []  # (time, RSS of the server alone)
         self.stop = threading.Event()
 
     def run(self):
         while not self.stop.is_set():
             total = 0
             try:
+                own = self.root.memory_info().rss
                 for p in [self.root, *self.root.children(recursive=True)]:
                     try:
                         total += p.memory_info().rss
@@ -65,11 +67,13 @@ class Memory(threading.Thread):
                         pass
             except psutil.NoSuchProcess:
                 return
-            self.samples.append((time.monotonic(), total))
+            now = time.monotonic()
+            self.samples.append((now, total))
+            self.server.append((now, own))
             self.stop.wait(1.0)
 
-    def between(self, t0: float, t1: float) -> list[int]:
-        return [m for t, m in self.samples if t0 <= t < t1]
+    def between(self, t0: float, t1: float, which: str = "samples") -> list[int]:
+        return [m for t, m in getattr(self, which) if t0 <= t < t1]
 
 
 @pytest.fixture
@@ -184,6 +188,9 @@ async def test_soak(soak_server, capsys):
     assert proc.poll() is None, "the server died"
 
     mib = 2**20
+
+    def med(values):
+        return statistics.median(values) / mib if values else float("nan")
     warm = round_times[-1] if len(round_times) == BENIGN else start
     first = memory.between(warm, warm + 60)
     last = memory.between(finished - 60, finished + 1)
@@ -196,7 +203,10 @@ async def test_soak(soak_server, capsys):
               f"  RSS of server + workers: peak {peak / mib:.0f} MiB, final {final / mib:.0f} MiB; "
               f"median first minute {statistics.median(first) / mib if first else float('nan'):.0f} MiB, "
               f"last minute {statistics.median(last) / mib if last else float('nan'):.0f} MiB, "
-              f"growth {growth * 100:+.1f}%")
+              f"growth {growth * 100:+.1f}%\n"
+              f"  the server alone: median first minute {med(memory.between(warm, warm + 60, 'server')):.0f} MiB, "
+              f"last minute {med(memory.between(finished - 60, finished + 1, 'server')):.0f} MiB, "
+              f"final {memory.server[-1][1] / mib:.0f} MiB")
     with capsys.disabled():
         print("\n" + report)
     assert not failures, failures[:10]
