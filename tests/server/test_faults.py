@@ -22,12 +22,13 @@ from pvfx_mcp.workspace import atomic
 from pvfx_mcp.workspace.atomic import is_temp_name
 from tests.server.common import RISE_AND_FADE, SPIN, error_text, result_json, serve_args, start_animation
 
-# About a second per time sample on the ball (4,848 Gaussians): long enough to be caught mid-sample.
+# A few seconds of CPU per time sample on the ball (4,848 Gaussians): long enough to be caught mid-sample
+# (the test's studio allows 120 s a sample, so a loaded machine does not turn it into a timeout).
 SLOW = """\
 def centers(t, xyz, ctx):
     out = xyz.copy()
-    for i in range(2048):
-        for j in range(8):
+    for i in range(4096):
+        for j in range(16):
             out = out + np.sin(out) * 0.0
     return out
 """
@@ -38,26 +39,36 @@ def field_workers() -> list[psutil.Process]:
     return [p for p in me.children(recursive=True) if "pvfx_mcp.executor.worker_main" in " ".join(p.cmdline())]
 
 
-async def kill_the_busy_worker(timeout: float = 60.0) -> int:
-    """SIGKILL the field worker that is burning CPU (the one evaluating a sample); returns its pid."""
+async def kill_the_busy_worker(timeout: float = 120.0) -> int:
+    """SIGKILL the field worker that is burning CPU (the one evaluating a sample; the spare idles);
+    returns its pid."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         workers = field_workers()
         before = {p.pid: sum(p.cpu_times()[:2]) for p in workers}
-        await anyio.sleep(0.3)
+        await anyio.sleep(0.5)
+        gains = []
         for p in workers:
             try:
-                if sum(p.cpu_times()[:2]) - before[p.pid] > 0.15:
-                    p.send_signal(signal.SIGKILL)
-                    return p.pid
+                gains.append((sum(p.cpu_times()[:2]) - before[p.pid], p))
             except psutil.NoSuchProcess:
                 continue
+        if gains and max(g for g, _ in gains) > 0.02:
+            busy = max(gains, key=lambda gp: gp[0])[1]
+            busy.send_signal(signal.SIGKILL)
+            return busy.pid
     raise AssertionError("no busy field worker found")
 
 
 @pytest.mark.anyio
-async def test_field_worker_killed_mid_sample(make_server):
-    async with Client(make_server()) as c:
+async def test_field_worker_killed_mid_sample(workspace_dir):
+    from pvfx_mcp.server import build_server
+    from pvfx_mcp.studio import Studio
+    from pvfx_mcp.workspace import AllowedRoots, Workspace
+
+    server = build_server(lambda: Studio(Workspace(workspace_dir), policy=AllowedRoots.of([workspace_dir]),
+                                         field_timeout_s=120.0))
+    async with Client(server) as c:
         _, _, anim = await start_animation(c, "ball")
         assert not (await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})).is_error
         results = {}
