@@ -89,8 +89,9 @@ def test_mcp_inspector_cli(workspace_dir, tmp_path):
     env = {**os.environ, "HOME": str(tmp_path)}
 
     def call(*args):
-        p = subprocess.run([insp, "--cli", "-q", "--format", "json", *args, "--", *target], capture_output=True,
-                           text=True, timeout=180, env=env)
+        # A generous connect timeout: the server imports torch before it answers (slow on a busy machine).
+        p = subprocess.run([insp, "--cli", "-q", "--format", "json", "--connect-timeout", "180000", *args, "--",
+                            *target], capture_output=True, text=True, timeout=300, env=env)
         return p.returncode, p.stdout
 
     rc, out = call("--method", "tools/list", "--strict")  # the Inspector's schema portability lint
