@@ -21,6 +21,7 @@ from pvfx_mcp import prompts
 from pvfx_mcp import __version__
 from pvfx_mcp.animation import Constraint, Phase
 from pvfx_mcp.errors import PvfxError
+from pvfx_mcp.server.player_tools import player_extension
 from pvfx_mcp.server.results import content_blocks, owner_of, run_blocking, to_json_text, tool_errors
 from pvfx_mcp.studio import Studio
 
@@ -58,7 +59,7 @@ def build_server(studio_factory) -> MCPServer:
             studio.close()
 
     mcp = MCPServer("pvfx", version=__version__, instructions=INSTRUCTIONS, lifespan=lifespan,
-                    log_level="WARNING")
+                    log_level="WARNING", extensions=[player_extension()])
 
     def studio_of(ctx: Context) -> Studio:
         return ctx.request_context.lifespan_context["studio"]
