@@ -122,6 +122,14 @@ class FrameStream:
                 return out
             i += 1
 
+    def wait(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for every frame; True once done. Raises StreamFailed if making them failed."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._done or self._error is not None, timeout)
+            if self._error is not None:
+                raise StreamFailed(self._error)
+            return self._done
+
     @property
     def done(self) -> bool:
         return self._done

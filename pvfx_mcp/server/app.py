@@ -321,7 +321,7 @@ def build_server(studio_factory) -> MCPServer:
     @tool_errors
     async def export_animation(
         ctx: Context, animation_id: str,
-        format: Literal["mp4", "gif", "ply_frames", "bundle"] = "mp4",
+        format: Literal["mp4", "gif", "ply_frames", "bundle", "html"] = "mp4",
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
         fps: Annotated[int, Field(ge=1, le=60)] = 24,
         width: Annotated[int, Field(ge=64, le=1920)] = 512,
@@ -329,8 +329,9 @@ def build_server(studio_factory) -> MCPServer:
         camera: Annotated[Literal["fixed", "orbit"], Field(description="fixed view or one orbit")] = "fixed",
         view: ViewName = "front",
     ) -> dict[str, Any]:
-        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame), or
-        a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle). Runs as a background job:
+        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame),
+        a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle), or html (the interactive
+        3D player as one self-contained file that opens from disk; fps up to 30). Runs as a background job:
         returns a job_id at once; poll job_status."""
         return studio_of(ctx).export(animation_id, format=format, hypothesis=hypothesis, fps=fps,
                                                   width=width, height=height, camera=camera, view=view,

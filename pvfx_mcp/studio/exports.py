@@ -50,8 +50,8 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
              width: int, height: int, camera: str, view: str, out_dir: Path):
     duration, seed = anim.duration, anim.seed
-    if format not in ("mp4", "gif", "ply_frames", "bundle"):
-        raise InvalidArgument(f"unknown format {format!r}: mp4, gif, ply_frames or bundle")
+    if format not in ("mp4", "gif", "ply_frames", "bundle", "html"):
+        raise InvalidArgument(f"unknown format {format!r}: mp4, gif, ply_frames, bundle or html")
     if camera not in ("fixed", "orbit"):
         raise InvalidArgument("camera must be 'fixed' or 'orbit'")
     times = frame_times(duration, fps)
@@ -59,7 +59,15 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
     executor = studio.executor
     snapshot = anim.model_copy(deep=True)
-    scene_ref = studio.scene_entry(anim.scene_id, studio.animation_owner.get(anim.id, "local")).record()
+    owner = studio.animation_owner.get(anim.id, "local")
+    scene_ref = studio.scene_entry(anim.scene_id, owner).record()
+    if format == "html":
+        from pvfx_mcp.player import assets
+
+        from pvfx_mcp.player.session import frame_times as player_frame_times
+
+        assets.require_built()  # fail at once, not in the background
+        player_frame_times(duration, min(fps, 30))
 
     def job(ctx):
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -69,6 +77,14 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
                                 extras={"hypothesis": hypothesis, "version": version})
             ctx.progress(1, 1, "bundle written")
             return {"files": [str(path)]}
+        if format == "html":  # the player with its data inlined (pvfx_mcp.player)
+            from pvfx_mcp.player.export_html import export_animation_html
+
+            path = export_animation_html(studio, anim.id, hypothesis, version, owner, out_dir / f"{stem}.html",
+                                         fps=min(fps, 30), view=view, progress=ctx.progress,
+                                         should_cancel=ctx.cancelled)
+            return {"files": [str(path)], "frames": int(round(duration * min(fps, 30))) + 1,
+                    "opens": "in any current browser, from disk"}
         frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
         if format == "ply_frames":
             paths = write_ply_frames(frames, out_dir / f"{stem}_ply", to_file=scene.frame.to_file,
