@@ -80,7 +80,7 @@ def player_extension() -> Apps:
                                   structured_content=manifest)
         info, images = await run_blocking(
             ctx, studio.render_snapshots, animation_id=animation_id, hypotheses=[hypothesis] if hypothesis else None,
-            version=version, views=[view], owner=owner_of(ctx), progress=None)
+            version=version, views=[view], size=256, owner=owner_of(ctx), progress=None)
         info["player"] = "this client does not show MCP Apps: here are the frames as a contact sheet"
         return CallToolResult(content=content_blocks(info, images))
 
