@@ -58,7 +58,8 @@ class Player {
     try {
       this.hideMessage();
       this.showStatus(`opening ${hypothesis} v${version}...`);
-      const manifest = await this.source.open(this.manifest.animation_id, hypothesis, Number(version));
+      const manifest = await this.source.open(this.manifest.animation_id, hypothesis, Number(version),
+                                              this.manifest);
       await this.loadInto(slot, manifest);
     } catch (err) {
       this.fail(err, () => this.openVersion(slot, value));
@@ -68,6 +69,11 @@ class Player {
   async setCompare(on) {
     $("version2").disabled = !on;
     if (on && this.viewers.length === 1) {
+      const second = $("version2");
+      if (second.value === $("version").value) {  // compare with something else than what is shown
+        const other = [...second.options].find((o) => o.value !== $("version").value);
+        if (other) second.value = other.value;
+      }
       this.viewers.push(new Viewer($("stage")));
       this.layout();
       await this.openVersion(1, $("version2").value);

@@ -73,8 +73,11 @@ export class HostSource {
     return result.structuredContent;
   }
 
-  open(animationId, hypothesis, version) {
-    return this.call("player_open", { animation_id: animationId, hypothesis, version }, "open that version");
+  /** Another hypothesis/version, streamed like `like` (the same frame times and level of detail). */
+  open(animationId, hypothesis, version, like) {
+    const args = { animation_id: animationId, hypothesis, version, fps: like.fps,
+                   max_gaussians: like.max_gaussians };
+    return this.call("player_open", args, "open that version");
   }
 
   chunk(streamId, index) {

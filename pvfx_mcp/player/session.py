@@ -107,7 +107,7 @@ def open_animation(studio, animation_id: str, hypothesis: str | None = None, ver
     manifest = {
         "player": 1, "stream_id": stream_id, "animation_id": anim.id, "description": anim.description,
         "hypothesis": hyp.name, "version": ver.number, "hypotheses": hypotheses_info(anim),
-        "duration": anim.duration, "fps": fps, "times": times, "frames": len(times),
+        "duration": anim.duration, "fps": fps, "times": times, "frames": len(times), "max_gaussians": max_gaussians,
         "scene": {"id": anim.scene_id, "name": scene.name, "count": scene.cloud.n,
                   "sh_degree": scene.cloud.sh_degree},
         "selection": {"id": anim.selection_id, "count": int(mask.sum())},

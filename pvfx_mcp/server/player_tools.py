@@ -90,9 +90,11 @@ def player_extension() -> Apps:
         ctx: Context, animation_id: str,
         hypothesis: Annotated[str, Field(max_length=32)],
         version: Annotated[int | None, Field(ge=1)] = None,
+        fps: Annotated[int, Field(ge=1, le=30)] = DEFAULT_FPS,
+        max_gaussians: Annotated[int, Field(ge=10_000, le=2_000_000)] = DEFAULT_MAX_GAUSSIANS,
     ) -> CallToolResult:
         """(Player page only) Open another hypothesis or version of an animation for the player."""
-        manifest = await run_blocking(ctx, open_stream, ctx, animation_id, hypothesis, version)
+        manifest = await run_blocking(ctx, open_stream, ctx, animation_id, hypothesis, version, fps, max_gaussians)
         return CallToolResult(content=[TextContent(type="text", text=f"stream {manifest['stream_id']} opened")],
                               structured_content=manifest)
 

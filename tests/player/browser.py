@@ -146,3 +146,14 @@ def wait_for(page, predicate_js: str, timeout_s: float = 120.0, what: str = "the
             return last
         time.sleep(0.1)
     raise AssertionError(f"timed out waiting for {what}: {predicate_js} -> {last!r}")
+
+
+def wait_for_job(studio, job_id: str, owner: str, timeout_s: float = 300.0) -> dict:
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        status = studio.job_status(job_id, owner)
+        if status["state"] in ("done", "failed", "cancelled"):
+            assert status["state"] == "done", status
+            return status
+        time.sleep(0.1)
+    raise AssertionError(f"job {job_id} did not finish in {timeout_s} s")
