@@ -20,6 +20,9 @@ class Player {
     this.dirty = true;
     this.lastTick = null;
     this.drawCount = 0;
+    this.firstFrameAt = null; // Date.now() when the first frame was on screen (the benchmark reads it)
+    this.orbitStep = 0; // degrees per displayed frame while the benchmark orbits
+    this.fixedSize = null;
   }
 
   async start() {
@@ -46,7 +49,12 @@ class Player {
     const retry = () => this.loadInto(slot, manifest);
     try {
       this.hideMessage();
-      await viewer.load(manifest, fetch, () => { this.dirty = true; this.updateStatus(); });
+      // Redraw as frames arrive only when the shown frame can change (the first one, or playback caught up
+      // with the download): a software-GL draw of a large scene takes long enough to slow the download.
+      await viewer.load(manifest, fetch, (v) => {
+        if (v.shown < 0 || v.shown < Math.min(this.frame, v.frameCount - 1)) this.dirty = true;
+        this.updateStatus();
+      });
       this.updateStatus();
     } catch (err) {
       this.fail(err, retry);
@@ -161,11 +169,11 @@ class Player {
 
   layout() {
     const stage = $("stage");
-    const width = Math.max(160, stage.clientWidth || 640);
+    const width = this.fixedSize ? this.fixedSize[0] : Math.max(160, stage.clientWidth || 640);
     const each = this.viewers.length === 2 ? Math.floor((width - 8) / 2) : width;
     const dpr = Math.min(MAX_DPR, window.devicePixelRatio || 1);
     for (const v of this.viewers) {
-      const h = Math.round(each * ASPECT);
+      const h = this.fixedSize ? this.fixedSize[1] : Math.round(each * ASPECT);
       v.canvas.style.width = `${each}px`;
       v.canvas.style.height = `${h}px`;
       v.resize(Math.round(each * dpr), Math.round(h * dpr));
@@ -203,13 +211,19 @@ class Player {
       const f = Math.min(m.frames - 1, Math.floor(this.time * m.fps + 1e-6));
       if (f !== this.frame) { this.frame = f; this.dirty = true; }
     }
+    if (this.orbitStep) this.camera.orbit(this.orbitStep, 0);
     if (this.dirty) {
       this.dirty = false;
+      let drawn = 0;
       for (const v of this.viewers) {
         v.showFrame(this.frame);
-        v.draw(this.camera);
+        drawn += v.draw(this.camera) ? 1 : 0;
       }
       this.drawCount++;
+      if (this.firstFrameAt === null && drawn) {
+        this.viewers[0].renderer.finish();
+        this.firstFrameAt = Date.now();
+      }
       $("scrub").value = String(this.frame);
       $("time").textContent = `${m.times[this.frame].toFixed(2)} / ${m.duration.toFixed(2)} s`;
     }
@@ -275,7 +289,7 @@ class Player {
       camera: this.camera ? this.camera.toJSON(w, h) : null,
       orbit: this.camera ? { azimuth: this.camera.azimuth, elevation: this.camera.elevation,
                              distance: this.camera.distance } : null,
-      drawCount: this.drawCount, dirty: this.dirty,
+      drawCount: this.drawCount, dirty: this.dirty, firstFrameAt: this.firstFrameAt,
       message: $("message").hidden ? null : $("message").textContent,
     };
   }
@@ -308,6 +322,11 @@ function boot() {
     pause: () => player.pause(),
     play: () => player.play(),
     orbit: (az, el) => player.camera.orbit(az, el),
+    // for the benchmark: a fixed canvas size, and orbiting by `step` degrees per displayed frame
+    setSize: (w, h) => { player.fixedSize = [w, h]; player.layout(); },
+    autoOrbit: (step) => { player.orbitStep = step; },
+    bytes: () => player.viewers.reduce((sum, v) => sum + (v.store ? v.store.bytes : 0), 0),
+    manifest: () => player.manifest,
   };
   player.start().catch((err) => {
     showMessage(err, null);

@@ -55,10 +55,16 @@ void main() {
   float qmax = 2.0 * log(p.w * 255.0);
   if (det <= 1e-10 || qmax <= 0.0) { cull(); return; }
   vec2 mean2d = vec2(fx * mc.x * iz + cx, fy * mc.y * iz + cy);
-  vec2 halfSize = sqrt(qmax * vec2(sxx, syy));
+  // The quad covers the footprint's ellipse along its own axes (far fewer fragments than its bounding box
+  // for a thin splat): half-axes sqrt(qmax * lambda) along the covariance's eigenvectors.
+  float mid = 0.5 * (sxx + syy);
+  float rad = sqrt(max(mid * mid - det, 0.0));
+  vec2 v1 = abs(sxy) > 1e-9 ? normalize(vec2(sxy, mid + rad - sxx)) : (sxx >= syy ? vec2(1.0, 0.0) : vec2(0.0, 1.0));
+  vec2 v2 = vec2(-v1.y, v1.x);
   vec2 corner = vec2(float(gl_VertexID & 1), float(gl_VertexID >> 1)) * 2.0 - 1.0;
-  vec2 pix = mean2d + corner * halfSize;
-  vOffset = corner * halfSize;
+  vec2 offset = corner.x * sqrt(qmax * (mid + rad)) * v1 + corner.y * sqrt(qmax * max(mid - rad, 1e-6)) * v2;
+  vec2 pix = mean2d + offset;
+  vOffset = offset;
   vConic = vec3(syy, -sxy, sxx) / det;
   vColor = vec4(texelFetch(uCol, tc, 0).rgb, p.w);
   gl_Position = vec4(pix.x / uSize.x * 2.0 - 1.0, 1.0 - pix.y / uSize.y * 2.0, 0.0, 1.0);
@@ -305,6 +311,12 @@ export class SplatRenderer {
     gl.uniform1i(gl.getUniformLocation(this.copy, "uImage"), 0);
     gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
     return order.length;
+  }
+
+  /** Wait until the GPU has finished what was drawn (one pixel read back). */
+  finish() {
+    const px = new Uint8Array(4);
+    this.gl.readPixels(0, 0, 1, 1, this.gl.RGBA, this.gl.UNSIGNED_BYTE, px);
   }
 
   _order(camera) {
