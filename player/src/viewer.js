@@ -24,8 +24,9 @@ export class Viewer {
   /** Load a stream: `fetchChunk(i)` resolves to {data: base64, last: bool}. Calls onProgress after each chunk. */
   async load(manifest, fetchChunk, onProgress) {
     const token = {};
+    const store = new FrameStore(manifest);
     this.loading = token;
-    this.store = new FrameStore(manifest);
+    this.store = store;
     this.manifest = manifest;
     this.shown = -1;
     this.staticUploaded = false;
@@ -33,8 +34,9 @@ export class Viewer {
     for (let i = 0; ; i++) {
       const chunk = await fetchChunk(i);
       if (this.loading !== token) return false; // another stream replaced this one
-      await this.store.addChunk(base64ToBytes(chunk.data));
-      if (this.store.staticReady && !this.staticUploaded) {
+      await store.addChunk(base64ToBytes(chunk.data));
+      if (this.loading !== token) return false;
+      if (store.staticReady && !this.staticUploaded) {
         this.renderer.setStatic(texelsOf(this.store.staticGaussians()));
         this.staticUploaded = true;
       }

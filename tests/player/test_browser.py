@@ -143,7 +143,7 @@ def _drag(page, canvas, dx, dy):
     page.mouse.up()
 
 
-def _check_times_and_angles(page, frame, canvas, studio, anim, owner, frames_at=(2, 30)):
+def _check_times_and_angles(page, frame, canvas, studio, anim, owner, frames_at=(2, 20)):
     """Two times x two orbit angles: each matches the server's render; times differ where it moves."""
     results = []
     for angle in range(2):
@@ -179,7 +179,7 @@ def _check_times_and_angles(page, frame, canvas, studio, anim, owner, frames_at=
 def test_app_plays_in_the_sdk_host_and_matches_the_server(server, chromium):
     anim = _animation(server.studio)
     page = chromium.new_page(viewport={"width": 720, "height": 720})
-    page.goto(server.host_url(args=json.dumps({"animation_id": anim, "fps": 8}), session=OWNER_SESSION))
+    page.goto(server.host_url(args=json.dumps({"animation_id": anim, "fps": 6}), session=OWNER_SESSION))
     frame = _player(page)
     _loaded(frame)
     log = page.evaluate("window.hostLog")
@@ -192,7 +192,7 @@ def test_app_plays_in_the_sdk_host_and_matches_the_server(server, chromium):
     frame.click("#play")
     time.sleep(1.5)
     s1 = frame.evaluate("window.pvfxPlayer.state()")
-    assert s1["playing"] and s1["frame"] != 30
+    assert s1["playing"] and s1["frame"] != 20
     frame.click("#play")
     s2 = frame.evaluate("window.pvfxPlayer.state()")
     time.sleep(0.5)
@@ -206,7 +206,7 @@ def test_app_plays_in_the_sdk_host_and_matches_the_server(server, chromium):
     b.wait_for(frame, "window.pvfxPlayer.state().streams.length === 2", 30, "a second viewer")
     _loaded(frame, slots=2)
     assert frame.evaluate("window.pvfxPlayer.state().streams") == ["B@1", "A@1"]
-    _scrub_to(frame, 30)
+    _scrub_to(frame, 20)
     canvases = page.frame_locator("iframe").locator("canvas")
     assert canvases.count() == 2
     left, right = _shot(canvases.nth(0)), _shot(canvases.nth(1))
@@ -282,11 +282,11 @@ def test_html_export_opens_from_file_and_matches_the_server(chromium, scenes_dir
     try:
         info, _ = studio.load_scene(str(scenes_dir / "plant.ply"), overview=False)
         z = studio.scene(info["scene_id"]).cloud.means[:, 2]
-        sel = studio.add_selection(info["scene_id"], z > np.percentile(z, 55), "the leaves")
+        sel = studio.add_selection(info["scene_id"], z > np.percentile(z, 70), "the top of the leaves")
         anim = studio.propose_phases(info["scene_id"], "tilt and glow", duration=4.0, phases=PHASES,
                                      selection_id=sel.id)["animation_id"]
         studio.set_field(anim, TILT_RISE_GLOW)
-        job = studio.export(anim, format="html", fps=8)["job_id"]
+        job = studio.export(anim, format="html", fps=6)["job_id"]
         b.wait_for_job(studio, job, "local")
         path = studio.job_status(job)["result"]["files"][0]
         page = chromium.new_page(viewport={"width": 720, "height": 720})
