@@ -81,11 +81,16 @@ def run_scene(name: str, scenes_dir: Path, chromium, host_dir: Path, orbit_secon
             frame.evaluate("window.pvfxPlayer.pause()")
             frame.evaluate(f"window.pvfxPlayer.setSize({W}, {H})")
             time.sleep(0.5)
-            d0 = frame.evaluate("window.pvfxPlayer.state().drawCount")
             frame.evaluate("window.pvfxPlayer.autoOrbit(2)")
-            t0 = time.time()
-            time.sleep(orbit_seconds)
-            d1 = frame.evaluate("window.pvfxPlayer.state().drawCount")
+            # from the end of one orbit frame, for at least `orbit_seconds` and 3 frames (a slow draw counts whole)
+            start = frame.evaluate("window.pvfxPlayer.state().drawCount")
+            b.wait_for(frame, f"window.pvfxPlayer.state().drawCount > {start}", 300, "an orbit frame")
+            d0, t0 = frame.evaluate("window.pvfxPlayer.state().drawCount"), time.time()
+            while True:
+                time.sleep(0.05)
+                d1 = frame.evaluate("window.pvfxPlayer.state().drawCount")
+                if (time.time() - t0 >= orbit_seconds and d1 - d0 >= 3) or time.time() - t0 > 300:
+                    break
             t1 = time.time()
             frame.evaluate("window.pvfxPlayer.autoOrbit(0)")
             fps_runs.append((d1 - d0) / (t1 - t0))

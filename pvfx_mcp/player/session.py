@@ -100,8 +100,11 @@ def open_animation(studio, animation_id: str, hypothesis: str | None = None, ver
     all_hi = np.maximum(scene.cloud.means.max(axis=0), hi)
     grid = enc.Grid.around(all_lo, all_hi)
     frame_grid = enc.Grid.around(all_lo, all_hi, levels=FRAME_GRID_LEVELS)
-    frames = (f.subset(dyn_keep) for f in iter_frames(scene.cloud, mask, program, studio.executor, times,
-                                                          anim.duration, anim.seed))
+    # The fields run on the whole selection (ctx is the selection's), but only the selection is assembled per
+    # frame: the static scene is sent once, so copying it into every frame would be wasted work.
+    selected = scene.cloud.subset(dyn_all)
+    frames = (f.subset(detail.dynamic_index) for f in iter_frames(
+        selected, np.ones(selected.n, bool), program, studio.executor, times, anim.duration, anim.seed))
     stream = FrameStream(static, frames, len(times), grid, frame_grid, start=start)
     stream_id = "str_" + secrets.token_hex(6)
     manifest = {
