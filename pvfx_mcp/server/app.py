@@ -23,6 +23,7 @@ from pvfx_mcp import __version__
 from pvfx_mcp.animation import Constraint, Phase
 from pvfx_mcp.errors import PvfxError
 from pvfx_mcp.scene.formats import readable_text
+from pvfx_mcp.server.player_tools import player_extension
 from pvfx_mcp.server.results import content_blocks, owner_of, run_blocking, to_json_text, tool_errors
 from pvfx_mcp.studio import Studio
 
@@ -56,7 +57,7 @@ def build_server(studio_factory) -> MCPServer:
             studio.close()
 
     mcp = MCPServer("pvfx", version=__version__, instructions=INSTRUCTIONS, lifespan=lifespan,
-                    log_level="WARNING")
+                    log_level="WARNING", extensions=[player_extension()])
 
     def studio_of(ctx: Context) -> Studio:
         return ctx.request_context.lifespan_context["studio"]
@@ -310,7 +311,7 @@ def build_server(studio_factory) -> MCPServer:
     @tool("Export an animation", WRITE)
     async def export_animation(
         ctx: Context, animation_id: str,
-        format: Literal["mp4", "gif", "ply_frames", "bundle"] = "mp4",
+        format: Literal["mp4", "gif", "ply_frames", "bundle", "html"] = "mp4",
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
         fps: Annotated[int, Field(ge=1, le=60)] = 24,
         width: Annotated[int, Field(ge=64, le=1920)] = 512,
@@ -318,8 +319,9 @@ def build_server(studio_factory) -> MCPServer:
         camera: Annotated[Literal["fixed", "orbit"], Field(description="fixed view or one orbit")] = "fixed",
         view: ViewName = "front",
     ) -> dict[str, Any]:
-        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame), or
-        a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle). Runs as a background job:
+        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame),
+        a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle), or html (the interactive
+        3D player as one self-contained file that opens from disk; fps up to 30). Runs as a background job:
         returns a job_id at once; poll job_status."""
         return await run_blocking(ctx, studio_of(ctx).export, animation_id, format=format, hypothesis=hypothesis,
                                   fps=fps, width=width, height=height, camera=camera, view=view,
