@@ -47,7 +47,7 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
     return snapshots.motion_bounds(scene.cloud.means[mask], pts)
 
 
-OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip"}
+OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip", "html": ".html"}
 
 
 def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, format: str) -> Path:
@@ -58,8 +58,8 @@ def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, form
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
              width: int, height: int, camera: str, view: str, out_dir: Path):
     duration, seed = anim.duration, anim.seed
-    if format not in ("mp4", "gif", "ply_frames", "bundle", "html"):
-        raise InvalidArgument(f"unknown format {format!r}: mp4, gif, ply_frames, bundle or html")
+    if format not in OUTPUT_SUFFIX:
+        raise InvalidArgument(f"unknown format {format!r}: {', '.join(OUTPUT_SUFFIX)}")
     if camera not in ("fixed", "orbit"):
         raise InvalidArgument("camera must be 'fixed' or 'orbit'")
     times = frame_times(duration, fps)
@@ -88,7 +88,7 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
         if format == "html":  # the player with its data inlined (pvfx_mcp.player)
             from pvfx_mcp.player.export_html import export_animation_html
 
-            path = export_animation_html(studio, anim.id, hypothesis, version, owner, out_dir / f"{stem}.html",
+            path = export_animation_html(studio, anim.id, hypothesis, version, owner, out,
                                          fps=min(fps, 30), view=view, progress=ctx.progress,
                                          should_cancel=ctx.cancelled)
             return {"files": [str(path)], "frames": int(round(duration * min(fps, 30))) + 1,

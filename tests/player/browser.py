@@ -69,7 +69,13 @@ class AppServer:
 
         from pvfx_mcp.server import build_server
 
-        self.mcp = build_server(studio_factory)
+        self._studio = None
+
+        def factory():  # keep the Studio the server's lifespan makes, so tests can reach it
+            self._studio = studio_factory()
+            return self._studio
+
+        self.mcp = build_server(factory)
         mcp_app = self.mcp.streamable_http_app(streamable_http_path="/mcp", host="127.0.0.1")
 
         async def app(scope, receive, send):
@@ -95,7 +101,9 @@ class AppServer:
 
     @property
     def studio(self):
-        return self.mcp._pvfx_studio_holder["studio"]
+        if self._studio is None:
+            raise RuntimeError("the server has not started its Studio yet")
+        return self._studio
 
     def host_url(self, **query) -> str:
         from urllib.parse import urlencode
