@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pvfx_mcp.scene.units import format_metres
+
 from .constraints import FLOOR_TOL_REL, ConstraintResult, centroid_speeds, check_constraints, constraint_times
 from .flicker import AttributeFlicker, measure_flicker
 from .sampling import MAX_POINTS, VISIBLE_ALPHA, FieldSamples, evaluate_samples, sample_times, subsample_index
@@ -113,10 +115,20 @@ class Diagnostics:
             "ok": self.ok,
         }
 
-    def summary(self) -> str:
-        """A few lines per phase, numbers rounded, for a model to read."""
+    def summary(self, unit_m: float | None = None) -> str:
+        """A few lines per phase, numbers rounded, for a model to read.
+
+        ``unit_m`` (metres per scene unit, when the scene's real size was stated) adds metric lengths
+        and speeds beside the scene-unit ones."""
         def fmt(v):
             return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"
+
+        def length(v: float) -> str:
+            return f"{v:.3f}" + (f" ({format_metres(v * unit_m)})" if unit_m else "")
+
+        def speeds(mean: float, top: float) -> str:
+            text = f"speed mean {mean:.3f} max {top:.3f} u/s"
+            return text + (f" ({format_metres(mean * unit_m)}/s, {format_metres(top * unit_m)}/s)" if unit_m else "")
 
         def block(name: str, st: dict) -> list[str]:
             if not st.get("samples"):
@@ -125,9 +137,9 @@ class Diagnostics:
             lines = [f"{name}:"]
             if "centers" in self.changed:
                 lines.append(
-                    f"  centres: centroid {fmt(c['centroid_start'])} -> {fmt(c['centroid_end'])}, path {c['centroid_path_length']:.3f},"
-                    f" speed mean {c['centroid_speed_mean']:.3f} max {c['centroid_speed_max']:.3f} u/s;"
-                    f" points moved mean {c['moved_from_rest_mean_end']:.3f} max {c['moved_from_rest_max']:.3f};"
+                    f"  centres: centroid {fmt(c['centroid_start'])} -> {fmt(c['centroid_end'])}, path {length(c['centroid_path_length'])},"
+                    f" {speeds(c['centroid_speed_mean'], c['centroid_speed_max'])};"
+                    f" points moved mean {length(c['moved_from_rest_mean_end'])} max {length(c['moved_from_rest_max'])};"
                     f" bbox end {fmt(c['bbox_end_min'])}..{fmt(c['bbox_end_max'])}"
                 )
                 if c["below_floor_max"]:
@@ -145,6 +157,8 @@ class Diagnostics:
 
         out = [f"{self.n_selected} Gaussians selected (statistics on {self.n_points}), {self.duration:g} s, "
                f"fields: {', '.join(self.changed) or 'none changed anything'}; floor z={self.floor_z:.3f}"]
+        if unit_m:
+            out.append(f"scale: 1 scene unit = {format_metres(unit_m)} (lengths below in units, metres in brackets)")
         for p in self.phases:
             out += block(f"phase {p['index']} {p['start']:g}-{p['end']:g} s '{p['title']}'", p)
         out += block("overall", self.overall)

@@ -1,10 +1,15 @@
 """The canonical frame: +z up, +x forward, +y left, scene units as stored.
 
 ``CanonicalFrame`` maps a file's coordinates to the canonical frame by a proper
-rotation (the minimal one that brings the file's up axis to +z; 180 degrees
-about x for up = -z) followed by an optional translation:
+rotation followed by an optional translation:
 
     canonical = rotation @ file_point + offset
+
+The rotation brings the file's up axis to +z and, when the object's facing is
+stated (``forward``, a file axis perpendicular to up), that axis to +x, so the
+object's front is seen in the ``front`` view. Without ``forward`` it is the
+minimal rotation that brings up to +z (180 degrees about x for up = -z), and
+``forward_axis`` reports which file axis that makes +x.
 
 Centring (``center``): ``"bbox"`` (or ``True``) moves the bounding-box centre
 of the Gaussian means to the origin; ``"bottom"`` moves the centre of the
@@ -17,11 +22,15 @@ directions back with ``sh_dir_transform`` (canonical -> file rotation).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.scene.model import GaussianCloud
+
+if TYPE_CHECKING:
+    from pvfx_mcp.scene.orientation import UpDetection
 
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 CENTER_MODES = ("none", "bbox", "bottom")
@@ -35,12 +44,12 @@ def axis_vector(axis: str) -> np.ndarray:
     return v
 
 
-def normalize_axis_name(axis: str) -> str:
+def normalize_axis_name(axis: str, what: str = "up") -> str:
     a = str(axis).strip().lower()
     if len(a) == 1:
         a = "+" + a
     if a not in AXES:
-        raise InvalidArgument(f"unknown up axis {axis!r}; use one of {', '.join(AXES)}")
+        raise InvalidArgument(f"unknown {what} axis {axis!r}; use one of {', '.join(AXES)}")
     return a
 
 
@@ -59,6 +68,30 @@ def rotation_for_up(axis: str) -> np.ndarray:
     k = np.cross(u, z)  # unit: u is perpendicular to z
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + kx + kx @ kx  # Rodrigues at 90 degrees: I + sin*K + (1 - cos)*K^2
+
+
+def rotation_for(up: str, forward: str | None = None) -> np.ndarray:
+    """File -> canonical rotation: ``up`` to +z and ``forward`` (perpendicular to it) to +x."""
+    if forward is None:
+        return rotation_for_up(up)
+    u, f = axis_vector(up), axis_vector(forward)
+    if abs(u @ f) > 0.5:
+        raise InvalidArgument(
+            f"forward {normalize_axis_name(forward)!r} is not perpendicular to up {normalize_axis_name(up)!r}; "
+            f"use one of {', '.join(perpendicular_axes(up))}")
+    return np.stack([f, np.cross(u, f), u])  # rows: canonical x, y (= z cross x), z in file coordinates
+
+
+def perpendicular_axes(axis: str) -> list[str]:
+    """The four file axes a ``forward`` may be when ``axis`` is up."""
+    a = normalize_axis_name(axis)
+    return [b for b in AXES if b[1] != a[1]]
+
+
+def axis_of(v: np.ndarray) -> str:
+    """'+x' ... '-z' for an axis-aligned vector."""
+    i = int(np.argmax(np.abs(v)))
+    return ("+" if v[i] > 0 else "-") + "xyz"[i]
 
 
 def quat_from_matrix(r: np.ndarray) -> np.ndarray:
@@ -129,6 +162,9 @@ class CanonicalFrame:
     method: str = "user"  # "user" | "detected" | "builtin"
     cue: str = "stated by the user"
     center: str = "none"  # "none" | "bbox" | "bottom"
+    forward_stated: bool = False  # True when the object's facing was given (forward=)
+    # What detection found (every candidate and cue) when the axis was detected; None when stated.
+    detection: "UpDetection | None" = field(default=None, repr=False, compare=False)
 
     @classmethod
     def for_up(
@@ -137,9 +173,21 @@ class CanonicalFrame:
         confidence: float = 1.0,
         method: str = "user",
         cue: str = "stated by the user",
+        forward: str | None = None,
     ) -> "CanonicalFrame":
         axis = normalize_axis_name(up_axis)
-        return cls(axis, rotation_for_up(axis), np.zeros(3), float(confidence), method, cue)
+        fwd = normalize_axis_name(forward, "forward") if forward is not None else None
+        return cls(axis, rotation_for(axis, fwd), np.zeros(3), float(confidence), method, cue,
+                   forward_stated=fwd is not None)
+
+    @property
+    def forward_axis(self) -> str:
+        """The file axis that canonical +x (the front) comes from."""
+        return axis_of(self.rotation[0])
+
+    def file_axis_of(self, canonical_direction: str) -> str:
+        """The file axis that a canonical direction ('+x', '-y', ...) comes from."""
+        return axis_of(self.rotation.T @ axis_vector(canonical_direction))
 
     def centred_on(self, file_means: np.ndarray, mode: str | bool) -> "CanonicalFrame":
         """Same rotation, with the offset that centres these (file-frame) means."""
@@ -176,6 +224,8 @@ class CanonicalFrame:
     def to_dict(self) -> dict:
         return {
             "up_axis": self.up_axis,
+            "forward_axis": self.forward_axis,
+            "forward_stated": self.forward_stated,
             "confidence": round(float(self.confidence), 3),
             "method": self.method,
             "cue": self.cue,

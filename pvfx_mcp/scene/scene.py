@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,14 +62,20 @@ def scene_from_cloud(
     label_names: dict[int, str] | None = None,
     name: str | None = None,
     frame: CanonicalFrame | None = None,
+    forward: str | None = None,
+    source_path: str | Path | None = None,
 ) -> Scene:
-    """Wrap a file-frame cloud: pick the frame (given, stated ``up`` or detected), centre, rotate."""
+    """Wrap a file-frame cloud: pick the frame (given, stated ``up`` or detected), centre, rotate.
+
+    ``forward`` (a file axis perpendicular to up) is the way the object faces; ``source_path`` (the file
+    the cloud came from) lets detection read the cameras beside it and the trainer's convention."""
     if frame is None:
         if up is not None:
-            frame = CanonicalFrame.for_up(normalize_axis_name(up))
+            frame = CanonicalFrame.for_up(normalize_axis_name(up), forward=forward)
         else:
-            found = detect_up(cloud)
-            frame = CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue)
+            found = detect_up(cloud, source_path)
+            frame = replace(CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue,
+                                                  forward=forward), detection=found)
     frame = frame.centred_on(cloud.means, center)
     canonical = frame.to_canonical(cloud)
     labels = None
@@ -86,7 +92,8 @@ def scene_from_cloud(
     )
 
 
-def load_scene_file(path: str | Path, up: str | None = None, center: str | bool = False) -> Scene:
+def load_scene_file(path: str | Path, up: str | None = None, center: str | bool = False,
+                    forward: str | None = None) -> Scene:
     """Load a .ply or .splat into a Scene; ``up`` is the file's up axis (detected when None)."""
     path = Path(path)
     check_readable_file(path)
@@ -101,7 +108,7 @@ def load_scene_file(path: str | Path, up: str | None = None, center: str | bool 
         )
     return scene_from_cloud(
         cloud, up=up, center=center, source=str(path), format=ext[1:], label_names=label_names,
-        name=path.stem,
+        name=path.stem, forward=forward, source_path=path,
     )
 
 

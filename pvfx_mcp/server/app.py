@@ -74,14 +74,23 @@ def build_server(studio_factory) -> MCPServer:
                       Field(description="the file's up axis; omit to detect it")] = None,
         name: Annotated[str | None, Field(max_length=80)] = None,
         center: Annotated[bool, Field(description="move the scene's centre to the origin")] = False,
+        forward: Annotated[Literal["+x", "-x", "+y", "-y", "+z", "-z"] | None,
+                           Field(description="the file axis the object faces (perpendicular to up), so its front "
+                                             "is seen in the 'front' view; the result's facing.to_make_front "
+                                             "gives the value for each view")] = None,
+        height_m: Annotated[float | None, Field(gt=0, description="the scene's real height in metres (e.g. 0.4 "
+                                                                  "for 'the plant is 40 cm tall')")] = None,
+        unit_m: Annotated[float | None, Field(gt=0, description="metres per scene unit (instead of height_m)")] = None,
     ) -> ImageResult:
         """Load a 3DGS scene (PLY or .splat, or the built-in 'tabletop').
 
         Call this first. Returns the scene_id, Gaussian count, SH degree, bounding box in the canonical frame
-        (+z up, +x forward), the detected up axis with its confidence, object labels if the file has them, and an
-        overview image."""
+        (+z up, +x forward), the detected up axis with its confidence and why, which file axis faces front,
+        where the axes point in each view, the real scale if stated, object labels if the file has them, and an
+        overview image. When up is uncertain it says so and adds a sheet of the candidate up axes side by side:
+        call again with up= the upright panel's label."""
         info, images = await run_blocking(ctx, studio_of(ctx).load_scene, path, up=up, name=name, center=center,
-                                          owner=owner_of(ctx))
+                                          forward=forward, height_m=height_m, unit_m=unit_m, owner=owner_of(ctx))
         return content_blocks(info, images)
 
     @mcp.tool(annotations=READ)

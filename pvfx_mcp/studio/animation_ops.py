@@ -25,7 +25,9 @@ class AnimationOps:
     def object_facts(self, scene_id: str, selection_id: str | None, owner: str = LOCAL_OWNER) -> dict:
         scene = self.scene(scene_id, owner)
         mask = self.resolve_selection(scene_id, selection_id, owner)
-        facts = selection_facts(scene.cloud, mask)
+        unit_m = self.scene_entry(scene_id, owner).unit_m
+        facts = selection_facts(scene.cloud, mask, unit_m)
+        facts["unit_m"] = unit_m  # metres per scene unit (None: real size not stated)
         facts["up_axis_in_file"] = scene.frame.up_axis
         facts["frame"] = "+z up, +x forward, +y left; scene units"
         facts["views"] = list(snapshots.VIEW_NAMES)
@@ -102,7 +104,7 @@ class AnimationOps:
         self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
         report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
         out = report.to_dict()
-        out["summary"] = report.summary()
+        out["summary"] = report.summary(unit_m=self.scene_entry(anim.scene_id, owner).unit_m)
         return out
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,

@@ -39,6 +39,9 @@ class SceneEntry:
     up: str | None  # what the user asked for (None = detected)
     center: bool
     shared: bool = False
+    forward: str | None = None  # the file axis the object faces, when stated
+    unit_m: float | None = None  # metres per scene unit, when stated
+    scale_note: str = ""  # how the scale was stated, in words
     _scene: Scene | None = None
     # Candidate objects from the last find_objects call (id -> indices).
     candidates: dict[int, np.ndarray] = field(default_factory=dict)
@@ -47,7 +50,16 @@ class SceneEntry:
     def record(self) -> dict[str, Any]:
         """What persistence stores: enough to load the scene again, never its data."""
         return {"id": self.id, "name": self.name, "owner": self.owner, "source": self.source,
-                "up": self.up, "center": self.center, "shared": self.shared}
+                "up": self.up, "center": self.center, "shared": self.shared, "forward": self.forward,
+                "unit_m": self.unit_m, "scale_note": self.scale_note}
+
+
+def units_for(entry: SceneEntry) -> dict[str, float | None]:
+    """The scene's real scale for field code's ``ctx``: ``{"unit_m": metres per scene unit, or None}``.
+
+    None means nobody stated the scale (lengths are in scene units only); see ``load_scene(height_m=,
+    unit_m=)``. Multiply a length in scene units by ``unit_m`` to get metres."""
+    return {"unit_m": entry.unit_m}
 
 
 @dataclass

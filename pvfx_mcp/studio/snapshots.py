@@ -15,6 +15,7 @@ from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.imaging import contact_sheet, encode_for_client
 from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, render, to_uint8
+from pvfx_mcp.studio.view_words import view_caption
 
 VIEW_NAMES = tuple(NAMED_VIEWS)
 MAX_CELLS = 36
@@ -81,7 +82,7 @@ def _encode(sheet: np.ndarray, caption: str, budget: int = RESULT_IMAGE_BUDGET):
 
 def scene_overview(scene: Scene, size: int = 320, views: Sequence[str] = ("front", "front-left", "top")):
     lo, hi = robust_bounds(scene.cloud.means)
-    cells = [(render_cloud(scene.cloud, view_camera(v, lo, hi, size), scene), v) for v in views]
+    cells = [(render_cloud(scene.cloud, view_camera(v, lo, hi, size), scene), view_caption(v)) for v in views]
     sheet = contact_sheet(cells, columns=len(cells), title=f"{scene.name}: overview")
     return _encode(sheet, f"{scene.name}: " + ", ".join(views))
 

@@ -58,7 +58,8 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
             self.scenes[scene_id] = SceneEntry(
                 id=scene_id, name=rec.get("name", scene_id), owner=rec.get("owner", LOCAL_OWNER),
                 source=rec["source"], up=rec.get("up"), center=bool(rec.get("center", False)),
-                shared=bool(rec.get("shared", False)))
+                shared=bool(rec.get("shared", False)), forward=rec.get("forward"),
+                unit_m=_positive_or_none(rec.get("unit_m")), scale_note=str(rec.get("scale_note") or ""))
         for (scene_id, sel_id), sel in state.selections.items():
             meta = sel.meta
             self.selections[sel_id] = SelectionEntry(
@@ -105,7 +106,7 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
         entry = self.scene_entry(scene_id, owner)
         with entry._lock:
             if entry._scene is None:
-                entry._scene = self._load(entry.source, entry.up, entry.center)
+                entry._scene = self._load(entry.source, entry.up, entry.center, entry.forward)
         return entry._scene
 
     def selection(self, selection_id: str, owner: str = LOCAL_OWNER) -> SelectionEntry:
@@ -129,3 +130,12 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
     def close(self) -> None:
         self.jobs.shutdown()
         self.executor.close()
+
+
+def _positive_or_none(value) -> float | None:
+    """A stored scale, or None where a record has none (or an unreadable one)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if v > 0 and v == v and v != float("inf") else None

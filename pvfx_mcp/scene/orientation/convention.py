@@ -18,7 +18,7 @@ from pathlib import Path
 from pvfx_mcp.scene.orientation.cues import Cue, toward
 
 TRAINER_UP = "-y"
-W_CONVENTION = 2.5
+W_CONVENTION = 1.5
 W_PVFX_NOTE = 8.0
 PVFX_CANONICAL_NOTE = "pvfx canonical frame: +z up"
 HEADER_BYTES = 65_536

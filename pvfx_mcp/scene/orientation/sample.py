@@ -23,18 +23,25 @@ LUMA = np.array([0.299, 0.587, 0.114])
 
 def thin_axes(quats: np.ndarray, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit direction of each Gaussian's smallest axis, and thinnest/middle scale ratio."""
-    w, x, y, z = quats.astype(np.float64).T
-    norm = np.sqrt(w * w + x * x + y * y + z * z)
-    norm[norm == 0] = 1.0
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    rot = np.empty((len(w), 3, 3))
-    rot[:, 0] = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1)
-    rot[:, 1] = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1)
-    rot[:, 2] = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
+    q = quats.astype(np.float64)
+    norm = np.linalg.norm(q, axis=1)
+    q /= np.where(norm > 0, norm, 1.0)[:, None]
+    w, x, y, z = q.T
     order = np.argsort(scales, axis=1)
+    k = order[:, 0]
+    # Column k of the rotation matrix (the local axis k in world coordinates), for k = 0, 1, 2.
+    columns = (
+        (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)),
+        (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)),
+        (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)),
+    )
+    thin = np.empty((len(w), 3))
+    for j in range(3):
+        pick = k == j
+        for i in range(3):
+            thin[pick, i] = columns[j][i][pick]
     idx = np.arange(len(w))
-    thin = rot[idx, :, order[:, 0]]  # column of the rotation = the local axis in world
-    ratio = scales[idx, order[:, 0]] / np.maximum(scales[idx, order[:, 1]], 1e-30)
+    ratio = scales[idx, k] / np.maximum(scales[idx, order[:, 1]], 1e-30)
     return thin, ratio
 
 

@@ -44,7 +44,7 @@ GRID = 32  # support: lateral occupancy grid cells per side
 LAYERS = 64  # support: height bins over the robust extent
 SUPPORT_ZONE = 0.3  # a support lies in the outer 30% of the extent
 END_SLAB = 0.05  # base/cap: the outermost 5% of the extent
-SYMMETRY_POINTS = 12_000
+SYMMETRY_POINTS = 6_000
 
 
 def _lateral(a: int) -> list[int]:
@@ -63,24 +63,25 @@ def support_strengths(s: OrientationSample) -> tuple[np.ndarray, list[dict]]:
         inside = (h0 >= 0) & (h0 <= 1) & np.all((u >= 0) & (u <= 1), axis=1)
         ci = np.minimum((u[inside] * GRID).astype(int), GRID - 1)
         w = s.weight[inside]
-        hor = s.horizontal_flat(a)[inside]
+        hor = s.horizontal_flat(a)[inside].astype(np.float64)
         for up_positive in (True, False):  # the support is at the far end from up
             h = h0[inside] if up_positive else 1.0 - h0[inside]
             li = np.minimum((h * LAYERS).astype(int), LAYERS - 1)
-            occ = np.zeros((LAYERS, GRID, GRID))
-            np.add.at(occ, (li, ci[:, 0], ci[:, 1]), w)
-            occ = occ > 0.3
-            all_cells = max(int(occ.any(0).sum()), 1)
-            total_w = max(float(w.sum()), 1e-12)
+            flat_index = (li * GRID + ci[:, 0]) * GRID + ci[:, 1]
+            occ = np.bincount(flat_index, weights=w, minlength=LAYERS * GRID * GRID).reshape(LAYERS, GRID, GRID) > 0.3
+            layer_w = np.bincount(li, weights=w, minlength=LAYERS)
+            layer_hor = np.bincount(li, weights=w * hor, minlength=LAYERS)
+            beyond = np.logical_or.accumulate(occ[::-1], axis=0)[::-1]  # beyond[k]: cells used by layers >= k
+            beyond_w = np.cumsum(layer_w[::-1])[::-1]
+            all_cells = max(int(beyond[0].sum()), 1)
+            total_w = max(float(layer_w.sum()), 1e-12)
             best, best_info = 0.0, {}
             for k in range(int(LAYERS * SUPPORT_ZONE)):
-                layer = occ[k:k + 2].any(0).sum()
-                above_cells = occ[k + 3:].any(0).sum()
-                above_w = w[li >= k + 3].sum() / total_w
-                if above_w < 0.05 or above_cells == 0:
+                above_cells = int(beyond[k + 3].sum())
+                if beyond_w[k + 3] / total_w < 0.05 or above_cells == 0:
                     continue
-                in_layer = (li >= k) & (li < k + 2)
-                hs = float((w[in_layer] * hor[in_layer]).sum() / max(w[in_layer].sum(), 1e-12))
+                layer = int((occ[k] | occ[k + 1]).sum())
+                hs = float(layer_hor[k:k + 2].sum() / max(layer_w[k:k + 2].sum(), 1e-12))
                 ratio = layer / above_cells
                 cover = layer / all_cells
                 score = (np.clip((ratio - 1.3) / 1.2, 0, 1) * np.clip(hs / 0.3, 0, 1)
@@ -131,13 +132,13 @@ def mirror_asymmetry(s: OrientationSample, points: int = SYMMETRY_POINTS) -> np.
     if len(pts) > points:
         pts = pts[np.random.default_rng(1).choice(len(pts), points, replace=False)]
     tree = cKDTree(pts)
-    self_d = np.median(tree.query(pts, k=2)[0][:, 1])
+    self_d = np.median(tree.query(pts, k=2, workers=-1)[0][:, 1])
     out = np.empty(3)
     centre = np.median(pts, axis=0)
     for a in range(3):
         m = pts.copy()
         m[:, a] = 2 * centre[a] - m[:, a]
-        out[a] = np.median(tree.query(m, k=1)[0]) / max(self_d, 1e-12)
+        out[a] = np.median(tree.query(m, k=1, workers=-1)[0]) / max(self_d, 1e-12)
     return np.maximum(out, 1e-3)
 
 
@@ -176,11 +177,11 @@ def end_stats(s: OrientationSample, a: int) -> list[dict]:
     return out
 
 
-def wide_base_cue(s: OrientationSample) -> Cue:
+def wide_base_cue(s: OrientationSample, ends: list[list[dict]]) -> Cue:
     """The bottom end is wider than the tapering top (a base, feet, a stand, a pot)."""
     votes = np.zeros(3)
     for a in range(3):
-        low, high = end_stats(s, a)
+        low, high = ends[a]
         votes[a] = W_WIDE * np.log((low["spread"] + 1e-3 * s.size) / (high["spread"] + 1e-3 * s.size))
     a = int(np.argmax(np.abs(votes)))
     bottom = axis_name(a, votes[a] < 0)
@@ -188,10 +189,10 @@ def wide_base_cue(s: OrientationSample) -> Cue:
                f"the {bottom} end is wider than the other, as a base, feet or a stand are")
 
 
-def cap_cue(s: OrientationSample) -> Cue:
+def cap_cue(s: OrientationSample, ends: list[list[dict]]) -> Cue:
     votes = np.zeros(3)
     for a in range(3):
-        low, high = end_stats(s, a)
+        low, high = ends[a]
         caps = []
         for e in (low, high):
             # A lid: lying across the axis, dense (well observed), no wider than the body under it.
@@ -220,4 +221,6 @@ def light_cue(s: OrientationSample) -> Cue:
 
 
 def shape_cues(s: OrientationSample) -> list[Cue]:
-    return [support_cue(s), flat_cue(s), elongation_cue(s), symmetry_cue(s), wide_base_cue(s), cap_cue(s), light_cue(s)]
+    ends = [end_stats(s, a) for a in range(3)]
+    return [support_cue(s), flat_cue(s), elongation_cue(s), symmetry_cue(s), wide_base_cue(s, ends),
+            cap_cue(s, ends), light_cue(s)]
