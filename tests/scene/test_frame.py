@@ -7,8 +7,8 @@ import pytest
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.scene import AXES, CanonicalFrame, load_ply, load_scene_file, save_ply
-from pvfx_mcp.scene.frame import axis_vector, rotation_for_up
-from pvfx_mcp.scene.up_detect import thin_axes
+from pvfx_mcp.scene.frame import axis_vector, perpendicular_axes, rotation_for_up
+from pvfx_mcp.scene.orientation import thin_axes
 
 
 def covariances(cloud):
@@ -91,3 +91,42 @@ def test_save_ply_refuses_missing_directory(scenes_dir, tmp_path):
     cloud = load_ply(scenes_dir / "plant.ply").subset(slice(0, 10))
     with pytest.raises(Exception, match="does not exist"):
         save_ply(cloud, tmp_path / "missing" / "x.ply")
+
+
+# ------------------------------------------------------------------ forward (which way the object faces)
+@pytest.mark.parametrize("up", AXES)
+def test_forward_goes_to_plus_x_by_a_proper_rotation(up):
+    for forward in perpendicular_axes(up):
+        frame = CanonicalFrame.for_up(up, forward=forward)
+        r = frame.rotation
+        assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+        assert np.array_equal(r @ axis_vector(up), [0, 0, 1]) and np.array_equal(r @ axis_vector(forward), [1, 0, 0])
+        assert frame.forward_axis == forward and frame.forward_stated
+    default = CanonicalFrame.for_up(up)
+    assert not default.forward_stated
+    assert np.array_equal(CanonicalFrame.for_up(up, forward=default.forward_axis).rotation, default.rotation)
+
+
+def test_forward_along_up_is_a_clear_error():
+    with pytest.raises(InvalidArgument, match=r"forward '\+y' is not perpendicular to up '-y'; use one of \+x, -x, \+z, -z"):
+        CanonicalFrame.for_up("-y", forward="+y")
+    with pytest.raises(InvalidArgument, match="unknown forward axis 'ahead'"):
+        CanonicalFrame.for_up("-y", forward="ahead")
+
+
+def test_forward_brings_the_side_seen_from_the_left_to_the_front_view(scenes_dir):
+    from pvfx_mcp.studio.snapshots import render_cloud, robust_bounds, view_camera
+
+    default = load_scene_file(scenes_dir / "plant.ply")
+    left_side = default.frame.file_axis_of("+y")  # the file axis the 'left' view looks at
+    turned = load_scene_file(scenes_dir / "plant.ply", forward=left_side)
+    assert turned.frame.forward_axis == left_side and turned.frame.up_axis == default.frame.up_axis
+
+    def view(scene, name):
+        lo, hi = robust_bounds(scene.cloud.means)
+        return render_cloud(scene.cloud, view_camera(name, lo, hi, 128), scene).astype(np.float64)
+
+    a, b = view(default, "left"), view(turned, "front")
+    psnr = 10 * np.log10(255.0**2 / max(np.mean((a - b) ** 2), 1e-12))
+    assert psnr > 40, psnr
+    assert np.mean(np.abs(view(default, "front") - b)) > 5  # and it is a different side from the old front
