@@ -129,6 +129,12 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def quat_left_matrix(a: np.ndarray) -> np.ndarray:
+    """4x4 M with quat_multiply(a, b) == b @ M.T for (w, x, y, z) quaternions."""
+    w, x, y, z = np.asarray(a, np.float64)
+    return np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+
+
 def rotate_cloud(cloud: GaussianCloud, rotation: np.ndarray, offset: np.ndarray) -> GaussianCloud:
     """Cloud with means -> R @ m + offset and orientations composed with R."""
     r = np.asarray(rotation, np.float64)
@@ -138,9 +144,9 @@ def rotate_cloud(cloud: GaussianCloud, rotation: np.ndarray, offset: np.ndarray)
         quats = cloud.quats.copy()
         means = cloud.means.astype(np.float64)
     else:
-        quats = quat_multiply(quat_from_matrix(r), cloud.quats)
+        # q' = q_r * q as one 4x4 product (float32: a 3M-Gaussian scene turns in a fraction of a second).
+        quats = cloud.quats.astype(np.float32, copy=False) @ quat_left_matrix(quat_from_matrix(r)).T.astype(np.float32)
         quats /= np.linalg.norm(quats, axis=1, keepdims=True)
-        quats = quats.astype(np.float32)
         means = cloud.means.astype(np.float64) @ r.T
     means = means + off if np.any(off) else means
     extra = dict(cloud.extra)
