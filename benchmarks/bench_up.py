@@ -47,14 +47,16 @@ DETECT_BUDGET_S = 2.0
 LOAD_BUDGET_S = 15.0
 
 
-def median_time(fn, repeat: int) -> float:
+def median_time(fn, repeat: int) -> tuple[float, float]:
+    """Median wall-clock and CPU seconds (CPU time is the steadier figure on a shared machine)."""
     fn()
-    times = []
+    walls, cpus = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def rotations_row(cloud, true_up: str, convention: str | None) -> tuple[int, int, int, float]:
@@ -109,37 +111,52 @@ def render_upright(name: str, cloud, up: str, out_dir: Path) -> None:
     Image.fromarray(contact_sheet(cells, columns=4, title=f"{name}: up={up}")).save(out_dir / f"{safe}.png")
 
 
-def timings(repeat: int, tiled: bool) -> bool:
-    from pvfx_mcp.scene import load_ply, load_scene_file
+def timed_detection(path: Path, repeat: int) -> tuple[str, tuple[float, float]]:
+    from pvfx_mcp.scene import load_ply
     from pvfx_mcp.scene.orientation import detect_up
 
+    cloud = load_ply(path)
+    return f"detect_up {path.name} ({cloud.n:,})", median_time(lambda: detect_up(cloud, source_path=path), repeat)
+
+
+def tiled_rows(repeat: int) -> list[tuple[str, tuple[float, float]]]:
+    """A 3M scene: six playbot_lod0 side by side; each stage of load_scene_file, then the whole."""
+    from pvfx_mcp.scene import CanonicalFrame, load_scene_file
+    from pvfx_mcp.scene.orientation import detect_up
+    from pvfx_mcp.scene.ply_io import read_ply
+
     rows = []
-    plant = load_ply(SCENES / "plant.ply")
-    rows.append(("detect_up plant.ply (113,648)", median_time(lambda: detect_up(plant), repeat)))
-    lod0_path = SCENES / "extra" / "playbot_lod0.ply"
-    lod0 = load_ply(lod0_path)
-    rows.append(("detect_up playbot_lod0.ply (500,000)", median_time(lambda: detect_up(lod0), repeat)))
-    del lod0
-    ok = True
+    with tempfile.TemporaryDirectory() as tmp:
+        big = Path(tmp) / "tiled_3m.ply"
+        subprocess.run([sys.executable, str(SHARED / "tools" / "tile_ply.py"), str(SCENES / "extra" / "playbot_lod0.ply"),
+                        str(big), "2", "3"], check=True, capture_output=True)
+        rows.append(("  read_ply tiled", median_time(lambda: read_ply(big), 2)))
+        cloud, _ = read_ply(big)
+        rows.append((f"  detect_up tiled ({cloud.n:,})", median_time(lambda: detect_up(cloud, source_path=big),
+                                                                    max(3, repeat // 2))))
+        frame = CanonicalFrame.for_up("-y")
+        rows.append(("  to_canonical tiled", median_time(lambda: frame.to_canonical(cloud), 2)))
+        rows.append(("load_scene_file tiled (all of the above)", median_time(lambda: load_scene_file(big), 2)))
+    return rows
+
+
+def timings(repeat: int, tiled: bool) -> bool:
+    rows = [timed_detection(SCENES / "plant.ply", repeat),
+            timed_detection(SCENES / "extra" / "playbot_lod0.ply", repeat)]
+    ok, verdict = True, ""
     if tiled:
-        with tempfile.TemporaryDirectory() as tmp:
-            big = Path(tmp) / "tiled_3m.ply"
-            subprocess.run([sys.executable, str(SHARED / "tools" / "tile_ply.py"), str(lod0_path), str(big), "2", "3"],
-                           check=True, capture_output=True)
-            cloud = load_ply(big)
-            detect = median_time(lambda: detect_up(cloud, source_path=big), max(3, repeat // 2))
-            rows.append((f"detect_up tiled ({cloud.n:,})", detect))
-            del cloud
-            load = median_time(lambda: load_scene_file(big), 2)
-            rows.append(("load_scene_file tiled (read + detect + rotate)", load))
-            ok = detect < DETECT_BUDGET_S and load <= LOAD_BUDGET_S
-            verdict = (f"3M: detection {detect:.2f} s (target well under {DETECT_BUDGET_S:g} s), load {load:.2f} s "
-                       f"(target <= {LOAD_BUDGET_S:g} s): {'PASS' if ok else 'FAIL'}")
+        big = tiled_rows(repeat)
+        rows += big
+        detect, load = dict(big)[next(k for k, _ in big if "detect_up" in k)], big[-1][1]
+        ok = detect[0] < DETECT_BUDGET_S and load[0] <= LOAD_BUDGET_S
+        verdict = (f"3M: detection {detect[0]:.2f} s wall / {detect[1]:.2f} s CPU (target well under "
+                   f"{DETECT_BUDGET_S:g} s), whole load {load[0]:.2f} s wall / {load[1]:.2f} s CPU "
+                   f"(target <= {LOAD_BUDGET_S:g} s): {'PASS' if ok else 'FAIL'}")
     width = max(len(r[0]) for r in rows)
-    print(f"\n{'step':<{width}}  median s")
-    for name, t in rows:
-        print(f"{name:<{width}}  {t:8.3f}")
-    if tiled:
+    print(f"\n{'step':<{width}}  median wall s  median CPU s")
+    for name, (wall, cpu) in rows:
+        print(f"{name:<{width}}  {wall:12.3f}  {cpu:12.3f}")
+    if verdict:
         print(verdict)
     return ok
 

@@ -7,7 +7,8 @@ detector sums the cues and turns the total into probabilities (softmax).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -18,10 +19,16 @@ from pvfx_mcp.scene.frame import AXES
 class Cue:
     name: str  # short id: "cameras", "support", "long axis", ...
     scores: np.ndarray  # (6,) log-odds per candidate, AXES order
-    reason: str  # what was seen, in words (for the strongest reading)
+    reason: str  # what was seen, in words (its strongest reading)
+    # (a, b) -> why this cue puts candidate a ahead of b, in words; None: ``reason`` says it all.
+    describe: Callable[[str, str], str] | None = field(default=None, repr=False, compare=False)
 
     def favours(self) -> str:
         return AXES[int(np.argmax(self.scores))]
+
+    def why(self, a: str, b: str) -> str:
+        """Why this cue prefers up = ``a`` over up = ``b``."""
+        return self.describe(a, b) if self.describe is not None else self.reason
 
     def margin(self, a: str, b: str) -> float:
         """How many nats this cue puts on ``a`` over ``b``."""
@@ -50,3 +57,7 @@ def axis_index(axis: str) -> int:
 
 def axis_name(a: int, positive: bool) -> str:
     return ("+" if positive else "-") + "xyz"[a]
+
+
+def opposite(axis: str) -> str:
+    return ("-" if axis[0] == "+" else "+") + axis[1]

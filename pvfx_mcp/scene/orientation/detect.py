@@ -109,7 +109,7 @@ def explain(cues: list[Cue], best: str, runner_up: str) -> str:
     ranked = sorted(cues, key=lambda c: -c.margin(best, runner_up))
     pro = [c for c in ranked if c.margin(best, runner_up) > 0.05][:3]
     con = [c for c in ranked[::-1] if c.margin(best, runner_up) < -0.3][:1]
-    text = "; ".join(c.reason for c in pro) or f"nothing tells {best} from {runner_up} apart"
+    text = "; ".join(c.why(best, runner_up) for c in pro) or f"nothing tells {best} from {runner_up} apart"
     if con:
-        text += f"; against it: {con[0].reason}"
-    return text
+        text += f"; against it: {con[0].why(runner_up, best)}"
+    return f"{best} rather than {runner_up}: {text}"

@@ -26,10 +26,13 @@ is trusted on real captures (see ``benchmarks/bench_up.py``):
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pvfx_mcp.scene.orientation.cues import Cue, axis_and_sign, axis_name
+from pvfx_mcp.scene.frame import AXES
+from pvfx_mcp.scene.orientation.cues import Cue, axis_and_sign, axis_index, axis_name, opposite
 from pvfx_mcp.scene.orientation.sample import OrientationSample
 
 W_SUPPORT = 6.0
@@ -96,13 +99,18 @@ def support_strengths(s: OrientationSample) -> tuple[np.ndarray, list[dict]]:
 def support_cue(s: OrientationSample) -> Cue:
     strengths, found = support_strengths(s)
     j = int(np.argmax(strengths))
-    up = axis_name(j // 2, j % 2 == 0)
     if strengths[j] <= 0:
         return Cue("support", np.zeros(6), "no floor, table or mat: nothing at either end is wider than what stands on it")
-    bottom = ("-" if up[0] == "+" else "+") + up[1]
-    reason = (f"a wide flat layer at the {bottom} end (a floor, table or mat: {found[j]['ratio']:.1f}x the footprint "
-              f"of what stands on it)")
-    return Cue("support", W_SUPPORT * strengths, reason)
+
+    def describe(a: str, b: str) -> str:
+        info = found[AXES.index(a)]
+        if not info:
+            return f"no wide flat layer at the {opposite(a)} end, while there is one at the {opposite(b)} end"
+        return (f"a wide flat layer at the {opposite(a)} end (a floor, table or mat: {info['ratio']:.1f}x the "
+                "footprint of what stands on it)")
+
+    up = AXES[j]
+    return Cue("support", W_SUPPORT * strengths, describe(up, opposite(up)), describe)
 
 
 # ------------------------------------------------------------------ axis cues
@@ -110,17 +118,28 @@ def flat_cue(s: OrientationSample) -> Cue:
     w = s.weight * s.flat
     total = w.sum()
     shares = np.array([(w * s.horizontal_flat(a)).sum() / total if total > 0 else 0.0 for a in range(3)])
-    a = int(np.argmax(shares))
-    reason = f"most flat Gaussians lie across {'xyz'[a]} ({shares[a]:.0%} of them), as floors and table tops do"
-    return Cue("flat", axis_and_sign(W_FLAT * (shares - shares.mean()), np.zeros(3)), reason)
+
+    def describe(a: str, b: str) -> str:
+        i, k = axis_index(a), axis_index(b)
+        return (f"more flat Gaussians lie across {a[1]} ({shares[i]:.0%}) than across {b[1]} ({shares[k]:.0%}), "
+                "as floors and table tops do")
+
+    top = int(np.argmax(shares))
+    runner = int(np.argsort(shares)[-2])
+    return Cue("flat", axis_and_sign(W_FLAT * (shares - shares.mean()), np.zeros(3)),
+               describe(axis_name(top, True), axis_name(runner, True)), describe)
 
 
 def elongation_cue(s: OrientationSample) -> Cue:
     ext = s.extent
-    a = int(np.argmax(ext))
-    second = np.sort(ext)[-2]
-    reason = f"the scene is {ext[a] / second:.1f}x longer along {'xyz'[a]} than across it (tall things stand on their long axis)"
-    return Cue("long axis", axis_and_sign(W_LONG * np.log(ext / ext.max()), np.zeros(3)), reason)
+
+    def describe(a: str, b: str) -> str:
+        i, k = axis_index(a), axis_index(b)
+        return f"the scene is {ext[i] / ext[k]:.1f}x longer along {a[1]} than along {b[1]} (tall things stand on their long axis)"
+
+    order = np.argsort(-ext)
+    return Cue("long axis", axis_and_sign(W_LONG * np.log(ext / ext.max()), np.zeros(3)),
+               describe(axis_name(order[0], True), axis_name(order[1], True)), describe)
 
 
 def mirror_asymmetry(s: OrientationSample, points: int = SYMMETRY_POINTS) -> np.ndarray:
@@ -144,10 +163,15 @@ def mirror_asymmetry(s: OrientationSample, points: int = SYMMETRY_POINTS) -> np.
 
 def symmetry_cue(s: OrientationSample) -> Cue:
     asym = mirror_asymmetry(s)
-    a, lr = int(np.argmax(asym)), int(np.argmin(asym))
-    reason = (f"mirror-symmetric across {'xyz'[lr]} but not along {'xyz'[a]} "
-              f"({asym[a] / asym[lr]:.1f}x worse), as top and bottom differ")
-    return Cue("symmetry", axis_and_sign(W_SYMMETRY * np.log(asym), np.zeros(3)), reason)
+
+    def describe(a: str, b: str) -> str:
+        i, k = axis_index(a), axis_index(b)
+        return (f"its mirror image along {a[1]} matches it {asym[i] / asym[k]:.1f}x worse than along {b[1]} "
+                "(left and right match, top and bottom differ)")
+
+    order = np.argsort(-asym)
+    return Cue("symmetry", axis_and_sign(W_SYMMETRY * np.log(asym), np.zeros(3)),
+               describe(axis_name(order[0], True), axis_name(order[-1], True)), describe)
 
 
 # ------------------------------------------------------------------ sign cues
@@ -177,33 +201,41 @@ def end_stats(s: OrientationSample, a: int) -> list[dict]:
     return out
 
 
+def _sign_cue(name: str, votes: np.ndarray, sentence: Callable[[str], str]) -> Cue:
+    """A cue that only says which end of each axis is up; ``sentence(up)`` explains one reading."""
+    a = int(np.argmax(np.abs(votes)))
+    return Cue(name, axis_and_sign(np.zeros(3), votes), sentence(axis_name(a, votes[a] > 0)),
+               lambda up, other: sentence(up))
+
+
 def wide_base_cue(s: OrientationSample, ends: list[list[dict]]) -> Cue:
     """The bottom end is wider than the tapering top (a base, feet, a stand, a pot)."""
-    votes = np.zeros(3)
+    votes, ratio = np.zeros(3), np.ones(3)
     for a in range(3):
         low, high = ends[a]
-        votes[a] = W_WIDE * np.log((low["spread"] + 1e-3 * s.size) / (high["spread"] + 1e-3 * s.size))
-    a = int(np.argmax(np.abs(votes)))
-    bottom = axis_name(a, votes[a] < 0)
-    return Cue("wide base", axis_and_sign(np.zeros(3), votes),
-               f"the {bottom} end is wider than the other, as a base, feet or a stand are")
+        ratio[a] = (low["spread"] + 1e-3 * s.size) / (high["spread"] + 1e-3 * s.size)
+        votes[a] = W_WIDE * np.log(ratio[a])
+
+    def sentence(up: str) -> str:
+        r = ratio[axis_index(up)]
+        r = r if up[0] == "+" else 1 / r
+        return (f"its {opposite(up)} end is {r:.1f}x as wide as its {up} end, as a base, feet or a stand are"
+                if r >= 1 else f"its {opposite(up)} end is narrower than its {up} end")
+
+    return _sign_cue("wide base", votes, sentence)
 
 
 def cap_cue(s: OrientationSample, ends: list[list[dict]]) -> Cue:
     votes = np.zeros(3)
     for a in range(3):
-        low, high = ends[a]
         caps = []
-        for e in (low, high):
+        for e in ends[a]:
             # A lid: lying across the axis, dense (well observed), no wider than the body under it.
-            lid = e["horizontal"] * np.clip(e["share"] - 1.0, 0, 2) * (e["relative_spread"] < 1.2)
-            caps.append(lid)
+            caps.append(e["horizontal"] * np.clip(e["share"] - 1.0, 0, 2) * (e["relative_spread"] < 1.2))
         votes[a] = W_CAP * (caps[1] - caps[0])
-    a = int(np.argmax(np.abs(votes)))
-    top = axis_name(a, votes[a] > 0)
-    return Cue("cap", axis_and_sign(np.zeros(3), votes),
-               f"a dense horizontal lid closes the {top} end while the other end is open, as the unseen bottom of a "
-               "thing lifted off its support is")
+    return _sign_cue("cap", votes, lambda up: (
+        f"a dense horizontal lid closes the {up} end while the {opposite(up)} end is open, as the unseen bottom "
+        "of a thing lifted off its support is"))
 
 
 def light_cue(s: OrientationSample) -> Cue:
@@ -215,9 +247,7 @@ def light_cue(s: OrientationSample) -> Cue:
         if inside.sum() < 10 or np.std(lum[inside]) < 1e-6:
             continue
         votes[a] = W_LIGHT * float(np.corrcoef(h[inside], lum[inside])[0, 1])
-    a = int(np.argmax(np.abs(votes)))
-    top = axis_name(a, votes[a] > 0)
-    return Cue("light", axis_and_sign(np.zeros(3), votes), f"brighter toward {top}, as things lit from above are")
+    return _sign_cue("light", votes, lambda up: f"it is brighter toward {up}, as things lit from above are")
 
 
 def shape_cues(s: OrientationSample) -> list[Cue]:
