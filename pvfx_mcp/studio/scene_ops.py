@@ -63,7 +63,7 @@ class SceneOps:
         info = {"scene_id": scene_id, "name": entry.name, "source": source, **warning,
                 **scene_facts(scene, unit, note), **guidance}
         images = [snapshots.scene_overview(scene, size=size)] if overview else []
-        if warning:
+        if warning and overview:
             images.append(candidate_up_sheet(scene, scene.frame.detection, size=min(size, 256)))
         return info, images
 
