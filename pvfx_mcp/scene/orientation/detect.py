@@ -27,6 +27,7 @@ from pvfx_mcp.scene.orientation.sidecar import camera_cue
 LOW_CONFIDENCE = 0.6  # below this the caller should show the alternatives and let the user pick
 SHOW_MIN_PROBABILITY = 0.05  # alternatives less likely than this are not worth a picture
 MAX_SHOWN = 4
+MIN_GAUSSIANS = 10  # fewer finite ones than this: no shape to read
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,7 @@ def detect_up(cloud: GaussianCloud, source_path: str | Path | None = None, *,
     prior = _convention_axis(convention, source_path)
     if prior is not None:
         cues.append(convention_cue(prior))
-    if sample.means.shape[0] >= 10:
+    if sample.means.shape[0] >= MIN_GAUSSIANS:
         cues += shape_cues(sample)
     total = np.sum([c.scores for c in cues], axis=0) if cues else np.zeros(6)
     p = np.exp(total - total.max())
@@ -95,7 +96,7 @@ def detect_up(cloud: GaussianCloud, source_path: str | Path | None = None, *,
     return UpDetection(
         axis=best,
         confidence=round(float(p[order[0]]), 3),
-        cue=explain(cues, best, runner_up),
+        cue=explain(cues, best, runner_up) if cues else f"too few Gaussians to read ({cloud.n})",
         candidates=candidates,
         cues=tuple(cues),
         notes=tuple(notes),
@@ -104,8 +105,6 @@ def detect_up(cloud: GaussianCloud, source_path: str | Path | None = None, *,
 
 def explain(cues: list[Cue], best: str, runner_up: str) -> str:
     """The cues that put ``best`` ahead of ``runner_up`` (strongest first), and the strongest one against."""
-    if not cues:
-        return "no cue to read (an empty scene)"
     ranked = sorted(cues, key=lambda c: -c.margin(best, runner_up))
     pro = [c for c in ranked if c.margin(best, runner_up) > 0.05][:3]
     con = [c for c in ranked[::-1] if c.margin(best, runner_up) < -0.3][:1]
