@@ -144,14 +144,16 @@ def rotate_cloud(cloud: GaussianCloud, rotation: np.ndarray, offset: np.ndarray)
         quats = cloud.quats.copy()
         means = cloud.means.astype(np.float64)
     else:
-        # q' = q_r * q as one 4x4 product (float32: a 3M-Gaussian scene turns in a fraction of a second).
-        quats = cloud.quats.astype(np.float32, copy=False) @ quat_left_matrix(quat_from_matrix(r)).T.astype(np.float32)
+        # q' = q_r * q as one 4x4 product in float32. einsum, not matmul: BLAS is ~10x slower on an
+        # (N, 4) x (4, 4) product here, and a 3M-Gaussian scene should turn in a fraction of a second.
+        left = quat_left_matrix(quat_from_matrix(r)).astype(np.float32)
+        quats = np.einsum("ij,nj->ni", left, cloud.quats.astype(np.float32, copy=False))
         quats /= np.linalg.norm(quats, axis=1, keepdims=True)
-        means = cloud.means.astype(np.float64) @ r.T
+        means = np.einsum("ij,nj->ni", r, cloud.means.astype(np.float64))
     means = means + off if np.any(off) else means
     extra = dict(cloud.extra)
     if not identity and all(k in extra for k in ("nx", "ny", "nz")):
-        normals = np.stack([extra[k] for k in ("nx", "ny", "nz")], axis=1).astype(np.float64) @ r.T
+        normals = np.einsum("ij,nj->ni", r, np.stack([extra[k] for k in ("nx", "ny", "nz")], axis=1).astype(np.float64))
         for i, k in enumerate(("nx", "ny", "nz")):
             extra[k] = normals[:, i].astype(extra[k].dtype)
     return replace(cloud, means=means.astype(np.float32), quats=quats, extra=extra)
