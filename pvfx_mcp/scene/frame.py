@@ -202,7 +202,7 @@ class CanonicalFrame:
         mode = center_mode(mode)
         if mode == "none":
             return replace(self, offset=np.zeros(3), center="none")
-        pts = file_means.astype(np.float64) @ self.rotation.T
+        pts = np.einsum("ij,nj->ni", self.rotation, file_means.astype(np.float64))
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         target = (lo + hi) / 2
         if mode == "bottom":
