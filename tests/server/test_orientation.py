@@ -107,3 +107,18 @@ async def test_facing_and_view_words(make_server, scenes_dir):
         assert turned_info["forward_axis_in_file"] == left and turned_info["facing"]["stated"] is True
         msg = error_text(await c.call_tool("load_scene", {"path": str(scenes_dir / "plant.ply"), "forward": "+y"}))
         assert "not perpendicular to up '-y'" in msg and "+x, -x, +z, -z" in msg
+
+
+def test_units_for_is_what_field_code_ctx_will_get(tmp_path):
+    from pvfx_mcp.studio import Studio
+    from pvfx_mcp.studio.entries import units_for
+    from pvfx_mcp.workspace import AllowedRoots, Workspace
+
+    studio = Studio(Workspace(tmp_path / "ws"), policy=AllowedRoots.of([tmp_path]))
+    try:
+        stated, _ = studio.load_scene("tabletop", unit_m=0.5, overview=False)
+        plain, _ = studio.load_scene("tabletop", overview=False)
+        assert units_for(studio.scene_entry(stated["scene_id"])) == {"unit_m": 0.5}
+        assert units_for(studio.scene_entry(plain["scene_id"])) == {"unit_m": None}
+    finally:
+        studio.close()
