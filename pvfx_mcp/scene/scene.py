@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import inspect
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -66,19 +65,20 @@ def scene_from_cloud(
     label_names: dict[int, str] | None = None,
     name: str | None = None,
     frame: CanonicalFrame | None = None,
-    source_path: Path | None = None,
+    forward: str | None = None,
+    source_path: str | Path | None = None,
 ) -> Scene:
     """Wrap a file-frame cloud: pick the frame (given, stated ``up`` or detected), centre, rotate.
 
-    ``source_path``: the file the cloud came from, for up detection's cues beside it
-    (a ``cameras.json`` / ``transforms.json``), where ``detect_up`` takes it.
-    """
+    ``forward`` (a file axis perpendicular to up) is the way the object faces; ``source_path`` (the file
+    the cloud came from) lets detection read the cameras beside it and the trainer's convention."""
     if frame is None:
         if up is not None:
-            frame = CanonicalFrame.for_up(normalize_axis_name(up))
+            frame = CanonicalFrame.for_up(normalize_axis_name(up), forward=forward)
         else:
-            found = _detect_up(cloud, source_path)
-            frame = CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue)
+            found = detect_up(cloud, source_path)
+            frame = replace(CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue,
+                                                  forward=forward), detection=found)
     frame = frame.centred_on(cloud.means, center)
     canonical = frame.to_canonical(cloud)
     labels = None
@@ -95,13 +95,6 @@ def scene_from_cloud(
     )
 
 
-def _detect_up(cloud: GaussianCloud, source_path: Path | None):
-    """detect_up with the file's path where its signature takes one (the up-detection work adds it)."""
-    if source_path is not None and "source_path" in inspect.signature(detect_up).parameters:
-        return detect_up(cloud, source_path=source_path)
-    return detect_up(cloud)
-
-
 def scene_name(path: Path) -> str:
     """'plant' for plant.ply, plant.compressed.ply and an unbundled SOG folder plant/ (or plant/meta.json)."""
     name = path.name
@@ -114,7 +107,7 @@ def scene_name(path: Path) -> str:
 
 
 def load_scene_file(path: str | Path, up: str | None = None, center: str | bool = False,
-                    limits: ReadLimits | None = None) -> Scene:
+                    limits: ReadLimits | None = None, forward: str | None = None) -> Scene:
     """Load a scene file of any registered format; ``up`` is the file's up axis (detected when None).
 
     ``scene.load_notes`` says what was read (format, version) and what dirty data was dropped or clamped.
@@ -124,14 +117,16 @@ def load_scene_file(path: str | Path, up: str | None = None, center: str | bool 
     loaded = read_scene(path, limits)
     scene = scene_from_cloud(
         loaded.cloud, up=up, center=center, source=str(path), format=loaded.format.name,
-        label_names=loaded.label_names, name=scene_name(path), source_path=path,
+        label_names=loaded.label_names, name=scene_name(path), forward=forward, source_path=path,
     )
     scene.load_notes = list(loaded.notes)
     return scene
 
 
-def load_scene(spec: str | Path, up: str | None = None, center: str | bool = False) -> Scene:
-    """A path, or a built-in scene name (``tabletop`` / ``builtin:tabletop``)."""
+def load_scene(spec: str | Path, up: str | None = None, center: str | bool = False,
+               forward: str | None = None) -> Scene:
+    """A path, or a built-in scene name (``tabletop`` / ``builtin:tabletop``); ``up``, ``center`` and
+    ``forward`` apply to both."""
     from pvfx_mcp.scene.default_scene import DEFAULT_SCENE_NAMES, load_default_scene
 
     text = str(spec)
@@ -139,10 +134,10 @@ def load_scene(spec: str | Path, up: str | None = None, center: str | bool = Fal
     name = text[len("builtin:"):] if text.startswith("builtin:") else text
     if text.startswith("builtin:") or (name in DEFAULT_SCENE_NAMES and not Path(text).exists()):
         scene = load_default_scene(name)
-        if up is not None or center:
+        if up is not None or center or forward is not None:
             scene = scene_from_cloud(
-                scene.file_cloud(), up=up or "+z", center=center, source=scene.source,
-                format=scene.format, label_names=scene.label_names, name=scene.name,
+                scene.file_cloud(), up=up or scene.frame.up_axis, center=center, source=scene.source,
+                format=scene.format, label_names=scene.label_names, name=scene.name, forward=forward,
             )
         return scene
     if not Path(text).exists():
@@ -150,4 +145,4 @@ def load_scene(spec: str | Path, up: str | None = None, center: str | bool = Fal
             f"{text}: no such file (pvfx reads {readable_text()}; built-in scenes: "
             f"{', '.join(DEFAULT_SCENE_NAMES)}, also as builtin:NAME)"
         )
-    return load_scene_file(text, up=up, center=center)
+    return load_scene_file(text, up=up, center=center, forward=forward)

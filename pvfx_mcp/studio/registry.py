@@ -181,7 +181,8 @@ class Registry:
                     self._scenes[scene_id] = SceneEntry(
                         id=scene_id, name=str(rec.get("name", scene_id)), owner=str(rec.get("owner", LOCAL_OWNER)),
                         source=str(rec["source"]), up=rec.get("up"), center=bool(rec.get("center", False)),
-                        shared=bool(rec.get("shared", False)))
+                        shared=bool(rec.get("shared", False)), forward=rec.get("forward"),
+                        unit_m=_positive_or_none(rec.get("unit_m")), scale_note=str(rec.get("scale_note") or ""))
                 except (KeyError, TypeError, AttributeError) as exc:
                     log.warning("skipping unreadable scene record %s: %s", scene_id, exc)
             for (scene_id, sel_id), sel in state.selections.items():
@@ -204,3 +205,11 @@ class Registry:
             log.info("restored %d scenes, %d selections, %d animations", len(self._scenes),
                      len(self._selections), len(self._animations))
 
+
+def _positive_or_none(value) -> float | None:
+    """A stored scale, or None where a record has none (or an unreadable one)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if 0 < v < float("inf") else None

@@ -6,9 +6,12 @@ from pathlib import Path
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.scene import DEFAULT_SCENE_NAMES, Scene, load_scene, readable_text
+from pvfx_mcp.scene.frame import normalize_axis_name
+from pvfx_mcp.scene.units import format_metres, unit_from
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, LoadedScene, SceneEntry
-from pvfx_mcp.studio.facts import scene_facts
+from pvfx_mcp.studio.facts import orientation_guidance, robust_height, scene_facts
+from pvfx_mcp.studio.orientation_views import candidate_up_sheet
 
 
 class SceneOps:
@@ -26,30 +29,56 @@ class SceneOps:
             raise InvalidArgument(f"no built-in scene {name!r}; built-in scenes: {', '.join(DEFAULT_SCENE_NAMES)}")
         return None
 
-    def _load(self, source: str, up: str | None, center: bool) -> Scene:
-        # The one entry point for files and built-in scenes (it applies `up` and `center` to both).
-        return load_scene(source, up=up, center=center)
+    def _load(self, source: str, up: str | None, center: bool, forward: str | None = None) -> Scene:
+        # The one entry point for files and built-in scenes (it applies up, center and forward to both).
+        return load_scene(source, up=up, center=center, forward=forward)
 
-    def open_scene(self, path: str, up: str | None = None, center: bool = False) -> tuple[str, Scene]:
+    def open_scene(self, path: str, up: str | None = None, center: bool = False,
+                   forward: str | None = None) -> tuple[str, Scene]:
         """(source, Scene) for a path below the allowed roots or a built-in name; registers nothing."""
         if not isinstance(path, str) or not path.strip():
             raise InvalidArgument(f"path is empty: give a scene file ({readable_text()}), or 'tabletop' for the built-in scene")
         source = self._builtin_source(path.strip()) or str(self.policy.check_read(path.strip()))
-        return source, self._load(source, up, center)
+        return source, self._load(source, up, center, forward)
 
     def register_scene(self, source: str, scene: Scene, up: str | None, center: bool, name: str | None,
-                       owner: str) -> SceneEntry:
+                       owner: str, forward: str | None = None, unit_m: float | None = None,
+                       scale_note: str = "") -> SceneEntry:
         entry = SceneEntry(id=self.workspace.new_id("scn"), name=(name or scene.name or Path(source).stem)[:80],
-                           owner=owner, source=source, up=up, center=center, data=LoadedScene(scene))
+                           owner=owner, source=source, up=up, center=center, forward=forward, unit_m=unit_m,
+                           scale_note=scale_note, data=LoadedScene(scene))
         return self.registry.add_scene(entry)
 
     def load_scene(self, path: str, up: str | None = None, name: str | None = None, center: bool = False,
-                   owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320) -> tuple[dict, list[ImageOut]]:
-        source, scene = self.open_scene(path, up, center)
-        entry = self.register_scene(source, scene, up, center, name, owner)
-        info = {"scene_id": entry.id, "name": entry.name, "source": source, **scene_facts(scene)}
+                   owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320, forward: str | None = None,
+                   height_m: float | None = None, unit_m: float | None = None) -> tuple[dict, list[ImageOut]]:
+        """Load a scene; ``up``/``forward`` are file axes (detected / default when omitted), ``height_m`` (the
+        scene's height in metres) or ``unit_m`` (metres per scene unit) state its real size."""
+        up = normalize_axis_name(up) if up is not None else None
+        forward = normalize_axis_name(forward, "forward") if forward is not None else None
+        unit_from(1.0, height_m, unit_m)  # argument errors before any work
+        source, scene = self.open_scene(path, up, center, forward)
+        unit, note = self._stated_scale(scene, height_m, unit_m)
+        entry = self.register_scene(source, scene, up, center, name, owner, forward=forward, unit_m=unit,
+                                    scale_note=note)
+        guidance = orientation_guidance(scene)
+        warning = {"warning": guidance.pop("warning")} if "warning" in guidance else {}
+        info = {"scene_id": entry.id, "name": entry.name, "source": source, **warning,
+                **scene_facts(scene, unit, note), **guidance}
         images = [snapshots.scene_overview(scene, size=size)] if overview else []
+        if warning and overview:
+            images.append(candidate_up_sheet(scene, scene.frame.detection, size=min(size, 256)))
         return info, images
+
+    @staticmethod
+    def _stated_scale(scene: Scene, height_m: float | None, unit_m: float | None) -> tuple[float | None, str]:
+        height = robust_height(scene)
+        unit = unit_from(height, height_m, unit_m)
+        if unit is None:
+            return None, ""
+        if height_m is not None:
+            return unit, f"the scene is {format_metres(height_m)} tall ({height:.4g} units)"
+        return unit, f"1 scene unit = {format_metres(unit)}"
 
     def list_scenes(self, owner: str = LOCAL_OWNER) -> list[dict]:
         selections, animations = self.registry.selection_list(), self.registry.animation_list()
@@ -62,7 +91,7 @@ class SceneOps:
         entry = self.scene_entry(scene_id, owner)
         scene = self.scene(scene_id, owner)
         return {"scene_id": scene_id, "name": entry.name, "source": entry.source, "shared": entry.shared,
-                **scene_facts(scene),
+                **scene_facts(scene, entry.unit_m, entry.scale_note),
                 "selections": [self._selection_summary(s, scene) for s in self.registry.selection_list()
                                if s.scene_id == scene_id],
                 "animations": [{"animation_id": a.id, "description": a.description}
