@@ -67,16 +67,18 @@ def scene_from_cloud(
     frame: CanonicalFrame | None = None,
     forward: str | None = None,
     source_path: str | Path | None = None,
+    convention: str | None = "auto",
 ) -> Scene:
     """Wrap a file-frame cloud: pick the frame (given, stated ``up`` or detected), centre, rotate.
 
     ``forward`` (a file axis perpendicular to up) is the way the object faces; ``source_path`` (the file
-    the cloud came from) lets detection read the cameras beside it and the trainer's convention."""
+    the cloud came from) lets detection read the cameras beside it and, with ``convention="auto"``, the
+    trainer's convention (the format registry turns it off for formats whose axes vary, such as SPZ)."""
     if frame is None:
         if up is not None:
             frame = CanonicalFrame.for_up(normalize_axis_name(up), forward=forward)
         else:
-            found = detect_up(cloud, source_path)
+            found = detect_up(cloud, source_path, convention=convention)
             frame = replace(CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue,
                                                   forward=forward), detection=found)
     frame = frame.centred_on(cloud.means, center)
@@ -118,6 +120,7 @@ def load_scene_file(path: str | Path, up: str | None = None, center: str | bool 
     scene = scene_from_cloud(
         loaded.cloud, up=up, center=center, source=str(path), format=loaded.format.name,
         label_names=loaded.label_names, name=scene_name(path), forward=forward, source_path=path,
+        convention="auto" if loaded.format.trainer_axes else None,
     )
     scene.load_notes = list(loaded.notes)
     return scene

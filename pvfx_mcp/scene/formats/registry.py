@@ -32,6 +32,9 @@ class SceneFormat:
     writer: Callable[..., Path] | None = None
     sniff: Callable[[bytes], bool] | None = None  # True when the first bytes are unmistakably this format
     writes: str = ""  # what the writer produces
+    # Files of this format keep the trainer's (COLMAP) axes, so up detection may use that convention as a
+    # prior. SPZ does not say: Scaniverse writes RUB (+y up), converters from PLY keep -y up.
+    trainer_axes: bool = True
 
     @property
     def label(self) -> str:
@@ -47,7 +50,7 @@ FORMATS: tuple[SceneFormat, ...] = (
     SceneFormat("splat", "antimatter15 .splat", (".splat",), "antimatter15 .splat (SH degree 0)",
                 splat.read, splat.write, writes="32 bytes a Gaussian; SH above degree 0 is dropped"),
     SceneFormat("spz", "Niantic SPZ", (".spz",), "Niantic SPZ, versions 1-4 (Scaniverse, web viewers)",
-                spz.read, spz.write, sniff=spz.sniff,
+                spz.read, spz.write, sniff=spz.sniff, trainer_axes=False,
                 writes=f"SPZ v{spz.WRITE_VERSION} (gzip, 24-bit positions, 8-bit attributes), axes as stored"),
     SceneFormat("sog", "PlayCanvas SOG", (".sog", "meta.json"),
                 "PlayCanvas SOG v1/v2: a .sog file, or unbundled as a folder or its meta.json",
