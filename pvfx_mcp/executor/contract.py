@@ -201,7 +201,7 @@ inside `compute_centers`: at most {MAX_SELF_CALL_DEPTH} nested self-calls, each 
 strictly earlier `t`.
 
 - `t` is a float, seconds since the clip started (0 <= t <= ctx.duration). Loops take `t % ctx.duration`.
-- Inputs are always the rest pose (never the previous frame). Units are scene units. **+z is up, +x is forward.**
+- Inputs are always the rest pose (never the previous frame). Units are scene units (where the scene's real size was stated at load, `ctx.unit_m` is metres per unit and the diagnostics print metres beside them). **+z is up, +x is forward.**
 - Inputs are read-only: copy before editing (`out = xyz.copy(); out[:, 2] += 1.0`).
 - The result must be a plain numpy array of exactly the required shape, real dtype, all finite;
   centres within {MAX_CENTER_SPAN:,.0f} x R of `ctx.center` (R: the largest of `ctx.extent`, `|ctx.center|`

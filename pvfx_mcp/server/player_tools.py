@@ -12,6 +12,8 @@ Thin like the rest of the server: the work is in ``pvfx_mcp.player``.
 
 from __future__ import annotations
 
+import inspect
+
 import base64
 from typing import Annotated, Literal
 
@@ -49,6 +51,17 @@ def player_extension() -> Apps:
     apps = Apps()
     streams = StreamRegistry()
 
+    def app_tool(name: str, title: str, visibility: list[str] | None = None):
+        """A player tool: readable errors, a title, and its docstring without the source's indentation."""
+
+        def register(fn):
+            extra = {"visibility": visibility} if visibility else {}
+            apps.tool(resource_uri=PLAYER_URI, name=name, title=title, description=inspect.cleandoc(fn.__doc__ or ""),
+                      annotations=READ.model_copy(update={"title": title}), **extra)(tool_errors(fn))
+            return fn
+
+        return register
+
     def open_stream(ctx, animation_id, hypothesis, version, fps=DEFAULT_FPS, max_gaussians=DEFAULT_MAX_GAUSSIANS,
                     view="front"):
         ps = open_animation(_studio(ctx), animation_id, hypothesis, version, owner=owner_of(ctx), fps=fps,
@@ -56,8 +69,7 @@ def player_extension() -> Apps:
         streams.add(ps)
         return ps.manifest
 
-    @apps.tool(resource_uri=PLAYER_URI, name="play_animation", annotations=READ)
-    @tool_errors
+    @app_tool("play_animation", "Play an animation")
     async def play_animation(
         ctx: Context, animation_id: str,
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
@@ -84,8 +96,7 @@ def player_extension() -> Apps:
         info["player"] = "this client does not show MCP Apps: here are the frames as a contact sheet"
         return CallToolResult(content=content_blocks(info, images))
 
-    @apps.tool(resource_uri=PLAYER_URI, visibility=["app"], name="player_open", annotations=READ)
-    @tool_errors
+    @app_tool("player_open", "Open a player stream", visibility=["app"])
     async def player_open(
         ctx: Context, animation_id: str,
         hypothesis: Annotated[str, Field(max_length=32)],
@@ -98,8 +109,7 @@ def player_extension() -> Apps:
         return CallToolResult(content=[TextContent(type="text", text=f"stream {manifest['stream_id']} opened")],
                               structured_content=manifest)
 
-    @apps.tool(resource_uri=PLAYER_URI, visibility=["app"], name="player_chunk", annotations=READ)
-    @tool_errors
+    @app_tool("player_chunk", "Player stream chunk", visibility=["app"])
     async def player_chunk(
         ctx: Context, stream_id: Annotated[str, Field(max_length=64)],
         index: Annotated[int, Field(ge=0, le=100_000)],
