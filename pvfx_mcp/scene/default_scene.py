@@ -10,6 +10,7 @@ centimetres apart on the table so they separate by position.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -32,6 +33,71 @@ BALL_AT = np.array([0.20, 0.03])
 BALL_RADIUS = 0.055
 MUG_AT = np.array([-0.20, 0.05])
 MUG_RADIUS = 0.04
+
+FLOOR_HALF = (0.75, 0.95)  # the tiled floor at z = 0 (half extents in x, y)
+# The table: a top slab, four legs and four apron boards under the top's rim.
+TABLE_TOP_HALF = np.array([0.36, 0.56, 0.02])  # half extents (x, y, thickness)
+LEG_XY = np.array([[sx * 0.31, sy * 0.50] for sx in (-1, 1) for sy in (-1, 1)])
+LEG_HALF = np.array([0.022, 0.022, 0.355])  # a leg stands on the floor, its top meets the slab
+APRON_Z, APRON_HALF_Z = 0.68, 0.03
+APRONS = (  # (centre xy, half xy): two along y at x = +-0.31, two along x at y = +-0.50
+    *(((0.0, sy * 0.50), (0.288, 0.01)) for sy in (-1, 1)),
+    *(((sx * 0.31, 0.0), (0.01, 0.478)) for sx in (-1, 1)),
+)
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in the canonical frame (metres)."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+    @classmethod
+    def of(cls, lo, hi) -> "Box":
+        return cls(tuple(float(v) for v in lo), tuple(float(v) for v in hi))
+
+    def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        p = np.asarray(points, np.float64)
+        return np.all((p >= np.asarray(self.min) - margin) & (p <= np.asarray(self.max) + margin), axis=1)
+
+
+@dataclass(frozen=True)
+class TabletopGeometry:
+    """What the generator built, as data: ground truth for layout and placement tests."""
+
+    floor_z: float
+    floor: Box
+    table_top: Box  # the slab (top face at TABLE_TOP_Z)
+    legs: tuple[Box, ...]
+    aprons: tuple[Box, ...]
+    objects: dict[str, Box]  # the objects' boxes from the generated Gaussians (label -> box)
+
+    @property
+    def under_table(self) -> Box:
+        """The free volume under the slab and above the floor (legs and aprons stand in it)."""
+        return Box((self.table_top.min[0], self.table_top.min[1], self.floor_z),
+                   (self.table_top.max[0], self.table_top.max[1], self.table_top.min[2]))
+
+
+def tabletop_geometry(seed: int = 0) -> TabletopGeometry:
+    """The built-in scene's geometry: analytic table parts, object boxes from the labelled Gaussians."""
+    top_lo = (-TABLE_TOP_HALF[0], -TABLE_TOP_HALF[1], TABLE_TOP_Z - 2 * TABLE_TOP_HALF[2])
+    top_hi = (TABLE_TOP_HALF[0], TABLE_TOP_HALF[1], TABLE_TOP_Z)
+    legs = tuple(Box.of((x - LEG_HALF[0], y - LEG_HALF[1], 0.0), (x + LEG_HALF[0], y + LEG_HALF[1], 2 * LEG_HALF[2]))
+                 for x, y in LEG_XY)
+    aprons = tuple(Box.of((cx - hx, cy - hy, APRON_Z - APRON_HALF_Z), (cx + hx, cy + hy, APRON_Z + APRON_HALF_Z))
+                   for (cx, cy), (hx, hy) in APRONS)
+    cloud = _generate_cached("tabletop", int(seed))
+    labels = cloud.extra["label"]
+    objects = {}
+    for label, name in LABEL_NAMES.items():
+        if name in ("floor", "table"):
+            continue
+        pts = cloud.means[labels == label].astype(np.float64)
+        objects[name] = Box.of(pts.min(0), pts.max(0))
+    return TabletopGeometry(floor_z=0.0, floor=Box.of((-FLOOR_HALF[0], -FLOOR_HALF[1], 0.0), (*FLOOR_HALF, 0.0)),
+                            table_top=Box.of(top_lo, top_hi), legs=legs, aprons=aprons, objects=objects)
 
 
 def load_default_scene(name: str = "tabletop", seed: int = 0):
@@ -96,7 +162,7 @@ def _tint(n: int, rgb, rng, noise: np.ndarray | float = 0.0, jitter: float = 0.0
 
 
 def _floor(rng) -> GaussianCloud:
-    s = pg.rectangle((0.0, 0.0, 0.0), (1, 0, 0), (0, 1, 0), 0.75, 0.95, 0.012, rng)
+    s = pg.rectangle((0.0, 0.0, 0.0), (1, 0, 0), (0, 1, 0), *FLOOR_HALF, 0.012, rng)
     x, y = s.points[:, 0], s.points[:, 1]
     tile = 0.3
     ix, iy = np.floor(x / tile), np.floor(y / tile)
@@ -122,7 +188,7 @@ def _wood(points: np.ndarray, rng, base=(0.52, 0.33, 0.17)) -> np.ndarray:
 
 
 def _table(rng) -> GaussianCloud:
-    top_half = np.array([0.36, 0.56, 0.02])
+    top_half = TABLE_TOP_HALF
     top_c = (0.0, 0.0, TABLE_TOP_Z - top_half[2])
     top = pg.concat([  # fine where it is seen most, coarse underneath
         pg.box(top_c, top_half, 0.0065, rng, faces=("+z",)),
@@ -140,18 +206,11 @@ def _table(rng) -> GaussianCloud:
         d = np.linalg.norm(top.points[:, :2] - centre, axis=1)
         albedo[on_top] *= (1.0 - 0.35 * np.clip(1.0 - (d[on_top] - radius) / 0.035, 0, 1))[:, None]
     parts = [(top, albedo)]
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            leg = pg.box(
-                (sx * 0.31, sy * 0.50, 0.355), (0.022, 0.022, 0.355), 0.009, rng,
-                faces=("+x", "-x", "+y", "-y"),
-            )
-            parts.append((leg, _wood(leg.points, rng, base=(0.45, 0.28, 0.14))))
-    for sy in (-1, 1):  # apron boards joining the legs
-        apron = pg.box((0.0, sy * 0.50, 0.68), (0.288, 0.01, 0.03), 0.009, rng, faces=("+x", "-x", "+y", "-y", "-z"))
-        parts.append((apron, _wood(apron.points, rng, base=(0.45, 0.28, 0.14))))
-    for sx in (-1, 1):
-        apron = pg.box((sx * 0.31, 0.0, 0.68), (0.01, 0.478, 0.03), 0.009, rng, faces=("+x", "-x", "+y", "-y", "-z"))
+    for x, y in LEG_XY:
+        leg = pg.box((x, y, LEG_HALF[2]), LEG_HALF, 0.009, rng, faces=("+x", "-x", "+y", "-y"))
+        parts.append((leg, _wood(leg.points, rng, base=(0.45, 0.28, 0.14))))
+    for (cx, cy), (hx, hy) in APRONS:  # apron boards joining the legs
+        apron = pg.box((cx, cy, APRON_Z), (hx, hy, APRON_HALF_Z), 0.009, rng, faces=("+x", "-x", "+y", "-y", "-z"))
         parts.append((apron, _wood(apron.points, rng, base=(0.45, 0.28, 0.14))))
     return _object(parts, rng, ambient=0.55, opacity=0.99)
 
