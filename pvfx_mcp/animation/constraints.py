@@ -4,6 +4,12 @@ Each check reports pass/fail, the first sampled time it failed, the worst time,
 the worst value against the limit, and a one-line message a model can act on.
 Relative defaults (documented on the constraint models): tolerances are a share
 of the selection's largest rest extent ("scale").
+
+``stays_on`` and ``no_overlap`` name other things in the scene: they are checked
+through a ``context`` (duck-typed; ``layout.checks.PlacementContext`` is the one
+the studio passes) with ``surface_gap(xyz, name) -> (gap, share_off)``,
+``overlap(xyz, others, ignore) -> .share/.depth/.names``, ``contact_tolerance``
+and ``overlap_tolerance``. Without a context they fail with a message saying so.
 """
 
 from __future__ import annotations
@@ -12,12 +18,17 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from pvfx_mcp.errors import PvfxError
+
 from .model import (
+    EndsAtConstraint,
     FloorConstraint,
     HiddenAtEndConstraint,
     MaxSpeedConstraint,
+    NoOverlapConstraint,
     ReturnToRestConstraint,
     StationaryConstraint,
+    StaysOnConstraint,
     StayWithinConstraint,
     VisibleAtEndConstraint,
 )
@@ -27,6 +38,7 @@ FLOOR_TOL_REL = 0.01
 STATIONARY_TOL_REL = 0.005
 RETURN_CENTERS_TOL_REL = 0.01
 RETURN_VALUE_TOL = 0.03
+ENDS_AT_TOL_REL = 0.02
 
 
 @dataclass
@@ -169,6 +181,93 @@ def _check_visible(c: VisibleAtEndConstraint | HiddenAtEndConstraint, s: FieldSa
                             worst_time=t, message=("ok: " if ok else "FAILED: ") + msg)
 
 
+def _reference_point(c: EndsAtConstraint, pts: np.ndarray) -> np.ndarray:
+    if c.point == "centroid":
+        return pts.mean(axis=0)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+
+
+def _check_ends_at(c: EndsAtConstraint, s: FieldSamples):
+    i = s.index_at(s.duration if c.end is None else c.end)
+    t = float(s.times[i])
+    tol = c.tolerance if c.tolerance is not None else ENDS_AT_TOL_REL * s.scale
+    if not len(s.rest_xyz):
+        return ConstraintResult(c.kind, c.describe(), False, 0.0, tol, "units", message="FAILED: empty selection")
+    ref = _reference_point(c, s.centers[i])
+    off = ref - np.asarray(c.position, np.float64)
+    d = float(np.linalg.norm(off))
+    ok = d <= tol
+    at = ", ".join(f"{v:.3f}" for v in ref)
+    msg = (("ok: " if ok else "FAILED: ") + f"{c.point.replace('_', ' ')} at ({at}) at t={t:.2f} s, {d:.4g} units "
+           f"from the target (limit {tol:.4g})")
+    if not ok:
+        msg += "; move it by (" + ", ".join(f"{-v:+.3f}" for v in off) + ")"
+    return ConstraintResult(c.kind, c.describe(), ok, d, tol, "units", first_time=None if ok else t, worst_time=t,
+                            message=msg)
+
+
+def _not_checked(c, why: str) -> ConstraintResult:
+    return ConstraintResult(c.kind, c.describe(), False, 0.0, 0.0, "", message=f"FAILED: not checked: {why}")
+
+
+def _check_stays_on(c: StaysOnConstraint, s: FieldSamples, context):
+    if context is None:
+        return _not_checked(c, "it needs the scene's layout (run it through the studio)")
+    tol = c.tolerance if c.tolerance is not None else float(context.contact_tolerance)
+    idx = s.in_window(*c.window(s.duration))
+    if not len(idx):
+        return ConstraintResult(c.kind, c.describe(), True, 0.0, tol, "units", message="no sampled time in the window")
+    try:
+        measured = [context.surface_gap(s.centers[i], c.support) for i in idx]
+    except PvfxError as exc:
+        return _not_checked(c, str(exc))
+    gaps = np.array([g for g, _ in measured])
+    off = np.array([o for _, o in measured])
+    bad = (np.abs(gaps) > tol) | (off > c.max_share)
+    w = int(np.argmax(np.where(bad, np.abs(gaps) + off, -np.inf))) if bad.any() else int(np.argmax(np.abs(gaps)))
+    t = float(s.times[idx[w]])
+
+    def state(g: float, o: float) -> str:
+        if not np.isfinite(g):
+            return f"not over {c.support} at all"
+        parts = []
+        if g > tol:
+            parts.append(f"floats {g:.4g} above {c.support}")
+        elif g < -tol:
+            parts.append(f"sinks {-g:.4g} into {c.support}")
+        else:
+            parts.append(f"rests on {c.support} (lowest point {g:+.4g})")
+        if o > c.max_share:
+            parts.append(f"{o:.1%} of it hangs off its edge")
+        return ", ".join(parts)
+
+    if not bad.any():
+        return ConstraintResult(c.kind, c.describe(), True, float(np.abs(gaps).max()), tol, "units", worst_time=t,
+                                message=f"ok: {state(gaps[w], off[w])} at every sampled time (tolerance {tol:.4g})")
+    first = float(s.times[idx[int(np.argmax(bad))]])
+    return ConstraintResult(c.kind, c.describe(), False, float(abs(gaps[w])), tol, "units", first_time=first,
+                            worst_time=t, message=f"FAILED: at t={t:.2f} s it {state(gaps[w], off[w])} "
+                                                  f"(tolerance {tol:.4g}); first failed at t={first:.2f} s")
+
+
+def _check_no_overlap(c: NoOverlapConstraint, s: FieldSamples, context):
+    if context is None:
+        return _not_checked(c, "it needs the scene's layout (run it through the studio)")
+    idx = s.in_window(*c.window(s.duration))
+    try:
+        found = [context.overlap(s.centers[i], c.others, c.ignore) for i in idx]
+    except PvfxError as exc:
+        return _not_checked(c, str(exc))
+    shares = np.array([f.share for f in found])
+    r = _series_result(c, c.describe(), s, idx, shares, c.max_share, "share", what="share of Gaussians inside others")
+    if not r.passed:
+        names = sorted({n for f in found if f.share > c.max_share for n in f.names})
+        deepest = max(f.depth for f in found)
+        r.message += f"; inside {', '.join(names)} (deepest {deepest:.4g} units)"
+    return r
+
+
 _CHECKS = {
     "floor": _check_floor,
     "stay_within": _check_stay_within,
@@ -177,15 +276,21 @@ _CHECKS = {
     "max_speed": _check_max_speed,
     "visible_at_end": _check_visible,
     "hidden_at_end": _check_visible,
+    "ends_at": _check_ends_at,
 }
+_SCENE_CHECKS = {"stays_on": _check_stays_on, "no_overlap": _check_no_overlap}
 
 
-def check_constraints(constraints, samples: FieldSamples, floor_z: float | None = None) -> list[ConstraintResult]:
-    """One result per constraint. ``floor_z``: the scene's support height for floor constraints without one."""
+def check_constraints(constraints, samples: FieldSamples, floor_z: float | None = None,
+                      context=None) -> list[ConstraintResult]:
+    """One result per constraint. ``floor_z``: the scene's support height for floor constraints without one;
+    ``context``: the scene's layout for the constraints that name other things (see the module doc)."""
     out = []
     for c in constraints:
         if c.kind == "floor":
             out.append(_check_floor(c, samples, floor_z))
+        elif c.kind in _SCENE_CHECKS:
+            out.append(_SCENE_CHECKS[c.kind](c, samples, context))
         else:
             out.append(_CHECKS[c.kind](c, samples))
     return out

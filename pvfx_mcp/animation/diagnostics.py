@@ -161,7 +161,7 @@ class Diagnostics:
 
 
 def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, n_selected: int | None = None,
-                      flicker: dict | None = None) -> Diagnostics:
+                      flicker: dict | None = None, context=None) -> Diagnostics:
     """Diagnostics from sampled arrays (no executor)."""
     floor = float(floor_z) if floor_z is not None else (float(s.rest_xyz[:, 2].min()) if len(s.rest_xyz) else 0.0)
     tol = FLOOR_TOL_REL * s.scale
@@ -171,7 +171,7 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
             phases.append({"index": i, "start": p.start, "end": p.end, "title": p.title,
                            **window_stats(s, s.in_window(p.start, p.end), floor, tol)})
     overall = window_stats(s, np.arange(len(s.times)), floor, tol)
-    results = check_constraints(plan.constraints, s, floor_z=floor_z) if plan is not None else []
+    results = check_constraints(plan.constraints, s, floor_z=floor_z, context=context) if plan is not None else []
     return Diagnostics(
         duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
         floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},
@@ -180,11 +180,12 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
 
 def compute_diagnostics(
     cloud, mask, program, executor, plan, seed: int, duration: float | None = None, floor_z: float | None = None,
-    max_points: int = MAX_POINTS, flicker: bool = True,
+    max_points: int = MAX_POINTS, flicker: bool = True, context=None,
 ) -> Diagnostics:
     """Run ``program`` on the selection at sampled times and summarise (see module doc).
 
-    ``duration`` defaults to the plan's; ``floor_z`` is the scene's support height if known.
+    ``duration`` defaults to the plan's; ``floor_z`` is the scene's support height if known;
+    ``context`` is the scene's layout for constraints naming other things (``stays_on``, ``no_overlap``).
     """
     from .apply import frozen_inputs, selection_index
 
@@ -200,4 +201,4 @@ def compute_diagnostics(
     times = sample_times(duration, plan.phases if plan is not None else None, extra=extra)
     samples = evaluate_samples(program, executor, xyz, rgb, alpha, times, duration, seed)
     fl = measure_flicker(program, executor, xyz, rgb, alpha, duration, seed) if flicker else {}
-    return summarise_samples(samples, plan, floor_z=floor_z, n_selected=len(idx), flicker=fl)
+    return summarise_samples(samples, plan, floor_z=floor_z, n_selected=len(idx), flicker=fl, context=context)

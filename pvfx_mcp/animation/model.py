@@ -178,6 +178,57 @@ class HiddenAtEndConstraint(_ConstraintBase):
         return f"at most {self.max_share:.0%} of the object is still visible at the end"
 
 
+# ---- placement: where the object ends and what it touches (checked against the scene's layout)
+
+SceneName = Annotated[str, Field(min_length=1, max_length=80)]
+
+
+class EndsAtConstraint(_ConstraintBase):
+    """At the end (or at ``end``) the selection's centroid (or bottom centre) is at ``position``."""
+
+    kind: Literal["ends_at"] = "ends_at"
+    position: tuple[float, float, float] = Field(description="[x, y, z], canonical frame, scene units "
+                                                             "(place_object returns it)")
+    point: Literal["centroid", "bottom_center"] = Field(
+        "centroid", description="centroid: the mean of its Gaussians; bottom_center: its box's centre at its lowest z")
+    tolerance: float | None = Field(None, ge=0, description="distance allowed; default 2% of the selection's largest extent")
+
+    def describe(self) -> str:
+        at = "the end" if self.end is None else f"t = {self.end:g} s"
+        where = ", ".join(f"{v:g}" for v in self.position)
+        return f"its {self.point.replace('_', ' ')} is at ({where}) at {at}"
+
+
+class StaysOnConstraint(_ConstraintBase):
+    """The selection rests on ``support`` (a named support or object) throughout the window: its
+    lowest point neither floats above nor sinks into it, and it does not hang off its edge."""
+
+    kind: Literal["stays_on"] = "stays_on"
+    support: SceneName = Field(description="what it rests on: a name ('table'), a selection id, or 'support N'")
+    tolerance: float | None = Field(None, ge=0, description="height allowed above or into the surface; default "
+                                                            "1.5 layout cells (about 1% of the scene's width)")
+    max_share: float = Field(0.0, ge=0, le=1, description="share of Gaussians allowed beyond its edge")
+
+    def describe(self) -> str:
+        return f"rests on {self.support}{self._window_text()}"
+
+
+class NoOverlapConstraint(_ConstraintBase):
+    """No Gaussian of the selection goes inside another object or support during the window."""
+
+    kind: Literal["no_overlap"] = "no_overlap"
+    others: list[SceneName] | None = Field(None, max_length=32, description="names to check against; "
+                                                                           "default: everything else in the scene")
+    ignore: list[SceneName] = Field(default_factory=list, max_length=32,
+                                    description="names left out (a container it is put into)")
+    max_share: float = Field(0.001, ge=0, le=1, description="share of Gaussians allowed inside others")
+
+    def describe(self) -> str:
+        what = ", ".join(self.others) if self.others else "anything else"
+        but = f" (except {', '.join(self.ignore)})" if self.ignore else ""
+        return f"never goes inside {what}{but}{self._window_text()}"
+
+
 Constraint = Annotated[
     Union[
         FloorConstraint,
@@ -187,6 +238,9 @@ Constraint = Annotated[
         MaxSpeedConstraint,
         VisibleAtEndConstraint,
         HiddenAtEndConstraint,
+        EndsAtConstraint,
+        StaysOnConstraint,
+        NoOverlapConstraint,
     ],
     Field(discriminator="kind"),
 ]
@@ -198,7 +252,12 @@ CONSTRAINT_KINDS = (
     "max_speed",
     "visible_at_end",
     "hidden_at_end",
+    "ends_at",
+    "stays_on",
+    "no_overlap",
 )
+# Kinds checked against the scene (names of supports and objects), not the selection alone.
+SCENE_CONSTRAINT_KINDS = ("stays_on", "no_overlap")
 
 
 class Plan(_Model):

@@ -88,6 +88,8 @@ class SupportSurface:
     bbox_max: list[float]
     rgb: list[float]
     color: str
+    # The slab: z = a x + b y + c is its fitted plane; it spans [c + bottom, c + top] over it.
+    plane: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def as_dict(self) -> dict:
         return {"id": self.id, "count": self.count, "height": self.height, "normal": self.normal,
@@ -557,7 +559,7 @@ def _assemble(cloud: GaussianCloud, labels, supports, floaters, radius) -> Candi
         sups.append(SupportSurface(
             id=i + 1, mask=m, count=int(m.sum()), height=round(float(a * ctr[0] + b * ctr[1] + c + top), 6),
             normal=_r(normal), bbox_min=_r(pts.min(0)), bbox_max=_r(pts.max(0)), rgb=_r(col, 3),
-            color=color_name(col)))
+            color=color_name(col), plane=tuple(float(v) for v in plane)))
     return CandidateSet(cands, sups, np.asarray(floaters, bool), labels.astype(np.int32), float(radius))
 
 

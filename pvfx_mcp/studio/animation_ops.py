@@ -66,6 +66,7 @@ class AnimationOps:
         mask = self.resolve_selection(scene_id, selection_id, owner)
         if not mask.any():
             raise InvalidArgument("the selection is empty: select the object first (select_gaussians)")
+        self.check_scene_constraints(scene_id, mask, plan.constraints, owner)
         if selection_id is None:  # the whole scene, stored as a selection so the animation can name it
             selection_id = self.add_selection(scene_id, mask, "all", name="all", owner=owner).id
         else:
@@ -100,7 +101,8 @@ class AnimationOps:
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
         self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
-        report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed)
+        report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed,
+                                     context=self.constraint_context(anim, mask, owner))
         out = report.to_dict()
         out["summary"] = report.summary()
         return out

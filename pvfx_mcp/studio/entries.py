@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -58,6 +59,8 @@ class SelectionEntry:
     owner: str
     indices: np.ndarray  # sorted int64 Gaussian ids into the scene
     recipe: str  # how it was made, in words (shown to the model)
+    forward: tuple[float, float, float] | None = None  # the object's front, canonical frame (model-stated)
+    created: float = field(default_factory=time.time)  # orders selections sharing a name (the latest wins)
 
     def mask(self, n: int) -> np.ndarray:
         m = np.zeros(n, dtype=bool)
@@ -66,4 +69,5 @@ class SelectionEntry:
 
     def record(self) -> dict[str, Any]:
         return {"id": self.id, "scene_id": self.scene_id, "name": self.name, "owner": self.owner,
-                "recipe": self.recipe}
+                "recipe": self.recipe, "forward": list(self.forward) if self.forward is not None else None,
+                "created": self.created}

@@ -55,10 +55,11 @@ class SceneOps:
                             "animations": [a.id for a in self.animations.values() if a.scene_id == e.id]})
         return out
 
-    def describe_scene(self, scene_id: str, owner: str = LOCAL_OWNER) -> dict:
+    def describe_scene(self, scene_id: str, owner: str = LOCAL_OWNER, layout: bool = False) -> dict:
         entry = self.scene_entry(scene_id, owner)
         scene = self.scene(scene_id, owner)
-        return {"scene_id": scene_id, "name": entry.name, "source": entry.source, **scene_facts(scene),
+        extra = {"layout": self.layout_facts(scene_id, owner)} if layout else {}
+        return {"scene_id": scene_id, "name": entry.name, "source": entry.source, **scene_facts(scene), **extra,
                 "selections": [self._selection_summary(s, scene) for s in self.selections.values()
                                if s.scene_id == scene_id],
                 "animations": [{"animation_id": a.id, "description": a.description}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SelectionEntry
@@ -15,37 +15,62 @@ class SelectionOps:
     """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
 
     def _selection_summary(self, sel: SelectionEntry, scene: Scene) -> dict:
-        return {"selection_id": sel.id, "name": sel.name, "scene_id": sel.scene_id, "recipe": sel.recipe,
-                **selection_facts(scene.cloud, sel.mask(scene.cloud.n))}
+        out = {"selection_id": sel.id, "name": sel.name, "scene_id": sel.scene_id, "recipe": sel.recipe,
+               **selection_facts(scene.cloud, sel.mask(scene.cloud.n))}
+        if sel.forward is not None:
+            out["forward"] = list(sel.forward)
+        return out
 
     def add_selection(self, scene_id: str, mask: np.ndarray, recipe: str, name: str | None = None,
-                      owner: str = LOCAL_OWNER) -> SelectionEntry:
+                      owner: str = LOCAL_OWNER, forward=None) -> SelectionEntry:
         """Store a selection mask as a new named selection (acknowledged on return)."""
         self.scene_entry(scene_id, owner)
         indices = np.flatnonzero(mask).astype(np.int64)
+        forward = _forward(forward)
         with self._lock:
             sel_id = self.workspace.new_id("sel")
             label = (name or f"selection {len(self.selections) + 1}")[:80]
             sel = SelectionEntry(id=sel_id, scene_id=scene_id, name=label, owner=owner, indices=indices,
-                                 recipe=recipe[:500])
+                                 recipe=recipe[:500], forward=forward)
             self.workspace.save_selection(scene_id, sel_id, indices, sel.record(), n_total=len(mask))
             self.selections[sel_id] = sel
         return sel
 
+    def selection_ref(self, ref: str, owner: str = LOCAL_OWNER, scene_id: str | None = None) -> SelectionEntry:
+        """A selection by id or by name, the one rule every tool uses for selection arguments.
+
+        A name matches exactly, else ignoring case; among selections sharing it the latest wins
+        (the caller's own before those of a shared scene). Without ``scene_id`` a name used on
+        two scenes is ambiguous and refused.
+        """
+        if ref in self.selections:
+            return self.selection(ref, owner)  # visibility checked there
+        text = str(ref).strip()
+        visible = [s for s in list(self.selections.values())
+                   if (scene_id is None or s.scene_id == scene_id)
+                   and self._visible(s.owner, owner, self._scene_shared(s.scene_id))]
+        for same in (lambda s: s.name == text, lambda s: s.name.lower() == text.lower()):
+            named = [s for s in visible if same(s)]
+            if not named:
+                continue
+            scenes = sorted({s.scene_id for s in named})
+            if len(scenes) > 1:
+                raise InvalidArgument(f"the name {text!r} is used on scenes {', '.join(scenes)}: give the "
+                                      "selection id instead")
+            return max(named, key=lambda s: (s.owner == owner, s.created))
+        where = f" on scene {scene_id}" if scene_id else ""
+        known = ", ".join(f"{s.id} ({s.name})" for s in visible) or "none"
+        raise NotFoundError(f"unknown selection {ref!r}{where}: no selection id or name like that; known: {known}")
+
     def _selection_by_name(self, scene_id: str, name: str, owner: str) -> SelectionEntry:
-        named = [s for s in self.selections.values() if s.scene_id == scene_id and s.name == name
-                 and s.owner == owner]
-        if not named:
-            self.selection(name, owner)  # raises with the list of known ids
-        return named[-1]
+        return self.selection_ref(name, owner, scene_id=scene_id)
 
     def resolve_selection(self, scene_id: str, selection: str | None, owner: str = LOCAL_OWNER) -> np.ndarray:
         """A mask from a selection id or name on that scene; None = the whole scene."""
         scene = self.scene(scene_id, owner)
         if selection is None:
             return np.ones(scene.cloud.n, dtype=bool)
-        sel = self.selections.get(selection) or self._selection_by_name(scene_id, selection, owner)
-        self.selection(sel.id, owner)
+        sel = self.selection_ref(selection, owner, scene_id=scene_id)
         if sel.scene_id != scene_id:
             raise InvalidArgument(f"selection {sel.id} belongs to scene {sel.scene_id}, not {scene_id}")
         return sel.mask(scene.cloud.n)
@@ -62,17 +87,18 @@ class SelectionOps:
     def select(self, scene_id: str, *, all: bool = False, label: str | None = None, candidate: int | None = None,
                box_min=None, box_max=None, sphere_center=None, sphere_radius=None, ids=None, op: str = "new",
                base: str | None = None, name: str | None = None, preview: bool = True, size: int = 320,
-               owner: str = LOCAL_OWNER) -> tuple[dict, list[ImageOut]]:
+               owner: str = LOCAL_OWNER, support: int | None = None, forward=None) -> tuple[dict, list[ImageOut]]:
         from pvfx_mcp import selection as S
 
         scene = self.scene(scene_id, owner)
         entry = self.scene_entry(scene_id, owner)
         given = [k for k, v in (("all", all or None), ("label", label), ("candidate", candidate),
+                                ("support", support is not None or None),
                                 ("box", box_min is not None or box_max is not None),
                                 ("sphere", sphere_center is not None or sphere_radius is not None),
                                 ("ids", ids)) if v]
         if len(given) != 1:
-            raise InvalidArgument("give exactly one criterion: all, label, candidate, box_min/box_max, "
+            raise InvalidArgument("give exactly one criterion: all, label, candidate, support, box_min/box_max, "
                                   f"sphere_center+sphere_radius, or ids (got {', '.join(given) or 'none'})")
         kind = given[0]
         cloud = scene.cloud
@@ -89,6 +115,8 @@ class SelectionOps:
             mask = np.zeros(cloud.n, dtype=bool)
             mask[entry.candidates[candidate]] = True
             recipe = f"candidate {candidate}"
+        elif kind == "support":
+            mask, recipe = self.support_mask(scene_id, support, owner), f"support {support}"
         elif kind == "box":
             mask = S.select_box(cloud, box_min or (None,) * 3, box_max or (None,) * 3)
             recipe = f"box {box_min} .. {box_max}"
@@ -108,7 +136,7 @@ class SelectionOps:
             recipe = f"{base} {op} ({recipe})"
         elif base is not None:
             raise InvalidArgument("`base` is only used with op union/intersect/subtract")
-        sel = self.add_selection(scene_id, mask, recipe, name=name, owner=owner)
+        sel = self.add_selection(scene_id, mask, recipe, name=name, owner=owner, forward=forward)
         return self.selection_result(sel, owner, size=size, preview=preview)
 
     def find_objects(self, scene_id: str, size: int = 320, owner: str = LOCAL_OWNER) -> tuple[dict, list[ImageOut]]:
@@ -135,7 +163,7 @@ class SelectionOps:
         from pvfx_mcp import selection as S
         from pvfx_mcp.selection import refine as R
 
-        sel = self.selection(selection_id, owner)
+        sel = self.selection_ref(selection_id, owner)
         scene = self.scene(sel.scene_id, owner)
         cloud = scene.cloud
         mask = sel.mask(cloud.n)
@@ -169,8 +197,20 @@ class SelectionOps:
         else:
             raise InvalidArgument(f"unknown action {action!r}")
         recipe = f"{sel.name}: {action}"
-        out = self.add_selection(sel.scene_id, new, recipe, name=name, owner=owner)
+        out = self.add_selection(sel.scene_id, new, recipe, name=name, owner=owner, forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
         return info, images
 
+
+def _forward(forward):
+    """A model-stated front direction as a 3-tuple (the vertical part is ignored later), or None."""
+    if forward is None:
+        return None
+    try:
+        v = tuple(float(x) for x in forward)
+    except (TypeError, ValueError):
+        raise InvalidArgument(f"forward must be [x, y, z] (got {forward!r})") from None
+    if len(v) != 3 or not all(np.isfinite(v)) or np.hypot(v[0], v[1]) < 1e-9:
+        raise InvalidArgument(f"forward must be a horizontal direction [x, y, z] with x or y non-zero (got {forward!r})")
+    return v

@@ -24,6 +24,7 @@ from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio.animation_ops import AnimationOps
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SceneEntry, SelectionEntry
 from pvfx_mcp.studio.export_ops import ExportOps
+from pvfx_mcp.studio.layout_ops import LayoutOps
 from pvfx_mcp.studio.scene_ops import SceneOps
 from pvfx_mcp.studio.selection_ops import SelectionOps
 from pvfx_mcp.workspace import AllowedRoots, Workspace
@@ -31,7 +32,7 @@ from pvfx_mcp.workspace import AllowedRoots, Workspace
 log = logging.getLogger(__name__)
 
 
-class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
+class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
     """State, persistence and lookups; the operations live in the *Ops mixins (one module each)."""
 
     def __init__(self, workspace: Workspace, policy: AllowedRoots | None = None,
@@ -63,7 +64,8 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
             meta = sel.meta
             self.selections[sel_id] = SelectionEntry(
                 id=sel_id, scene_id=scene_id, name=meta.get("name", sel_id), owner=meta.get("owner", LOCAL_OWNER),
-                indices=np.asarray(sel.indices, dtype=np.int64), recipe=meta.get("recipe", ""))
+                indices=np.asarray(sel.indices, dtype=np.int64), recipe=meta.get("recipe", ""),
+                forward=_vec3_or_none(meta.get("forward")), created=float(meta.get("created") or 0.0))
         for anim_id, text in state.animations.items():
             try:
                 envelope = json.loads(text)
@@ -129,3 +131,11 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
     def close(self) -> None:
         self.jobs.shutdown()
         self.executor.close()
+
+
+def _vec3_or_none(value):
+    try:
+        v = tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        return None
+    return v if len(v) == 3 else None

@@ -1,0 +1,77 @@
+"""A before / after picture of a placement: the scene now and with the object at its new pose.
+
+The moved object is tinted so it is easy to find, its route is drawn over the
+"placed" row as a line through the waypoints, and every view is framed on the
+object's old and new places plus the target.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from pvfx_mcp.imaging import contact_sheet
+from pvfx_mcp.layout.body import Pose
+from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, render, to_uint8
+from pvfx_mcp.scene.model import GaussianCloud
+from pvfx_mcp.selection.marks import HIGHLIGHT_RGB, robust_bbox, tinted_dc
+
+PREVIEW_VIEWS = ("front-left", "top")
+ROUTE_RGB = (255, 214, 102)
+
+
+def moved_cloud(cloud: GaussianCloud, mask: np.ndarray, pose: Pose) -> GaussianCloud:
+    """A copy of the cloud with the masked Gaussians at ``pose`` (centres moved, orientations turned)."""
+    out = cloud.copy()
+    out.means[mask] = pose.apply(cloud.means[mask]).astype(np.float32)
+    if abs(pose.yaw_deg) > 1e-9:
+        half = np.radians(pose.yaw_deg) / 2
+        qw, qz = np.cos(half), np.sin(half)
+        w, x, y, z = (cloud.quats[mask, i].astype(np.float64) for i in range(4))
+        # (qw + qz k) * (w + x i + y j + z k), Hamilton product
+        out.quats[mask] = np.stack([qw * w - qz * z, qw * x - qz * y, qw * y + qz * x, qw * z + qz * w],
+                                   axis=1).astype(np.float32)
+    return out
+
+
+def _draw_route(img: np.ndarray, camera, points: np.ndarray) -> np.ndarray:
+    if len(points) < 2:
+        return img
+    pc = points @ camera.viewmat[:3, :3].T + camera.viewmat[:3, 3]
+    if (pc[:, 2] <= 1e-6).any():
+        return img
+    uv = np.stack([camera.fx * pc[:, 0] / pc[:, 2] + camera.cx, camera.fy * pc[:, 1] / pc[:, 2] + camera.cy], 1)
+    pil = Image.fromarray(img)
+    draw = ImageDraw.Draw(pil)
+    draw.line([tuple(p) for p in uv.tolist()], fill=ROUTE_RGB, width=2)
+    for u, v in uv.tolist():
+        draw.ellipse([u - 3, v - 3, u + 3, v + 3], outline=ROUTE_RGB, width=2)
+    return np.asarray(pil)
+
+
+def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_mask: np.ndarray | None,
+                    route_pivots: np.ndarray | None, title: str, views: Sequence[str] = PREVIEW_VIEWS,
+                    size: int = 320) -> np.ndarray:
+    after = moved_cloud(cloud, mask, pose)
+    focus = [cloud.means[mask], after.means[mask]]
+    if target_mask is not None and target_mask.any():
+        focus.append(cloud.means[target_mask])
+    lo, hi = robust_bbox(np.concatenate(focus).astype(np.float64), q=0.5)
+    pad = (hi - lo) * 0.15 + 1e-3
+    lo, hi = lo - pad, hi + pad
+    cells = []
+    lift = np.array([0.0, 0.0, 0.5 * float(np.ptp(cloud.means[mask, 2]))])  # draw the route at mid-height
+    for row, state in (("now", cloud), ("placed", after)):
+        sh = tinted_dc(state, [mask], np.array([HIGHLIGHT_RGB]), mix=0.35, dim=1.0)
+        for v in views:
+            az, el = NAMED_VIEWS[v]
+            cam = frame_bbox_camera(lo, hi, az, el, size, size, margin=1.1)
+            out = render(state.means, state.quats, state.scales, state.opacities, sh, cam,
+                         background=(1.0, 1.0, 1.0))
+            img = to_uint8(out.rgb)
+            if row == "placed" and route_pivots is not None:
+                img = _draw_route(img, cam, np.asarray(route_pivots, np.float64) + lift)
+            cells.append((img, f"{row} · {v}"))
+    return contact_sheet(cells, columns=len(views), title=title[:120])
