@@ -272,7 +272,7 @@ def place(layout: SceneLayout, entities: list[Entity], obj: Entity, relation: st
                     (lateral <= (t_lat.max() - t_lat.min()) / 2)
                 in_band = goals & goals_side
                 goals = in_band if in_band.any() else goals_side
-                cost = (body_min_u - t_max) + 0.5 * lateral
+                cost = 3.0 * (body_min_u - t_max) + lateral  # close to it first, then centred on it
         elif rel == "at_edge":
             # The edge is as far as a free spot goes in that direction; whether the object can get
             # there without hitting anything is the route's business (reported, not assumed).

@@ -61,6 +61,12 @@ def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_m
     lo, hi = robust_bbox(np.concatenate(focus).astype(np.float64), q=0.5)
     pad = (hi - lo) * 0.15 + 1e-3
     lo, hi = lo - pad, hi + pad
+    # Only what is around the framed box: Gaussians between a close camera and the box would cover
+    # the picture (and make the render slow) without showing anything about the placement.
+    reach = 0.6 * (hi - lo) + 1e-3
+    near = np.all((cloud.means >= lo - reach) & (cloud.means <= hi + reach), axis=1)
+    near |= mask | np.all((after.means >= lo - reach) & (after.means <= hi + reach), axis=1)
+    cloud, after, mask = cloud.subset(near), after.subset(near), mask[near]
     cells = []
     lift = np.array([0.0, 0.0, 0.5 * float(np.ptp(cloud.means[mask, 2]))])  # draw the route at mid-height
     for row, state in (("now", cloud), ("placed", after)):

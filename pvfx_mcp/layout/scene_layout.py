@@ -35,6 +35,7 @@ class Part:
     plane: tuple[float, float, float] | None = None  # supports: top face z = a x + b y + c
     underside: float = 0.0  # supports: the slab's underside, relative to the top face (<= 0)
     top_footprint: np.ndarray | None = field(default=None, repr=False)  # supports: cells under the top face
+    roughness: float = 0.0  # supports: how far the top face's own Gaussians stray above its plane
 
     def top_at(self, xy) -> np.ndarray:
         """Supports: the top face's height at xy (N, 2) or (2,)."""
@@ -90,10 +91,13 @@ def build_layout(cloud: GaussianCloud, found: CandidateSet | None = None) -> Sce
     for s in found.supports:
         idx = np.flatnonzero(s.mask)
         sol = idx[solid[idx]]
-        part = Part(key=f"support {s.id}", kind="support", number=s.id, index=idx, solid=sol,
-                    cols=columns(grid, means[sol]))
+        part = Part(key=f"support {s.id}", kind="support", number=s.id, index=idx, solid=sol, cols=Columns.empty())
         _support_surface(grid, part, means[sol], s.plane)
-        part.cols = _fill_slab(grid, part, part.cols)
+        # The slab is flat: what the support detection kept above its top face is the base of
+        # something standing on it, not a bump to collide with.
+        sol = sol[means[sol, 2] <= part.top_at(means[sol, :2]) + part.roughness]
+        part.solid = sol
+        part.cols = _fill_slab(grid, part, columns(grid, means[sol]))
         part_of[idx] = len(parts)
         parts.append(part)
     for c in found.candidates:
@@ -106,14 +110,33 @@ def build_layout(cloud: GaussianCloud, found: CandidateSet | None = None) -> Sce
 
 
 def _support_surface(grid: Grid, part: Part, pts: np.ndarray, plane) -> None:
-    """The top face (plane through the median of the top layer) and the filled footprint under it."""
+    """The top face (a plane refitted on the top layer alone) and the filled footprint under it.
+
+    The detector's plane was fitted on a band that also holds the bases of what stands on the
+    support; a few trimmed refits on the top layer keep only the face itself.
+    """
     a, b, c, bottom, top = plane
-    h = pts[:, 2] - (a * pts[:, 0] + b * pts[:, 1] + c) if len(pts) else np.zeros(0)
     layer = max(grid.cell, 0.25 * (top - bottom))
+    h = pts[:, 2] - (a * pts[:, 0] + b * pts[:, 1] + c) if len(pts) else np.zeros(0)
     near_top = (h >= top - layer) & (h <= top + 1e-9)
-    face = float(np.median(h[near_top])) if near_top.any() else top
-    part.plane = (a, b, c + face)
-    part.underside = min(bottom - face, 0.0)
+    coef = np.array([a, b, c + (float(np.median(h[near_top])) if near_top.any() else top)])
+    spread = 0.0
+    if near_top.sum() >= 3:
+        sel = pts[near_top]
+        A = np.c_[sel[:, 0], sel[:, 1], np.ones(len(sel))]
+        keep = np.ones(len(sel), bool)
+        for _ in range(4):
+            coef, *_ = np.linalg.lstsq(A[keep], sel[keep, 2], rcond=None)
+            resid = sel[:, 2] - A @ coef
+            spread = 1.4826 * float(np.median(np.abs(resid[keep])))
+            keep = np.abs(resid) <= max(2.5 * spread, 1e-6)
+            if keep.sum() < 3:
+                break
+    part.plane = (float(coef[0]), float(coef[1]), float(coef[2]))
+    part.roughness = max(0.25 * grid.cell, 3.0 * spread)
+    # The underside, measured from the new face at the support's middle.
+    mx, my = (np.median(pts[:, 0]), np.median(pts[:, 1])) if len(pts) else (0.0, 0.0)
+    part.underside = min(float((a * mx + b * my + c + bottom) - (coef[0] * mx + coef[1] * my + coef[2])), 0.0)
     fp = occupancy(grid, pts[near_top, :2]) if near_top.any() else np.zeros(grid.shape, bool)
     # Closing bridges the sampling gaps; filling restores the top under whatever stands on it.
     part.top_footprint = binary_fill_holes(binary_closing(fp, structure=np.ones((3, 3), bool), iterations=2))

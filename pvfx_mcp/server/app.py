@@ -27,7 +27,8 @@ from pvfx_mcp.studio import Studio
 INSTRUCTIONS = """\
 pvfx animates 3D Gaussian Splatting scenes from a text description.
 Workflow: load_scene (a .ply/.splat path, or 'tabletop' for the built-in scene) -> find_objects and/or
-select_gaussians (pick the object) -> propose_phases without phases (get the design instructions and the
+select_gaussians (pick the object; name= names it for every tool) -> for "where" prompts, describe_scene(layout=true)
+and place_object -> propose_phases without phases (get the design instructions and the
 object's facts) -> propose_phases with timed phases -> set_field with Python field code (hypothesis 'A', then
 a variant 'B') -> render_snapshots (look at the frames) -> score each hypothesis -> refine (automatic or with the
 user's feedback) -> export_animation (MP4/GIF/PLY frames, runs as a job; poll job_status).
@@ -92,9 +93,15 @@ def build_server(studio_factory) -> MCPServer:
 
     @mcp.tool(annotations=READ)
     @tool_errors
-    async def describe_scene(ctx: Context, scene_id: str) -> dict[str, Any]:
-        """A scene's facts (count, bounds, up axis, labels), its selections and its animations."""
-        return await run_blocking(ctx, studio_of(ctx).describe_scene, scene_id, owner_of(ctx))
+    async def describe_scene(
+        ctx: Context, scene_id: str,
+        layout: Annotated[bool, Field(description="add where things are: supports (floor, table top: heights, "
+                                      "extents, legs), free space under them, and per object its footprint, what it "
+                                      "rests on and its neighbours with gaps and directions")] = False,
+    ) -> dict[str, Any]:
+        """A scene's facts (count, bounds, up axis, labels), its selections and its animations; with layout=true
+        also where things are (names you gave with select_gaussians(..., name=...) are used throughout)."""
+        return await run_blocking(ctx, studio_of(ctx).describe_scene, scene_id, owner_of(ctx), layout=layout)
 
     @mcp.tool(annotations=WRITE)
     @tool_errors
@@ -125,7 +132,9 @@ def build_server(studio_factory) -> MCPServer:
         ctx: Context, scene_id: str,
         all: Annotated[bool, Field(description="select every Gaussian")] = False,
         label: Annotated[str | None, Field(max_length=80, description="an object label of the scene")] = None,
-        candidate: Annotated[int | None, Field(ge=1, description="a number from find_objects")] = None,
+        candidate: Annotated[int | None, Field(ge=1, description="a candidate number from find_objects")] = None,
+        support: Annotated[int | None, Field(ge=1, description="a support number from find_objects (floor, table "
+                                                               "top), e.g. to name it 'table'")] = None,
         box_min: Vec3 | None = None,
         box_max: Vec3 | None = None,
         sphere_center: Vec3 | None = None,
@@ -134,24 +143,66 @@ def build_server(studio_factory) -> MCPServer:
         op: Annotated[Literal["new", "union", "intersect", "subtract"],
                       Field(description="combine with `base`: union/intersect/subtract; 'new' ignores base")] = "new",
         base: Annotated[str | None, Field(description="an earlier selection_id (or name) for op")] = None,
-        name: Annotated[str | None, Field(max_length=80, description="name the selection")] = None,
+        name: Annotated[str | None, Field(max_length=80, description="name it ('vase', 'table'): every tool then "
+                                                                      "accepts the name where it takes an id")] = None,
+        forward: Annotated[Vec3 | None, Field(description="the object's front direction (e.g. [1, 0, 0] when it "
+                                                           "faces +x): sides and 'forward' are then read from it")] = None,
         preview: bool = True,
     ) -> ImageResult:
-        """Select Gaussians: all, by label, by find_objects candidate, by box or sphere (canonical frame: +z up),
-        or by ids; combine with an earlier selection (union / intersect / subtract).
+        """Select Gaussians: all, by label, by find_objects candidate or support, by box or sphere (canonical frame:
+        +z up), or by ids; combine with an earlier selection (union / intersect / subtract).
 
         Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
-        the rest dimmed. Boxes may leave a coordinate open by using a very large number."""
+        the rest dimmed. Boxes may leave a coordinate open by using a very large number. A name persists with the
+        scene and names the object for place_object, constraints and describe_scene(layout=true)."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
             box_max=box_max, sphere_center=sphere_center, sphere_radius=sphere_radius, ids=ids, op=op, base=base,
-            name=name, preview=preview, owner=owner_of(ctx))
+            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward)
+        return content_blocks(info, images)
+
+    @mcp.tool(annotations=READ)
+    @tool_errors
+    async def place_object(
+        ctx: Context, scene_id: str,
+        object: Annotated[str, Field(max_length=80, description="what to move: a name ('vase'), a selection id or "
+                                                                "'candidate N'")],
+        relation: Annotated[Literal["on", "under", "beside", "in_front_of", "behind", "left_of", "right_of", "inside",
+                                    "at_edge"], Field(description="where it goes relative to the target")],
+        target: Annotated[str | None, Field(max_length=80, description="relative to what: a name ('table'), a "
+                                            "selection id, 'candidate N' or 'support N'; for at_edge the surface "
+                                            "(default: what it stands on)")] = None,
+        direction: Annotated[Literal["forward", "backward", "front", "back", "left", "right", "+x", "-x", "+y", "-y"]
+                             | None, Field(description="at_edge: which way (front = +x, left = +y; forward = the "
+                                                       "object's own forward, the default when it has one)")] = None,
+        frame: Annotated[Literal["auto", "canonical", "target"], Field(
+            description="sides of the target: 'auto' uses the target's forward when it has one, else the canonical "
+                        "frame")] = "auto",
+        gap: Annotated[float | None, Field(ge=0, le=1e6, description="clearance to neighbours (scene units); "
+                                                                    "default one layout cell")] = None,
+        preview: bool = True,
+        size: Annotated[int, Field(ge=128, le=512)] = 320,
+    ) -> ImageResult:
+        """Where to put an object relative to another: "put the vase under the table", "the ball next to the mug",
+        "the bulldozer drives to the other end of the table and stops at the edge" (at_edge, direction='left').
+
+        Returns a pose that fits (no overlap with supports or objects, resting on the right surface):
+        translation and, when needed, a turn about +z (placed = rotation @ (xyz - pivot) + pivot + translation);
+        what it rests on; checks; a route (waypoints of the bottom centre; 'lift, move, lower' when it changes
+        surface; blocked_by when something is in the way); constraints for propose_phases (ends_at, stays_on,
+        no_overlap); working field code for the move; and a before/after preview. Sides are the canonical frame's
+        (+x front, +y left) unless the target has a forward (the result says which). Name objects first with
+        select_gaussians(scene_id, candidate=N or support=N, name=...). Changes nothing."""
+        info, images = await run_blocking(
+            ctx, studio_of(ctx).place_object, scene_id, object, relation, target, direction=direction, frame=frame,
+            gap=gap, preview=preview, size=size, owner=owner_of(ctx))
         return content_blocks(info, images)
 
     @mcp.tool(annotations=WRITE)
     @tool_errors
     async def refine_selection(
-        ctx: Context, selection_id: str,
+        ctx: Context,
+        selection_id: Annotated[str, Field(max_length=80, description="the selection's id or name")],
         action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
                                   "add_similar_color", "remove_similar_color", "pick_pixel"],
                           Field(description="how to change the selection")],
@@ -183,13 +234,15 @@ def build_server(studio_factory) -> MCPServer:
         ctx: Context,
         description: Annotated[str, Field(max_length=2000, description="what the user asked for")],
         scene_id: str | None = None,
-        selection_id: Annotated[str | None, Field(description="the object; omit for the whole scene")] = None,
+        selection_id: Annotated[str | None, Field(description="the object (selection id or name); omit for the "
+                                                                "whole scene")] = None,
         duration: Annotated[float | None, Field(gt=0, le=60, description="seconds (default 4, or the "
                                                                            "animation's when updating)")] = None,
         phases: Annotated[list[Phase] | None, Field(max_length=32)] = None,
         constraints: Annotated[list[Constraint] | None, Field(max_length=16, description=
             "checked on sampled frames: floor, stay_within, return_to_rest, stationary, max_speed, visible_at_end, "
-            "hidden_at_end")] = None,
+            "hidden_at_end, and for placements ends_at (position), stays_on (support name), no_overlap (others "
+            "names, default everything); place_object suggests the last three")] = None,
         animation_id: Annotated[str | None, Field(description="update this animation's plan")] = None,
     ) -> dict[str, Any]:
         """Start or update an animation with a timed phase plan.
@@ -235,7 +288,8 @@ def build_server(studio_factory) -> MCPServer:
         views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
         size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
         version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,
-        selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection")] = None,
+        selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection (id or "
+                                                                "name)")] = None,
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
         sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
