@@ -43,10 +43,12 @@ def resting_on(layout: SceneLayout, entities: list[Entity], mask: np.ndarray,
     fix, fiy, _ = grid.cells_of(pts[:, :2])
     best, below = None, None
     for e in entities:
-        if (e.mask & mask).any():
-            continue  # itself, a part of it, or a group holding it
+        if not (e.mask & ~mask).any():
+            continue  # itself or a part of it
+        # A group holding it (a vase named with its plant) counts by its other parts.
+        parts = [k for k in e.parts if not mask[layout.parts[k].index].any()]
         touching, surface_z, rim = 0, [], -np.inf
-        for k in e.parts:
+        for k in parts:
             part = layout.parts[k]
             if part.kind == "support":
                 top = part.top_at(base[:, :2])

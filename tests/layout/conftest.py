@@ -60,3 +60,63 @@ def stripped_tabletop_ply(tmp_path_factory):
     path = tmp_path_factory.mktemp("captures") / "tabletop_nolabels.ply"
     save_ply(cloud, path)
     return path
+
+
+@pytest.fixture
+def anyio_backend():
+    return "asyncio"
+
+
+@pytest.fixture
+def make_layout_server(tmp_path, stripped_tabletop_ply):
+    """``make()`` -> a server over one workspace (the same one each call: a restart) that may read the PLY."""
+    from pvfx_mcp.server import build_server
+    from pvfx_mcp.studio import Studio
+    from pvfx_mcp.workspace import AllowedRoots, Workspace
+
+    ws_dir = tmp_path / "workspace"
+
+    def make():
+        def factory():
+            ws = Workspace(ws_dir)
+            return Studio(ws, policy=AllowedRoots.of([stripped_tabletop_ply.parent, ws.root]))
+
+        return build_server(factory)
+
+    return make
+
+
+async def call(client, tool: str, args: dict) -> dict:
+    """Call a tool and return its JSON; a tool error fails the test with the server's message."""
+    import json
+
+    r = await client.call_tool(tool, args)
+    assert not r.is_error, f"{tool} failed: {r.content[0].text}"
+    return json.loads(r.content[0].text)
+
+
+async def load_and_name(client, ply_path) -> str:
+    """Load the label-less tabletop and name its parts as a model would from find_objects' numbers:
+    the lowest support is the floor, the highest the table; objects by where they stand (the plant,
+    the candidate above the vase, goes with the vase); the bulldozer's blade points +x."""
+    scene = (await call(client, "load_scene", {"path": str(ply_path)}))
+    assert scene["up_axis_in_file"] == "+z" and "labels" not in scene
+    sid = scene["scene_id"]
+    found = await call(client, "find_objects", {"scene_id": sid, "size": 128})
+    sups = sorted(found["supports"], key=lambda s: s["height"])
+    cands = found["candidates"]
+
+    async def name(args):
+        await call(client, "select_gaussians", {"scene_id": sid, "preview": False, **args})
+
+    await name({"support": sups[0]["id"], "name": "floor"})
+    await name({"support": sups[-1]["id"], "name": "table"})
+    vase = nearest_candidate(cands, OBJECT_XY["vase"])
+    plant = nearest_candidate([c for c in cands if c["id"] != vase["id"]], OBJECT_XY["vase"], above=0.95)
+    await name({"candidate": plant["id"], "name": "plant"})
+    await name({"candidate": vase["id"], "op": "union", "base": "plant", "name": "vase"})
+    await name({"candidate": nearest_candidate(cands, OBJECT_XY["bulldozer"])["id"], "name": "bulldozer",
+                "forward": [1.0, 0.0, 0.0]})
+    for obj in ("ball", "mug"):
+        await name({"candidate": nearest_candidate(cands, OBJECT_XY[obj])["id"], "name": obj})
+    return sid
