@@ -44,6 +44,7 @@ class Entity:
     parts: list[int]  # indices into layout.parts
     selection_id: str | None = None
     forward: np.ndarray | None = None  # unit vector in the horizontal plane, or None
+    part_keys: tuple[str, ...] = ()  # "candidate 3", ... (a key finds the entity holding that part)
 
     @property
     def named(self) -> bool:
@@ -90,13 +91,14 @@ def build_entities(layout: SceneLayout, named: list[NamedSelection]) -> list[Ent
         taken.add(sel.name)
         named_parts.update(parts)
         entities.append(Entity(name=sel.name, kind=kinds.pop(), mask=sel.mask, parts=parts,
-                               selection_id=sel.selection_id, forward=unit_forward(sel.forward)))
+                               selection_id=sel.selection_id, forward=unit_forward(sel.forward),
+                               part_keys=tuple(layout.parts[k].key for k in parts)))
     for k, p in enumerate(layout.parts):
         if k in named_parts:
             continue
         mask = np.zeros(layout.n, bool)
         mask[p.index] = True
-        entities.append(Entity(name=p.key, kind=p.kind, mask=mask, parts=[k]))
+        entities.append(Entity(name=p.key, kind=p.kind, mask=mask, parts=[k], part_keys=(p.key,)))
 
     def order(e: Entity):
         if e.kind == "support":
@@ -119,9 +121,9 @@ def find_entity(entities: list[Entity], ref: str) -> Entity | None:
     m = _KEY.match(ref)
     if m:
         key = f"{m.group(1).lower()} {int(m.group(2))}"
-        for e in entities:
-            if e.name == key:
-                return e
+        holding = [e for e in entities if key in e.part_keys]
+        if holding:  # the entity that is just that part (named or not), else the smallest group holding it
+            return min(holding, key=lambda e: (len(e.parts), not e.named))
     return None
 
 

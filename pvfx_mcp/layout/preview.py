@@ -1,8 +1,9 @@
 """A before / after picture of a placement: the scene now and with the object at its new pose.
 
 The moved object is tinted so it is easy to find, its route is drawn over the
-"placed" row as a line through the waypoints, and every view is framed on the
-object's old and new places plus the target.
+"placed" views as a line through the waypoints, and every view is framed on the
+object's old and new places plus the target: the first view now and placed,
+then the other views placed.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pvfx_mcp.selection.marks import HIGHLIGHT_RGB, robust_bbox, tinted_dc
 
 PREVIEW_VIEWS = ("front-left", "top")
 ROUTE_RGB = (255, 214, 102)
+BLOCKED_RGB = (230, 40, 40)  # a route that runs into something
 
 
 def moved_cloud(cloud: GaussianCloud, mask: np.ndarray, pose: Pose) -> GaussianCloud:
@@ -36,7 +38,7 @@ def moved_cloud(cloud: GaussianCloud, mask: np.ndarray, pose: Pose) -> GaussianC
     return out
 
 
-def _draw_route(img: np.ndarray, camera, points: np.ndarray) -> np.ndarray:
+def _draw_route(img: np.ndarray, camera, points: np.ndarray, color=ROUTE_RGB) -> np.ndarray:
     if len(points) < 2:
         return img
     pc = points @ camera.viewmat[:3, :3].T + camera.viewmat[:3, 3]
@@ -45,15 +47,15 @@ def _draw_route(img: np.ndarray, camera, points: np.ndarray) -> np.ndarray:
     uv = np.stack([camera.fx * pc[:, 0] / pc[:, 2] + camera.cx, camera.fy * pc[:, 1] / pc[:, 2] + camera.cy], 1)
     pil = Image.fromarray(img)
     draw = ImageDraw.Draw(pil)
-    draw.line([tuple(p) for p in uv.tolist()], fill=ROUTE_RGB, width=2)
+    draw.line([tuple(p) for p in uv.tolist()], fill=color, width=2)
     for u, v in uv.tolist():
-        draw.ellipse([u - 3, v - 3, u + 3, v + 3], outline=ROUTE_RGB, width=2)
+        draw.ellipse([u - 3, v - 3, u + 3, v + 3], outline=color, width=2)
     return np.asarray(pil)
 
 
 def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_mask: np.ndarray | None,
                     route_pivots: np.ndarray | None, title: str, views: Sequence[str] = PREVIEW_VIEWS,
-                    size: int = 320) -> np.ndarray:
+                    size: int = 320, route_clear: bool = True) -> np.ndarray:
     after = moved_cloud(cloud, mask, pose)
     focus = [cloud.means[mask], after.means[mask]]
     if target_mask is not None and target_mask.any():
@@ -69,15 +71,16 @@ def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_m
     cloud, after, mask = cloud.subset(near), after.subset(near), mask[near]
     cells = []
     lift = np.array([0.0, 0.0, 0.5 * float(np.ptp(cloud.means[mask, 2]))])  # draw the route at mid-height
-    for row, state in (("now", cloud), ("placed", after)):
+    # The first view before and after, then the other views after only (with the route).
+    shots = [("now", cloud, views[0])] + [("placed", after, v) for v in views]
+    for row, state, v in shots:
         sh = tinted_dc(state, [mask], np.array([HIGHLIGHT_RGB]), mix=0.35, dim=1.0)
-        for v in views:
-            az, el = NAMED_VIEWS[v]
-            cam = frame_bbox_camera(lo, hi, az, el, size, size, margin=1.1)
-            out = render(state.means, state.quats, state.scales, state.opacities, sh, cam,
-                         background=(1.0, 1.0, 1.0))
-            img = to_uint8(out.rgb)
-            if row == "placed" and route_pivots is not None:
-                img = _draw_route(img, cam, np.asarray(route_pivots, np.float64) + lift)
-            cells.append((img, f"{row} · {v}"))
-    return contact_sheet(cells, columns=len(views), title=title[:120])
+        az, el = NAMED_VIEWS[v]
+        cam = frame_bbox_camera(lo, hi, az, el, size, size, margin=1.1)
+        out = render(state.means, state.quats, state.scales, state.opacities, sh, cam, background=(1.0, 1.0, 1.0))
+        img = to_uint8(out.rgb)
+        if row == "placed" and route_pivots is not None:
+            img = _draw_route(img, cam, np.asarray(route_pivots, np.float64) + lift,
+                              ROUTE_RGB if route_clear else BLOCKED_RGB)
+        cells.append((img, f"{row} · {v}"))
+    return contact_sheet(cells, columns=len(cells), title=title[:120])

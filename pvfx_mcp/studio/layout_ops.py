@@ -33,6 +33,9 @@ from pvfx_mcp.layout.units import user_units
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut
 
+_RELATION_WORDS = {"on": "on", "under": "under", "beside": "beside", "in_front_of": "in front of",
+                   "behind": "behind", "left_of": "left of", "right_of": "right of", "inside": "inside",
+                   "at_edge": "at the edge of"}
 _DEFAULT_NAME = re.compile(r"^selection \d+$")  # what add_selection calls an unnamed selection
 _layout_lock = threading.Lock()
 
@@ -85,7 +88,8 @@ class LayoutOps:
         parts, _ = covered_parts(layout, mask)
         kinds = {layout.parts[k].kind for k in parts}
         return Entity(name=sel.name, kind="support" if kinds == {"support"} else "object", mask=mask, parts=parts,
-                      selection_id=sel.id, forward=unit_forward(sel.forward))
+                      selection_id=sel.id, forward=unit_forward(sel.forward),
+                      part_keys=tuple(layout.parts[k].key for k in parts))
 
     def support_mask(self, scene_id: str, number: int, owner: str = LOCAL_OWNER) -> np.ndarray:
         """The Gaussians of support ``number`` (as find_objects lists them)."""
@@ -118,9 +122,10 @@ class LayoutOps:
         images = []
         if preview:
             pivots = np.array([w["pivot"] for w in p.route.waypoints]) if p.route else None
+            way = "" if p.route is None or p.route.clear else f" (route blocked by {', '.join(p.route.blocked_by)})"
             sheet = placement_sheet(scene.cloud, obj.mask, p.pose, tgt.mask if tgt is not None else None, pivots,
-                                    title=f"{p.object} {p.relation.replace('_', ' ')} {p.target or p.surface}",
-                                    size=size)
+                                    title=f"{p.object} {_RELATION_WORDS[p.relation]} {p.target or p.surface}{way}",
+                                    size=size, route_clear=p.route is None or p.route.clear)
             images.append(snapshots._encode(sheet, f"placement preview: {p.object} now and placed"))
         return info, images
 
@@ -217,7 +222,7 @@ def _route_code(p) -> str:
     pivot = p.pose.pivot
     return "\n".join([
         "def centers(t, xyz, ctx):",
-        f"    # {p.object}: {p.relation.replace('_', ' ')} {p.target or p.surface}, along place_object's route",
+        f"    # {p.object}: {_RELATION_WORDS[p.relation]} {p.target or p.surface}, along place_object's route",
         f"    u = {lst(u)}",
         f"    px = {lst(pts[:, 0])}",
         f"    py = {lst(pts[:, 1])}",

@@ -107,13 +107,14 @@ class SelectionOps:
         elif kind == "label":
             mask, recipe = S.select_label(scene.labels, scene.label_names, label), f"label {label}"
         elif kind == "candidate":
-            if not entry.candidates:
-                raise InvalidArgument("no candidates yet for this scene: call find_objects first")
-            if candidate not in entry.candidates:
+            # find_objects' numbers; before any find_objects call, the layout's (the same detector and numbers).
+            found = entry.candidates or {c.id: np.flatnonzero(c.mask)
+                                         for c in self.scene_layout(scene_id, owner).candidates.candidates}
+            if candidate not in found:
                 raise InvalidArgument(f"candidate {candidate} does not exist; candidates: "
-                                      f"{', '.join(map(str, sorted(entry.candidates)))}")
+                                      f"{', '.join(map(str, sorted(found))) or 'none'}")
             mask = np.zeros(cloud.n, dtype=bool)
-            mask[entry.candidates[candidate]] = True
+            mask[found[candidate]] = True
             recipe = f"candidate {candidate}"
         elif kind == "support":
             mask, recipe = self.support_mask(scene_id, support, owner), f"support {support}"

@@ -95,16 +95,23 @@ async def call(client, tool: str, args: dict) -> dict:
     return json.loads(r.content[0].text)
 
 
-async def load_and_name(client, ply_path) -> str:
-    """Load the label-less tabletop and name its parts as a model would from find_objects' numbers:
-    the lowest support is the floor, the highest the table; objects by where they stand (the plant,
-    the candidate above the vase, goes with the vase); the bulldozer's blade points +x."""
+async def load_and_name(client, ply_path, via_find_objects: bool = False) -> str:
+    """Load the label-less tabletop and name its parts as a model would from the numbered candidates and
+    supports (find_objects' marks, or describe_scene(layout=true)'s parts): the lowest support is the
+    floor, the highest the table; objects by where they stand (the plant, the candidate above the vase,
+    goes with the vase); the bulldozer's blade points +x."""
     scene = (await call(client, "load_scene", {"path": str(ply_path)}))
     assert scene["up_axis_in_file"] == "+z" and "labels" not in scene
     sid = scene["scene_id"]
-    found = await call(client, "find_objects", {"scene_id": sid, "size": 128})
-    sups = sorted(found["supports"], key=lambda s: s["height"])
-    cands = found["candidates"]
+    if via_find_objects:
+        found = await call(client, "find_objects", {"scene_id": sid, "size": 128})
+        sups, cands = found["supports"], found["candidates"]
+    else:
+        layout = (await call(client, "describe_scene", {"scene_id": sid, "layout": True}))["layout"]
+        sups = [{"id": int(s["part"].split()[1]), "height": s["height"]} for s in layout["supports"]]
+        cands = [{"id": int(o["parts"][0].split()[1]), "center": list((np.add(o["bbox_min"], o["bbox_max"])) / 2)}
+                 for o in layout["objects"]]
+    sups = sorted(sups, key=lambda s: s["height"])
 
     async def name(args):
         await call(client, "select_gaussians", {"scene_id": sid, "preview": False, **args})

@@ -91,7 +91,7 @@ def passed(result: dict) -> dict[str, bool]:
 @pytest.mark.anyio
 async def test_put_the_vase_under_the_table(make_layout_server, stripped_tabletop_ply, tabletop, geometry):
     async with Client(make_layout_server()) as c:
-        sid = await load_and_name(c, stripped_tabletop_ply)
+        sid = await load_and_name(c, stripped_tabletop_ply, via_find_objects=True)
         layout = (await call(c, "describe_scene", {"scene_id": sid, "layout": True}))["layout"]
         vase = next(o for o in layout["objects"] if o["name"] == "vase")
         assert vase["rests_on"]["name"] == "table"
@@ -103,6 +103,10 @@ async def test_put_the_vase_under_the_table(make_layout_server, stripped_tableto
         assert not r.is_error, r.content[0].text
         assert any(b.type == "image" for b in r.content), "a preview comes with the pose"
         p = json.loads(r.content[0].text)
+        await vase_checks_and_animation(c, sid, p, tabletop, geometry)
+
+
+async def vase_checks_and_animation(c, sid, p, tabletop, geometry):
     assert p["rests_on"] == "floor" and p["checks"]["ok"] and p["route"]["kind"] == "lift, move, lower"
     assert p["route"]["clear"], p["route"]
 
@@ -119,23 +123,23 @@ async def test_put_the_vase_under_the_table(make_layout_server, stripped_tableto
     assert_inside_nothing(placed, geometry, moved=("vase", "plant"))
 
     # The model's field code follows the route; the suggested constraints pass in the diagnostics.
-    landed = p["route"]["waypoints"][-2]["pivot"]
-    assert landed[2] == pytest.approx(p["placed"]["bottom_center"][2], abs=1e-3)
+    way = np.array([w["pivot"] for w in p["route"]["waypoints"]])
+    down = next(i for i in range(1, len(way)) if abs(way[i, 2] - way[-1, 2]) < 1e-3)  # where it reaches the floor
+    assert way[:down, 2].max() > geometry.table_top.max[2]  # carried over the top, not through it
     code = path_code(p["route"]["waypoints"], 4.0)
-    lengths = np.linalg.norm(np.diff([w["pivot"] for w in p["route"]["waypoints"]], axis=0), axis=1)
-    lands_at = 4.0 * lengths[:-1].sum() / lengths.sum()
+    lengths = np.linalg.norm(np.diff(way, axis=0), axis=1)
+    lands_at = 4.0 * lengths[:down].sum() / lengths.sum()
     constraints = [dict(c) for c in p["constraints"]]
     for con in constraints:
         if con["kind"] == "stays_on":
             con["start"] = round(lands_at + 0.05, 3)  # on the floor once it has come down
-    async with Client(make_layout_server()) as c:  # a restart: the scene and its names come back
-        out = await plan_and_set(c, sid, "vase", "put the vase under the table",
-                                 [{"start": 0, "end": 4, "title": "lift it off, carry it over the edge, lower it, "
-                                   "slide it under", "centers": "along the route"}], constraints, code)
-        assert passed(out) == {"ends_at": True, "stays_on": True, "no_overlap": True}, out["checks"]
+    out = await plan_and_set(c, sid, "vase", "put the vase under the table",
+                             [{"start": 0, "end": 4, "title": "lift it off, carry it over the edge, lower it, "
+                               "slide it under", "centers": "along the route"}], constraints, code)
+    assert passed(out) == {"ends_at": True, "stays_on": True, "no_overlap": True}, out["checks"]
 
-        # The same end pose reached straight through the table top: no_overlap names the table.
-        straight = f"""\
+    # The same end pose reached straight through the table top: no_overlap names the table.
+    straight = f"""\
 def centers(t, xyz, ctx):
     out = xyz.copy()
     s = ease_in_out(clamp01(t / ctx.duration))
@@ -144,10 +148,10 @@ def centers(t, xyz, ctx):
     out[:, 2] += s * {p['pose']['translation'][2]}
     return out
 """
-        bad = await call(c, "set_field", {"animation_id": out["animation_id"], "code": straight, "hypothesis": "B"})
-        check = {x["kind"]: x for x in bad["checks"]["constraints"]}
-        assert check["ends_at"]["passed"] and not check["no_overlap"]["passed"]
-        assert "table" in check["no_overlap"]["message"]
+    bad = await call(c, "set_field", {"animation_id": out["animation_id"], "code": straight, "hypothesis": "B"})
+    check = {x["kind"]: x for x in bad["checks"]["constraints"]}
+    assert check["ends_at"]["passed"] and not check["no_overlap"]["passed"]
+    assert "table" in check["no_overlap"]["message"]
 
 
 @pytest.mark.anyio
