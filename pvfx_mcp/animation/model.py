@@ -221,7 +221,8 @@ class NoOverlapConstraint(_ConstraintBase):
                                                                            "default: everything else in the scene")
     ignore: list[SceneName] = Field(default_factory=list, max_length=32,
                                     description="names left out (a container it is put into)")
-    max_share: float = Field(0.001, ge=0, le=1, description="share of Gaussians allowed inside others")
+    max_share: float = Field(0.005, ge=0, le=1, description="share of Gaussians allowed inside others (default "
+                                                            "0.5%: a capture's base pokes a little into its support)")
 
     def describe(self) -> str:
         what = ", ".join(self.others) if self.others else "anything else"

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import label as label_components
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.layout.grid import Footprint, Grid
@@ -63,6 +64,7 @@ class Body:
         pts = layout.means[solid] if solid.sum() >= 3 else layout.means[mask & np.all(np.isfinite(layout.means), 1)]
         if len(pts) == 0:
             raise InvalidArgument("the object has no finite Gaussian centres: nothing to place")
+        pts = drop_detached(drop_stray_below(pts, layout.grid.cell), layout.grid)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         pivot = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
         centroid = np.asarray(layout.means[mask], np.float64).mean(axis=0)
@@ -82,6 +84,34 @@ class Body:
     def extent_xy(self, yaw_deg: float = 0.0) -> np.ndarray:
         p = self.turned(yaw_deg)[:, :2]
         return p.max(axis=0) - p.min(axis=0)
+
+
+def drop_stray_below(pts: np.ndarray, cell: float, share: float = 0.2) -> np.ndarray:
+    """The points without the few a capture leaves under an object's base (more than half a cell
+    below its ``share`` percent lowest): they would sink it into what it stands on."""
+    if len(pts) < 50:
+        return pts
+    floor = np.percentile(pts[:, 2], share) - 0.5 * cell
+    return pts[pts[:, 2] >= floor]
+
+
+def drop_detached(pts: np.ndarray, grid: Grid, share: float = 0.005) -> np.ndarray:
+    """The points without stray bits off to the side (floaters of a capture): footprint pieces,
+    apart from the main one, holding less than ``share`` of the points."""
+    if len(pts) < 50:
+        return pts
+    ix, iy, inside = grid.cells_of(pts[:, :2])
+    i0, j0 = ix.min(), iy.min()
+    occ = np.zeros((ix.max() - i0 + 1, iy.max() - j0 + 1), np.int64)
+    np.add.at(occ, (ix - i0, iy - j0), 1)
+    comps, n = label_components(occ > 0, structure=np.ones((3, 3), bool))
+    if n <= 1:
+        return pts
+    counts = np.bincount(comps[ix - i0, iy - j0], minlength=n + 1)
+    keep = counts >= share * len(pts)
+    keep[int(np.argmax(counts[1:])) + 1] = True
+    keep[0] = False
+    return pts[keep[comps[ix - i0, iy - j0]]]
 
 
 def _r(v, nd: int = 4) -> list[float]:

@@ -19,6 +19,11 @@ from pvfx_mcp.layout.obstacles import Obstacles
 from pvfx_mcp.layout.scene_layout import SceneLayout
 
 
+# Share of an object's Gaussians allowed inside others: a capture's base Gaussians poke a little
+# into what it stands on (0.2% for the tarot box on its mat); a real collision is far more.
+OVERLAP_SHARE = 0.005
+
+
 def overlap_tolerance(layout: SceneLayout) -> float:
     """Points closer than this to the end of another object's column do not count as inside it."""
     return 0.5 * layout.grid.cell

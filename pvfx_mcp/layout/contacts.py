@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pvfx_mcp.layout.body import drop_stray_below
 from pvfx_mcp.layout.entities import Entity
 from pvfx_mcp.layout.scene_layout import SceneLayout
 
@@ -36,6 +37,7 @@ def resting_on(layout: SceneLayout, entities: list[Entity], mask: np.ndarray,
     pts = layout.means[mask & layout.solid] if points is None else np.asarray(points, np.float64)
     if len(pts) == 0:
         return Contact(None, "nothing below", 0.0, 0.0)
+    pts = drop_stray_below(pts, layout.grid.cell)
     bottom = float(pts[:, 2].min())
     base = pts[pts[:, 2] <= bottom + tol]
     grid = layout.grid
@@ -53,7 +55,8 @@ def resting_on(layout: SceneLayout, entities: list[Entity], mask: np.ndarray,
             if part.kind == "support":
                 top = part.top_at(base[:, :2])
                 over = part.top_footprint[bix, biy] & bin_
-                hit = over & (np.abs(base[:, 2] - top) <= tol)
+                # Touching: at its top face, or sunk a little into the slab (a capture's base often is).
+                hit = over & (base[:, 2] <= top + tol) & (base[:, 2] >= top + part.underside - tol)
                 touching += int(hit.sum())
                 surface_z += list(top[hit])
                 under = over & (top < base[:, 2] - tol)

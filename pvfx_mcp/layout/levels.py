@@ -60,6 +60,9 @@ def stand_map(obstacles: Obstacles, surface: Entity, footprint: Footprint, ring:
         cells = np.isin(drops.land_part, surface.parts) & (drops.land >= top - tol) & fp_top
         supported = count_under(cells, footprint) == footprint.area_cells
         rest_z = top
+        # Heights over the (possibly tilted) plane: a neighbour counts by how far it rises above it.
+        over = reduce_under(drops.land - top, ring, np.maximum, fill=-np.inf)
+        clear_of_neighbours = over <= tol
     else:
         z_top = max(float(np.max(p.cols.hi, initial=-np.inf)) for p in parts)
         z0 = z_top + height + tol
@@ -67,8 +70,8 @@ def stand_map(obstacles: Obstacles, surface: Entity, footprint: Footprint, ring:
         cells = np.isin(drops.land_part, surface.parts)
         supported = (2 * count_under(cells, footprint) >= footprint.area_cells) & cells
         rest_z = reduce_under(np.where(cells, drops.land, -np.inf), footprint, np.maximum, fill=-np.inf)
-    highest_near = reduce_under(drops.land, ring, np.maximum, fill=-np.inf)
+        clear_of_neighbours = reduce_under(drops.land, ring, np.maximum, fill=-np.inf) <= rest_z + tol
     spans = count_under(drops.straddle, ring, outside=True) > 0
-    clear = (highest_near <= rest_z + tol) & ~spans
+    clear = clear_of_neighbours & ~spans
     return Level(surface=surface, footprint=footprint, ring=ring, height=height, drops=drops,
                  supported=supported, clear=clear, rest_z=rest_z, surface_cells=cells)

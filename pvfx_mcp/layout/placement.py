@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.layout.body import Body, Pose
+from pvfx_mcp.layout.checks import OVERLAP_SHARE
 from pvfx_mcp.layout.contacts import Contact, resting_on
 from pvfx_mcp.layout.entities import Entity
 from pvfx_mcp.layout.grid import count_under, reduce_under
@@ -401,8 +402,10 @@ def _sweep(layout, obstacles: Obstacles, body: Body, stops: list[tuple[np.ndarra
         for t in np.linspace(0.0, 1.0, n):
             pose = Pose(body.pivot, p0 + t * (p1 - p0) - body.pivot, y0 + t * (y1 - y0))
             depth, who = obstacles.inside(pose.apply(pts), 0.5 * cell)
-            for k in np.unique(who[depth > 0]):
-                hit.add(obstacles.names[int(k)])
+            inside = depth > 0
+            if inside.mean() > OVERLAP_SHARE:
+                for k in np.unique(who[inside]):
+                    hit.add(obstacles.names[int(k)])
     return sorted(hit)
 
 
@@ -497,5 +500,5 @@ def _final_checks(layout, entities, obstacles: Obstacles, obj: Entity, body: Bod
             dk = float(d[parts == k].min())
             near[name] = min(dk, near.get(name, np.inf))
         out["nearest"] = [{"name": n, "gap": round(v, 4)} for n, v in sorted(near.items(), key=lambda kv: kv[1])[:4]]
-    out["ok"] = bool(out["overlap"]["points_inside_others"] == 0 and out["rests_on"] == surface.name)
+    out["ok"] = bool(out["overlap"]["share"] <= OVERLAP_SHARE and out["rests_on"] == surface.name)
     return out
