@@ -57,7 +57,7 @@ class PlacementContext:
         if e is None:
             known = ", ".join(x.name for x in self.entities) or "none"
             raise InvalidArgument(f"no object or support {name!r} in this scene (known: {known})")
-        if (e.mask & self.selection).all() or (e.mask & self.selection).sum() > 0.5 * e.mask.sum():
+        if (e.mask & self.selection).sum() > 0.5 * e.mask.sum():
             raise InvalidArgument(f"{name!r} is (mostly) the animated selection itself")
         return e
 

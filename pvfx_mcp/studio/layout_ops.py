@@ -198,6 +198,9 @@ def _placement_info(scene_id: str, p, units) -> dict:
         info["constraints_note"] = (f"it leaves one surface for another: give stays_on a window that starts when it has "
                                     f"landed on {p.surface} (e.g. start = the last phase's start)")
     info["field_code"] = _route_code(p)
+    if p.route is not None and not p.route.clear:
+        info["notes"] = [*info["notes"], f"the route runs into {', '.join(p.route.blocked_by)}: the field code "
+                         "follows it anyway; move those first, pick another spot, or accept the contact"]
     info["units"] = units.describe()
     if units.known:
         info["in_user_units"] = {"unit": units.name, "translation": _r(pose.translation * units.per_scene_unit),
@@ -219,7 +222,6 @@ def _route_code(p) -> str:
     def lst(v):
         return "[" + ", ".join(f"{float(x):.5f}" for x in v) + "]"
 
-    pivot = p.pose.pivot
     return "\n".join([
         "def centers(t, xyz, ctx):",
         f"    # {p.object}: {_RELATION_WORDS[p.relation]} {p.target or p.surface}, along place_object's route",
@@ -228,7 +230,7 @@ def _route_code(p) -> str:
         f"    py = {lst(pts[:, 1])}",
         f"    pz = {lst(pts[:, 2])}",
         f"    yaw = {lst(yaws)}",
-        f"    pivot = np.array({lst(pivot)})",
+        "    pivot = np.array([px[0], py[0], pz[0]])",
         "    s = ease_in_out(clamp01(t / ctx.duration))",
         "    a = np.radians(np.interp(s, u, yaw))",
         "    d = xyz - pivot",

@@ -18,7 +18,12 @@ UP = "def centers(t, xyz, ctx):\n    out = xyz.copy()\n    out[:, 2] += 0.01 * t
 @pytest.mark.anyio
 async def test_every_tool_takes_names_and_they_persist(make_layout_server, stripped_tabletop_ply):
     async with Client(make_layout_server()) as c:
+        tools = {t.name: t for t in (await c.list_tools()).tools}
+        assert len(tools) <= 25 and tools["place_object"].output_schema is None  # an image tool, within the cap
         sid = await load_and_name(c, stripped_tabletop_ply)
+        shot = await c.call_tool("render_snapshots", {"scene_id": sid, "selection_id": "mug", "views": ["top"],
+                                                      "size": 96})
+        assert not shot.is_error and any(b.type == "image" for b in shot.content)
         grown = await call(c, "refine_selection", {"selection_id": "Ball", "action": "grow", "distance": 0.002,
                                                    "name": "big ball"})  # a name, any case
         assert grown["count"] >= (await call(c, "select_gaussians", {"scene_id": sid, "all": True, "op": "intersect",

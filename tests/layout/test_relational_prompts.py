@@ -200,6 +200,11 @@ def centers(t, xyz, ctx):
         assert not check["stays_on"]["passed"] and "floats" in check["stays_on"]["message"]
         assert check["ends_at"]["passed"]
 
+        # The field code place_object hands out is a working start: it slides the ball there.
+        hint = await call(c, "set_field", {"animation_id": out["animation_id"], "code": p["field_code"],
+                                           "hypothesis": "C"})
+        assert hint["checks"]["ok"], hint["checks"]
+
 
 @pytest.mark.anyio
 async def test_the_bulldozer_drives_to_the_other_end_and_stops_at_the_edge(make_layout_server, stripped_tabletop_ply,
