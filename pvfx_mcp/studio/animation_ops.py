@@ -11,16 +11,18 @@ from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, versi
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
-from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN
+from pvfx_mcp.executor.budget import FieldBudgetExceeded
+from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress
 from pvfx_mcp.studio.facts import r, selection_facts
 
 MAX_HYPOTHESES = 8
+FIELD_CALL_BUDGET_S = DEFAULT_CALL_BUDGET_S  # field time one set_field/diagnose may spend (queue time excluded)
 
 
 class AnimationOps:
-    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+    """Mixed into Studio: uses its registry (every change is ``update_animation``), executor and lookups."""
 
     def object_facts(self, scene_id: str, selection_id: str | None, owner: str = LOCAL_OWNER) -> dict:
         scene = self.scene(scene_id, owner)
@@ -70,19 +72,15 @@ class AnimationOps:
         if selection_id is None:  # the whole scene, stored as a selection so the animation can name it
             selection_id = self.add_selection(scene_id, mask, "all", name="all", owner=owner).id
         else:
-            selection_id = self.selection(selection_id, owner).id if selection_id in self.selections else \
-                self._selection_by_name(scene_id, selection_id, owner).id
-        with self._lock:
-            if animation_id is None:
-                anim = Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
-                                 selection_count=int(mask.sum()), description=plan.description,
-                                 duration=plan.duration, seed=seed)
-                self.animation_owner[anim.id] = owner
-            else:
-                anim = self.animations[animation_id].model_copy(deep=True)
-            anim.add_plan(plan)
-            self._save_animation(anim)
-            self.animations[anim.id] = anim
+            selection_id = self.selection(selection_id, owner).id if selection_id in self.registry.selections \
+                else self._selection_by_name(scene_id, selection_id, owner).id
+        if animation_id is None:
+            anim = self.registry.add_animation(
+                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
+                                     selection_count=int(mask.sum()), description=plan.description,
+                                     duration=plan.duration, seed=seed), plan), owner)
+        else:
+            anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
         out.update(self.field_guidance(anim, owner))
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
@@ -96,41 +94,70 @@ class AnimationOps:
 
     def _diagnose(self, anim: Animation, program, owner: str) -> dict:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
-        then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field."""
+        then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field.
+        All of it runs as ``owner`` within one field-time budget; when that runs out the diagnostics are
+        partial and ``field_time`` says which times were evaluated."""
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
-        self.executor.evaluate(program, xyz, rgb, alpha, self.default_times(anim), anim.duration, anim.seed)
-        report = compute_diagnostics(scene.cloud, mask, program, self.executor, anim.current_plan, anim.seed,
-                                     context=self.constraint_context(anim, mask, owner))
-        out = report.to_dict()
-        out["summary"] = report.summary()
+        dry_times = self.default_times(anim)
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S) as scope:
+            # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
+            try:
+                self.executor.evaluate(program, xyz, rgb, alpha, dry_times, anim.duration, anim.seed)
+                dry_missing = []
+            except FieldBudgetExceeded as e:
+                dry_missing = e.times_missing
+            report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
+                                                                  anim.current_plan, anim.seed,
+                                                                  context=self.constraint_context(anim, mask, owner))
+        budget = scope.budget.report()
+        if report is not None:
+            out = report.to_dict()
+            out["summary"] = report.summary()
+        else:
+            per = scope.budget.per_sample_s()
+            out = {"ok": None, "partial": True, "skipped_times": [], "constraints": [], "flicker": {},
+                   "summary": (f"PARTIAL: the field-time budget of {budget['budget_s']:g} s ran out during the dry run "
+                               f"on the whole selection ({len(dry_times) - len(dry_missing)} of {len(dry_times)} "
+                               f"times evaluated" + (f", about {per:.2g} s per time sample" if per else "") +
+                               "); no diagnostics. Make the field faster (vectorise loops with numpy)")}
+        out["field_time"] = {**budget, "dry_run_times": dry_times, "dry_run_skipped": dry_missing}
+        note = self.executor.protections_note()
+        if note:
+            out["protections"] = note
         return out
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
                   feedback: str | None = None, owner: str = LOCAL_OWNER) -> dict:
         anim = self.animation(animation_id, owner)
         hyp_name = _hypothesis_name(hypothesis)
-        if hyp_name not in anim.hypotheses and len(anim.hypotheses) >= MAX_HYPOTHESES:
-            raise InvalidArgument(f"at most {MAX_HYPOTHESES} hypotheses per animation; reuse one of "
-                                  f"{', '.join(anim.hypotheses)}")
+        _check_room_for(anim, hyp_name)
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
         program = compile_field(code)
-        diagnostics = self._diagnose(anim, program, owner)
+        diagnostics = self._diagnose(anim, program, owner)  # slow: outside the registry's lock
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
-        with self._lock:
-            updated = self.animations[anim.id].model_copy(deep=True)
-            version = updated.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
+
+        def store(current: Animation):
+            _check_room_for(current, hyp_name)  # another call may have added hypotheses meanwhile
+            version = current.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
                                           feedback=feedback, functions=sorted(program.functions))
-            updated.set_diagnostics(hyp_name, version.number, diagnostics)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
-        return {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
-                "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
-                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
-                "next": "render_snapshots(animation_id) to look at it, then score(...); "
-                        "diagnose(...) has every number"}
+            # Diagnostics hold for the plan they were computed against; after a concurrent plan change
+            # diagnose() recomputes them.
+            if current.plan_revision == anim.plan_revision:
+                current.set_diagnostics(hyp_name, version.number, diagnostics)
+            return version
+
+        version = self.update_animation(anim.id, store, owner)
+        out = {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
+               "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
+               "summary": diagnostics["summary"], "checks": _checks(diagnostics),
+               "field_time": _field_time(diagnostics),
+               "next": "render_snapshots(animation_id) to look at it, then score(...); "
+                       "diagnose(...) has every number"}
+        if diagnostics.get("protections"):
+            out["protections"] = diagnostics["protections"]
+        return out
 
     def _program_for(self, anim: Animation, hypothesis: str, version: int | None):
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
@@ -203,14 +230,11 @@ class AnimationOps:
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
-        anim = self.animation(animation_id, owner)
         if by not in ("model", "user"):
             raise InvalidArgument("by must be 'model' or 'user'")
-        with self._lock:
-            updated = anim.model_copy(deep=True)
-            updated.record_score(_hypothesis_name(hypothesis), int(score), critique[:4000], by=by, version=version)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
+        name = _hypothesis_name(hypothesis)
+        self.update_animation(animation_id, lambda a: a.record_score(name, int(score), (critique or "")[:4000],
+                                                                   by=by, version=version), owner)
         return self.ranking(animation_id, owner)
 
     def ranking(self, animation_id: str, owner: str = LOCAL_OWNER) -> dict:
@@ -265,14 +289,9 @@ class AnimationOps:
                                 f"v{b}": (vb.diagnostics or {}).get("summary", "")}}
 
     def revert(self, animation_id: str, hypothesis: str, version: int, owner: str = LOCAL_OWNER) -> dict:
-        anim = self.animation(animation_id, owner)
-        with self._lock:
-            updated = anim.model_copy(deep=True)
-            new = updated.revert(_hypothesis_name(hypothesis), version)
-            self._save_animation(updated)
-            self.animations[anim.id] = updated
-        return {"animation_id": animation_id, "hypothesis": _hypothesis_name(hypothesis), "version": new.number,
-                "reverted_to": version}
+        name = _hypothesis_name(hypothesis)
+        new = self.update_animation(animation_id, lambda a: a.revert(name, version), owner)
+        return {"animation_id": animation_id, "hypothesis": name, "version": new.number, "reverted_to": version}
 
     def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
                  owner: str = LOCAL_OWNER) -> dict:
@@ -299,20 +318,45 @@ class AnimationOps:
     def list_animations(self, owner: str = LOCAL_OWNER) -> list[dict]:
         return [{"animation_id": a.id, "scene_id": a.scene_id, "description": a.description,
                  "hypotheses": list(a.hypotheses)}
-                for a in self.animations.values() if self.animation_owner.get(a.id) == owner]
+                for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _with_plan(anim: Animation, plan) -> Animation:
+    anim.add_plan(plan)
+    return anim
+
+
+def _check_room_for(anim: Animation, hypothesis: str) -> None:
+    if hypothesis not in anim.hypotheses and len(anim.hypotheses) >= MAX_HYPOTHESES:
+        raise InvalidArgument(f"at most {MAX_HYPOTHESES} hypotheses per animation; reuse one of "
+                              f"{', '.join(anim.hypotheses)}")
 
 
 def _hypothesis_name(name: str) -> str:
-    name = (name or "").strip()
+    name = (name if isinstance(name, str) else "").strip()
     if not name or len(name) > 32 or not all(c.isalnum() or c in "-_" for c in name):
         raise InvalidArgument(f"hypothesis names are 1-32 letters, digits, '-' or '_' (got {name!r}); e.g. 'A', 'B'")
     return name
 
 
+def _field_time(diagnostics: dict) -> dict:
+    """How much field time the call used and waited for; when the budget ran out, which times the dry run
+    (whole selection) and the diagnostics (sampled) evaluated and which they skipped."""
+    ft = dict(diagnostics.get("field_time") or {})
+    dry, dry_skipped = ft.pop("dry_run_times", []), ft.pop("dry_run_skipped", [])
+    ft["partial"] = bool(diagnostics.get("partial"))
+    if ft["partial"]:
+        ft["dry_run"] = {"evaluated": [t for t in dry if t not in dry_skipped], "skipped": dry_skipped}
+        ft["diagnostics"] = {"evaluated": diagnostics.get("evaluated_times", []),
+                             "skipped": diagnostics.get("skipped_times", []),
+                             "flicker_checked": diagnostics.get("flicker_checked", False)}
+    return ft
+
+
 def _checks(diagnostics: dict) -> dict:
     """The pass/fail part of the diagnostics, compact (the summary text carries the numbers)."""
-    return {"ok": diagnostics.get("ok"),
+    return {"ok": diagnostics.get("ok"), "complete": not diagnostics.get("partial"),
             "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
                             for c in diagnostics.get("constraints", [])],
             "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}

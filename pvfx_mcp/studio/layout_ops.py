@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -38,6 +39,7 @@ _RELATION_WORDS = {"on": "on", "under": "under", "beside": "beside", "in_front_o
                    "at_edge": "at the edge of"}
 _DEFAULT_NAME = re.compile(r"^selection \d+$")  # what add_selection calls an unnamed selection
 _layout_lock = threading.Lock()
+LAYOUTS_KEPT = 4  # layouts of this many scenes stay built
 
 
 class LayoutOps:
@@ -45,14 +47,19 @@ class LayoutOps:
 
     # ------------------------------------------------------------------ the layout and its names
     def scene_layout(self, scene_id: str, owner: str = LOCAL_OWNER) -> SceneLayout:
+        """The scene's layout, built on first use; the few most recently used stay in memory (a scene's
+        data never changes under its id, so a layout outlives the scene cache dropping its Gaussians)."""
         scene = self.scene(scene_id, owner)
-        cache = self.__dict__.setdefault("_layouts", {})
-        hit = cache.get(scene_id)
-        if hit is not None and hit[0] is scene.cloud:
-            return hit[1]
-        layout = build_layout(scene.cloud)  # about a second on the built-in scene: outside any lock
         with _layout_lock:
-            cache[scene_id] = (scene.cloud, layout)
+            cache = self.__dict__.setdefault("_layouts", OrderedDict())
+            if scene_id in cache:
+                cache.move_to_end(scene_id)
+                return cache[scene_id]
+        layout = build_layout(scene.cloud)  # about a second on the built-in scene: outside the lock
+        with _layout_lock:
+            cache[scene_id] = layout
+            while len(cache) > LAYOUTS_KEPT:
+                cache.popitem(last=False)
         return layout
 
     def named_selections(self, scene_id: str, owner: str = LOCAL_OWNER) -> list[NamedSelection]:

@@ -12,7 +12,7 @@ from pvfx_mcp.studio.facts import selection_facts
 
 
 class SelectionOps:
-    """Mixed into Studio: uses its state (scenes, selections, animations, workspace, executor, _lock)."""
+    """Mixed into Studio: uses its registry, workspace and lookups."""
 
     def _selection_summary(self, sel: SelectionEntry, scene: Scene) -> dict:
         out = {"selection_id": sel.id, "name": sel.name, "scene_id": sel.scene_id, "recipe": sel.recipe,
@@ -26,15 +26,10 @@ class SelectionOps:
         """Store a selection mask as a new named selection (acknowledged on return)."""
         self.scene_entry(scene_id, owner)
         indices = np.flatnonzero(mask).astype(np.int64)
-        forward = _forward(forward)
-        with self._lock:
-            sel_id = self.workspace.new_id("sel")
-            label = (name or f"selection {len(self.selections) + 1}")[:80]
-            sel = SelectionEntry(id=sel_id, scene_id=scene_id, name=label, owner=owner, indices=indices,
-                                 recipe=recipe[:500], forward=forward)
-            self.workspace.save_selection(scene_id, sel_id, indices, sel.record(), n_total=len(mask))
-            self.selections[sel_id] = sel
-        return sel
+        label = (name or f"selection {sum(1 for s in self.registry.selection_list() if s.owner == owner) + 1}")[:80]
+        sel = SelectionEntry(id=self.workspace.new_id("sel"), scene_id=scene_id, name=label, owner=owner,
+                             indices=indices, recipe=recipe[:500], forward=_forward(forward))
+        return self.registry.add_selection(sel, n_total=len(mask))
 
     def selection_ref(self, ref: str, owner: str = LOCAL_OWNER, scene_id: str | None = None) -> SelectionEntry:
         """A selection by id or by name, the one rule every tool uses for selection arguments.
@@ -43,10 +38,10 @@ class SelectionOps:
         (the caller's own before those of a shared scene). Without ``scene_id`` a name used on
         two scenes is ambiguous and refused.
         """
-        if ref in self.selections:
+        if ref in self.registry.selections:
             return self.selection(ref, owner)  # visibility checked there
         text = str(ref).strip()
-        visible = [s for s in list(self.selections.values())
+        visible = [s for s in self.registry.selection_list()
                    if (scene_id is None or s.scene_id == scene_id)
                    and self._visible(s.owner, owner, self._scene_shared(s.scene_id))]
         for same in (lambda s: s.name == text, lambda s: s.name.lower() == text.lower()):
@@ -144,7 +139,6 @@ class SelectionOps:
         from pvfx_mcp import selection as S
 
         scene = self.scene(scene_id, owner)
-        entry = self.scene_entry(scene_id, owner)
         found = S.find_candidates(scene.cloud)
         views = S.set_of_marks(scene.cloud, found, size=size)
         from pvfx_mcp.imaging import contact_sheet
@@ -152,8 +146,8 @@ class SelectionOps:
         sheet = contact_sheet([(mv.image, mv.view) for mv in views], columns=len(views),
                               title=f"{len(found.candidates)} candidate objects (numbers = candidate ids)")
         image = snapshots._encode(sheet, "set of marks: " + ", ".join(mv.view for mv in views))
-        with self._lock:
-            entry.candidates = {c.id: np.flatnonzero(c.mask) for c in found.candidates}
+        candidates = {c.id: np.flatnonzero(c.mask) for c in found.candidates}
+        self.registry.update_scene(scene_id, lambda e: setattr(e, "candidates", candidates))
         info = {"scene_id": scene_id, **found.as_dict(),
                 "next": "select_gaussians(scene_id, candidate=N) for the object the user means"}
         return info, [image]
@@ -198,7 +192,8 @@ class SelectionOps:
         else:
             raise InvalidArgument(f"unknown action {action!r}")
         recipe = f"{sel.name}: {action}"
-        out = self.add_selection(sel.scene_id, new, recipe, name=name, owner=owner, forward=sel.forward if name else None)
+        out = self.add_selection(sel.scene_id, new, recipe, name=name, owner=owner,
+                                 forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
         return info, images
