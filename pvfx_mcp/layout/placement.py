@@ -304,6 +304,9 @@ def place(layout: SceneLayout, entities: list[Entity], obj: Entity, relation: st
     q = np.unravel_index(int(np.argmin(total)), grid.shape)
     xy = grid.center(q[0], q[1])
     to = np.array([xy[0], xy[1], float(level.rest_z[q]) + offset])
+    if rel in ("on", "under", "inside") and same_level and goals[sc] and not yaw:
+        q, to = sc, body.pivot.copy()  # it is there already: it stays where it is
+        notes.append(f"the {obj.name} is {rel} the {target.name} already: it stays where it is")
     pose = Pose(pivot=body.pivot.copy(), translation=to - body.pivot, yaw_deg=float(yaw))
 
     extras: dict = {}

@@ -95,3 +95,9 @@ def test_inside_a_container(cup_scene):
     assert p.placed[:, 2].min() == pytest.approx(0.008, abs=0.006)  # on the cup's bottom, below its rim
     with pytest.raises(InvalidArgument, match="does not fit inside"):
         place(layout, entities, big, "inside", cup)
+
+
+def test_already_there_stays_put(tabletop_layout, named_entities):
+    L, E = tabletop_layout, named_entities
+    p = place(L, E, _get(E, "mug"), "on", _get(E, "table"))
+    assert np.allclose(p.pose.translation, 0.0) and "already" in p.notes[-1] and p.checks["ok"]
