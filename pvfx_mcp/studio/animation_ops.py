@@ -70,6 +70,7 @@ class AnimationOps:
         mask = self.resolve_selection(scene_id, selection_id, owner)
         if not mask.any():
             raise InvalidArgument("the selection is empty: select the object first (select_gaussians)")
+        self.check_scene_constraints(scene_id, mask, plan.constraints, owner)
         if selection_id is None:  # the whole scene, stored as a selection so the animation can name it
             selection_id = self.add_selection(scene_id, mask, "all", name="all", owner=owner).id
         else:
@@ -109,7 +110,8 @@ class AnimationOps:
             except FieldBudgetExceeded as e:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
-                                                                  anim.current_plan, anim.seed)
+                                                                  anim.current_plan, anim.seed,
+                                                                  context=self.constraint_context(anim, mask, owner))
         budget = scope.budget.report()
         if report is not None:
             out = report.to_dict()

@@ -36,7 +36,7 @@ import numpy as np
 from pvfx_mcp.animation import Animation
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.errors import NotFoundError
-from pvfx_mcp.studio.entries import LOCAL_OWNER, LoadedScene, SceneEntry, SelectionEntry
+from pvfx_mcp.studio.entries import LOCAL_OWNER, LoadedScene, SceneEntry, SelectionEntry, vec3_or_none
 from pvfx_mcp.workspace import Workspace
 
 log = logging.getLogger(__name__)
@@ -190,7 +190,8 @@ class Registry:
                 self._selections[sel_id] = SelectionEntry(
                     id=sel_id, scene_id=scene_id, name=str(meta.get("name", sel_id)),
                     owner=str(meta.get("owner", LOCAL_OWNER)), indices=np.asarray(sel.indices, dtype=np.int64),
-                    recipe=str(meta.get("recipe", "")))
+                    recipe=str(meta.get("recipe", "")), forward=vec3_or_none(meta.get("forward")),
+                    created=float(meta.get("created") or 0.0))
             for anim_id, text in state.animations.items():
                 try:
                     envelope = json.loads(text)

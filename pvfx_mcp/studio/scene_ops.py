@@ -87,11 +87,12 @@ class SceneOps:
                  "animations": [a.id for a, _ in animations if a.scene_id == e.id]}
                 for e in self.registry.scene_list() if self._visible(e.owner, owner, e.shared)]
 
-    def describe_scene(self, scene_id: str, owner: str = LOCAL_OWNER) -> dict:
+    def describe_scene(self, scene_id: str, owner: str = LOCAL_OWNER, layout: bool = False) -> dict:
         entry = self.scene_entry(scene_id, owner)
         scene = self.scene(scene_id, owner)
+        extra = {"layout": self.layout_facts(scene_id, owner)} if layout else {}
         return {"scene_id": scene_id, "name": entry.name, "source": entry.source, "shared": entry.shared,
-                **scene_facts(scene, entry.unit_m, entry.scale_note),
+                **scene_facts(scene, entry.unit_m, entry.scale_note), **extra,
                 "selections": [self._selection_summary(s, scene) for s in self.registry.selection_list()
                                if s.scene_id == scene_id],
                 "animations": [{"animation_id": a.id, "description": a.description}

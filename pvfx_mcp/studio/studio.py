@@ -21,6 +21,7 @@ from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio.animation_ops import AnimationOps
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SceneEntry, SelectionEntry
 from pvfx_mcp.studio.export_ops import ExportOps
+from pvfx_mcp.studio.layout_ops import LayoutOps
 from pvfx_mcp.studio.registry import Registry
 from pvfx_mcp.studio.scene_ops import SceneOps
 from pvfx_mcp.studio.selection_ops import SelectionOps
@@ -30,7 +31,7 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 
-class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps):
+class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
     """Lookups over the registry; the operations live in the *Ops mixins (one module each).
 
     Every change goes through ``self.registry`` (``update_animation(id, fn)`` and friends): a
