@@ -87,6 +87,9 @@ class FieldBudgetExceeded(FieldFailure):
 class CallScope:
     owner: str
     budget: FieldBudget
+    # Scalar extra ctx fields every evaluate() in the scope gets (e.g. the scene's unit_m); an evaluate()'s
+    # own ctx_extra adds to them and wins on a clash.
+    ctx_extra: dict | None = None
 
 
 _SCOPE: contextvars.ContextVar[CallScope | None] = contextvars.ContextVar("pvfx_field_scope", default=None)
@@ -97,8 +100,8 @@ def current_scope() -> CallScope | None:
 
 
 @contextmanager
-def call_scope(owner: str, budget_s: float | None):
-    scope = CallScope(owner=str(owner), budget=FieldBudget(budget_s))
+def call_scope(owner: str, budget_s: float | None, ctx_extra: dict | None = None):
+    scope = CallScope(owner=str(owner), budget=FieldBudget(budget_s), ctx_extra=dict(ctx_extra or {}))
     token = _SCOPE.set(scope)
     try:
         yield scope

@@ -246,10 +246,11 @@ class FieldExecutor:
             self._scheduler.release("pvfx:executor", 0.0)
 
     # ---- scopes ----------------------------------------------------------
-    def scope(self, owner: str, budget_s: float | None = C.DEFAULT_CALL_BUDGET_S):
-        """A context manager: evaluate() calls inside (this thread/context) run as ``owner`` and share one
-        budget of ``budget_s`` seconds of field time (None: unlimited). Yields a ``budget.CallScope``."""
-        return call_scope(owner, budget_s)
+    def scope(self, owner: str, budget_s: float | None = C.DEFAULT_CALL_BUDGET_S, ctx_extra: Mapping | None = None):
+        """A context manager: evaluate() calls inside (this thread/context) run as ``owner``, share one
+        budget of ``budget_s`` seconds of field time (None: unlimited) and get the scalar extra ctx fields
+        ``ctx_extra`` (e.g. the scene's ``unit_m``). Yields a ``budget.CallScope``."""
+        return call_scope(owner, budget_s, dict(ctx_extra or {}))
 
     def scheduler_state(self) -> dict:
         return self._scheduler.snapshot()
@@ -325,8 +326,10 @@ class FieldExecutor:
         ctx = xyz if ctx_xyz is None else _as_f32("ctx_xyz", ctx_xyz, 3)
         if rgb.shape[0] != n or alpha.shape[0] != n or ctx.shape[0] != n:
             raise InvalidArgument("xyz, rgb, alpha and ctx_xyz must have the same number of points")
-        scalars, arrays = check_ctx_extra(ctx_extra, n)
         scope = current_scope()
+        if scope is not None and scope.ctx_extra:
+            ctx_extra = {**scope.ctx_extra, **(ctx_extra or {})}
+        scalars, arrays = check_ctx_extra(ctx_extra, n)
         if owner is None:
             owner = scope.owner if scope is not None else f"thread:{threading.get_ident()}"
         if budget is None and scope is not None:

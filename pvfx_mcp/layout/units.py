@@ -1,12 +1,8 @@
-"""The user's length units for layout results (a hook for the per-scene scale).
+"""The user's length units for layout results.
 
 Layout numbers are computed in scene units (field code works in them too).
-When a scene carries a scale (``user_units(scene_entry)`` finds it), results
-also give the key lengths in the user's units. Until scenes carry one, it is
-"scene units" and nothing is converted.
-
-The hook reads ``scene_entry.scale`` when present: an object or mapping with
-``unit`` (e.g. "m", "cm") and ``per_scene_unit`` (user units in one scene unit).
+When the scene's real size was stated at load (``SceneEntry.unit_m``, metres
+per scene unit), results also give the key lengths in metres.
 """
 
 from __future__ import annotations
@@ -34,15 +30,7 @@ SCENE_UNITS = Units()
 
 
 def user_units(scene_entry) -> Units:
-    scale = getattr(scene_entry, "scale", None)
-    if scale is None:
+    unit_m = getattr(scene_entry, "unit_m", None)
+    if not unit_m or not unit_m > 0:
         return SCENE_UNITS
-    get = scale.get if isinstance(scale, dict) else (lambda k, d=None: getattr(scale, k, d))
-    unit, factor = get("unit"), get("per_scene_unit")
-    try:
-        factor = float(factor)
-    except (TypeError, ValueError):
-        return SCENE_UNITS
-    if not unit or not factor > 0:
-        return SCENE_UNITS
-    return Units(str(unit), factor, True)
+    return Units("m", float(unit_m), True)

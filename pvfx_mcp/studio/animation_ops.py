@@ -14,7 +14,7 @@ from pvfx_mcp.executor import compile_field
 from pvfx_mcp.executor.budget import FieldBudgetExceeded
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
-from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress
+from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress, units_for
 from pvfx_mcp.studio.facts import r, selection_facts
 
 MAX_HYPOTHESES = 8
@@ -48,8 +48,18 @@ class AnimationOps:
         xyz = scene.cloud.means[mask]
         lo, hi = xyz.min(axis=0), xyz.max(axis=0)
         ctx = {"n": int(mask.sum()), "bbox_min": r(lo), "bbox_max": r(hi), "center": r((lo + hi) / 2),
-               "extent": r(hi - lo), "duration": anim.duration, "seed": anim.seed}
+               "extent": r(hi - lo), "duration": anim.duration, "seed": anim.seed,
+               **self.field_ctx_extra(anim.scene_id, owner)}
         return {"ctx": ctx, "instructions": prompts.render("field_code", contract=CONTRACT_MARKDOWN)}
+
+    def field_ctx_extra(self, scene_id: str, owner: str) -> dict:
+        """The scene's extra ctx fields for field code (``unit_m`` where its real size was stated)."""
+        return {k: v for k, v in units_for(self.scene_entry(scene_id, owner)).items() if v is not None}
+
+    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None):
+        """The executor scope every field evaluation of a tool call runs in: the caller as owner (fair
+        scheduling), one field-time budget, and the scene's extra ctx fields."""
+        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=self.field_ctx_extra(scene_id, owner))
 
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
@@ -102,7 +112,7 @@ class AnimationOps:
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.default_times(anim)
-        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S) as scope:
+        with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
                 self.executor.evaluate(program, xyz, rgb, alpha, dry_times, anim.duration, anim.seed)

@@ -24,6 +24,19 @@ def test_unit_m_reaches_field_code(executor):
     assert info.value.outcome is Outcome.ERROR and "ctx.unit_m is not available" in info.value.message
 
 
+def test_a_scope_gives_its_ctx_fields_to_every_evaluate_inside(executor):
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    out = xyz.copy()\n"
+                         "    out[:, 2] += 0.10 / ctx.unit_m\n    return out\n")
+    with executor.scope("scoped", budget_s=None, ctx_extra={"unit_m": 0.5}):
+        [fr] = executor.evaluate(prog, xyz, rgb, alpha, [1.0], 4.0, 7)
+        np.testing.assert_allclose(fr["centers"][:, 2], xyz[:, 2] + np.float32(0.2), rtol=1e-6)
+        [fr] = executor.evaluate(prog, xyz, rgb, alpha, [1.0], 4.0, 7, ctx_extra={"unit_m": 0.25})  # its own wins
+        np.testing.assert_allclose(fr["centers"][:, 2], xyz[:, 2] + np.float32(0.4), rtol=1e-6)
+    with pytest.raises(FieldFailure):  # outside the scope it is gone again
+        executor.evaluate(prog, xyz, rgb, alpha, [1.0], 4.0, 7)
+
+
 @pytest.mark.parametrize("extra,msg", [
     ({"speed": 1.0}, "unknown ctx field 'speed'"),
     ({"unit_m": "1"}, "finite number"),
