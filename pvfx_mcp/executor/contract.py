@@ -70,6 +70,7 @@ class CtxField:
     extra: bool = False
     dtype: str = ""
     shape: tuple = ()
+    missing: str = "write the field without it"  # what to do when an extra field is not supplied
 
 
 # THE registry of ctx names: the validator's attribute allowlist, the contract text below, the worker's
@@ -86,7 +87,9 @@ CTX_REGISTRY: tuple[CtxField, ...] = (
     CtxField("seed", "int", "the animation's seed"),
     CtxField("rng", "rng", "a numpy Generator seeded with `seed`, rebuilt for every call"),
     CtxField("unit_m", "float", "metres per scene unit (the scene's real scale), where the scene's scale is "
-             "known: rise 10 cm = `0.10 / ctx.unit_m` scene units", extra=True),
+             "known: rise 10 cm = `0.10 / ctx.unit_m` scene units", extra=True,
+             missing="state the scene's real size first (load_scene with height_m= or unit_m=), or write the "
+                     "field in scene units"),
 )
 CTX_EXTRA_KINDS = ("float", "int", "array")
 CTX_ARRAY_DTYPES = ("float32", "int32")

@@ -280,8 +280,8 @@ class FieldContext:
         if name in extra:
             return extra[name]
         if name in C.ctx_extra_fields():
-            raise AttributeError(f"ctx.{name} is not available in this call ({C.ctx_extra_fields()[name].doc}); "
-                                 "write the field without it")
+            field = C.ctx_extra_fields()[name]
+            raise AttributeError(f"ctx.{name} is not available in this call ({field.doc}); {field.missing}")
         raise AttributeError(f"ctx has no field {name}")
 
     def __setattr__(self, name, value):
