@@ -50,7 +50,7 @@ _ID_MASK = (1 << _ID_BITS) - 1
 _LOG_ALPHA_FLOOR = -8.0
 
 
-def composite_chunk(coef, col5, t_in, feats):
+def composite_chunk(coef, col5, t_in, feats, need_top: bool = True):
     """One chunk: coef (G,6,K), col5 (G,K,5) = rgb, depth, 1; t_in (G,P) (0 = pixel done); feats (P,6).
 
     Returns (sums (G,P,5) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P) position in the chunk).
@@ -66,6 +66,8 @@ def composite_chunk(coef, col5, t_in, feats):
     # T is non-increasing along the list, so "T_after >= 1e-4" keeps exactly the prefix Inria adds.
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)
     sums = torch.bmm(w, col5)
+    if not need_top:
+        return sums, stopped, None, None
     # Argmax without max(dim) (10x slower than amax): non-negative floats order like their int32 bits,
     # so put the position in the low bits and take one amax.
     k = w.shape[2]
@@ -102,8 +104,11 @@ def compile_enabled(flag: bool | None) -> bool:
 
 
 def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, height: int,
-              use_compile: bool = False):
-    """-> rgb (H,W,3) unblended with background, T_final (H,W), depth_sum (H,W), top (H,W) row or -1."""
+              use_compile: bool = False, need_top: bool = True):
+    """-> rgb (H,W,3) unblended with background, T_final (H,W), depth_sum (H,W), top (H,W) row or -1.
+
+    ``need_top=False`` skips the dominant-splat bookkeeping (top is then all -1).
+    """
     device = means2d.device
     n_tiles = bins.tiles_x * bins.tiles_y
     feats = _pixel_features(device).T.contiguous()  # (PIX, 6)
@@ -161,15 +166,24 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             d_old = done.index_select(0, tiles_k)
             tr_old = trans.index_select(0, tiles_k)
             t_in = torch.where(d_old, 0.0, tr_old)
-            sums, stopped, wmax, warg = kernel(coef, col5_g.index_select(0, rows).view(*idx.shape, 5), t_in, feats)
+            col = col5_g.index_select(0, rows).view(*idx.shape, 5)
+            if need_top:
+                sums, stopped, wmax, warg = kernel(coef, col, t_in, feats)
+            else:
+                sums, stopped, wmax, warg = composite_chunk(coef, col, t_in, feats, need_top=False)
             if n_g < tiles_k.numel():
-                sums, stopped, wmax, warg, t_in, d_old, tr_old = (x[:n_g] for x in (sums, stopped, wmax, warg, t_in, d_old, tr_old))
+                sums, stopped, t_in, d_old, tr_old = (x[:n_g] for x in (sums, stopped, t_in, d_old, tr_old))
+                if need_top:
+                    wmax, warg = wmax[:n_g], warg[:n_g]
                 idx = idx[:n_g]
-            # Tiles of a group are distinct: index_add_/index_copy_ (advanced-index writes are ~5x slower).
-            acc.index_add_(0, tiles, sums)
+            # Tiles of a group are distinct: index_add_/index_copy_ (advanced-index writes are ~5x slower);
+            # on 2-D views, where index_add_ takes a fast path (3-D ones fall back to a scatter).
+            acc.view(n_tiles, PIX * 5).index_add_(0, tiles, sums.reshape(n_g, PIX * 5))
             # Done pixels had t_in = 0 and get no weight: their stored T is kept.
             trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[..., 4]).clamp_min(0.0)))
             done.index_copy_(0, tiles, d_old | stopped)
+            if not need_top:
+                continue
             bw = best_w.index_select(0, tiles)
             better = wmax > bw
             best_w.index_copy_(0, tiles, torch.where(better, wmax, bw))

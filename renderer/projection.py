@@ -50,32 +50,12 @@ def camera_space(means: torch.Tensor, viewmat: torch.Tensor) -> torch.Tensor:
     return means @ viewmat[:3, :3].T + viewmat[:3, 3]
 
 
-def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
-    """Perspective EWA: camera-space means/covariances -> 2D means (N,2) and undilated covariances (N,2,2)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    tx, ty, tz = means_c.unbind(-1)
-    tan_fovx = 0.5 * width / fx
-    tan_fovy = 0.5 * height / fy
-    lim_x_pos = (width - cx) / fx + 0.3 * tan_fovx
-    lim_x_neg = cx / fx + 0.3 * tan_fovx
-    lim_y_pos = (height - cy) / fy + 0.3 * tan_fovy
-    lim_y_neg = cy / fy + 0.3 * tan_fovy
-    inv_z = 1.0 / tz
-    # Clamp in the Jacobian only: keeps far off-screen Gaussians from exploding.
-    jx = torch.clamp(tx * inv_z, -lim_x_neg, lim_x_pos)
-    jy = torch.clamp(ty * inv_z, -lim_y_neg, lim_y_pos)
-    zeros = torch.zeros_like(tz)
-    J = torch.stack([fx * inv_z, zeros, -fx * jx * inv_z, zeros, fy * inv_z, -fy * jy * inv_z], -1).reshape(-1, 2, 3)
-    cov2d = J @ covars_c @ J.transpose(1, 2)
-    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
-    return means2d, cov2d
+def _jacobian_rows(means_c, rot, K, width: int, height: int):
+    """2D means (N,2) and the rows a0, a1 (N,3) of J R_cam, J the perspective Jacobian.
 
-
-def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
-    """Like project_covariances(R_cam Sigma R_cam^T) for Sigma = R_q S S R_q^T, without (N,3,3) matmuls.
-
-    cov2d = T T^T with T = J R_cam R_q S (2x3): built from column vectors with
-    elementwise ops, ~5x faster than batched 3x3 matmuls on the CPU.
+    The Jacobian clamps x/z and y/z to 1.3x the field of view (gsplat), which keeps far
+    off-screen Gaussians from exploding. Rows of J R_cam: (fx/z) (r0 - jx r2) and
+    (fy/z) (r1 - jy r2), r_i the camera rotation rows.
     """
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     tx, ty, tz = means_c.unbind(-1)
@@ -84,9 +64,35 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
     inv_z = 1.0 / tz
     jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
     jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
-    # Rows of J R_cam: (fx/z) (r0 - jx r2) and (fy/z) (r1 - jy r2), r_i the camera rotation rows.
-    a0 = (fx * inv_z)[:, None] * (rot[0] - jx[:, None] * rot[2])  # (N, 3)
+    a0 = (fx * inv_z)[:, None] * (rot[0] - jx[:, None] * rot[2])
     a1 = (fy * inv_z)[:, None] * (rot[1] - jy[:, None] * rot[2])
+    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
+    return means2d, a0, a1
+
+
+def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
+    """Perspective EWA: camera-space means/covariances -> 2D means (N,2) and undilated covariances (N,2,2)."""
+    eye = torch.eye(3, dtype=means_c.dtype, device=means_c.device)
+    means2d, a0, a1 = _jacobian_rows(means_c, eye, K, width, height)
+    sxx, sxy, syy = _sandwich(a0, a1, covars_c)
+    return means2d, torch.stack([sxx, sxy, sxy, syy], -1).reshape(-1, 2, 2)
+
+
+def _sandwich(a0, a1, cov):
+    """(a0 cov a0, a0 cov a1, a1 cov a1) for rows a0, a1 (N,3) and covariances (N,3,3), elementwise
+    (batched 3x3 matmuls are ~5x slower on the CPU)."""
+    u0 = a0[:, 0:1] * cov[:, 0] + a0[:, 1:2] * cov[:, 1] + a0[:, 2:3] * cov[:, 2]  # a0^T cov, (N, 3)
+    u1 = a1[:, 0:1] * cov[:, 0] + a1[:, 1:2] * cov[:, 1] + a1[:, 2:3] * cov[:, 2]
+    return (u0 * a0).sum(-1), (u0 * a1).sum(-1), (u1 * a1).sum(-1)
+
+
+def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
+    """2D means and covariance (xx, xy, yy) of Sigma = R_q S S R_q^T without (N,3,3) matmuls.
+
+    cov2d = T T^T with T = J R_cam R_q S (2x3): built from column vectors with
+    elementwise ops.
+    """
+    means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
     q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     w, x, y, z = q.unbind(-1)
     # Columns of R_q (rotation of the Gaussian), each scaled by its axis length.
@@ -103,9 +109,7 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
         sxx = sxx + t0 * t0
         sxy = sxy + t0 * t1
         syy = syy + t1 * t1
-    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
-    cov2d = torch.stack([sxx, sxy, sxy, syy], -1).reshape(-1, 2, 2)
-    return means2d, cov2d
+    return means2d, sxx, sxy, syy
 
 
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
@@ -135,14 +139,14 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
     means_c = means_c.index_select(0, index)
     rot = camera_viewmat[:3, :3]
     if covars is not None:
-        cov_c = rot @ covars.index_select(0, index) @ rot.T
-        means2d, cov2d = project_covariances(means_c, cov_c, K, width, height)
+        # World covariances: J R_cam Sigma R_cam^T J^T, with the camera rotation folded into J's rows.
+        means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
+        sxx, sxy, syy = _sandwich(a0, a1, covars.index_select(0, index))
     else:
-        means2d, cov2d = _project_quat_scale(means_c, quats.index_select(0, index), scales.index_select(0, index),
-                                             rot, K, width, height)
-    sxx = cov2d[:, 0, 0] + EPS2D
-    syy = cov2d[:, 1, 1] + EPS2D
-    sxy = 0.5 * (cov2d[:, 0, 1] + cov2d[:, 1, 0])
+        means2d, sxx, sxy, syy = _project_quat_scale(means_c, quats.index_select(0, index),
+                                                     scales.index_select(0, index), rot, K, width, height)
+    sxx = sxx + EPS2D
+    syy = syy + EPS2D
     det = (sxx * syy - sxy * sxy).clamp_min(1e-10)
     conic = torch.stack([syy / det, -sxy / det, sxx / det], -1)
     op = opacities[index]

@@ -1,4 +1,4 @@
-"""render(): project, colour, bin, composite. Inputs numpy or torch; float32 throughout."""
+"""render(): project, colour, sort, then composite per tile or per pixel. Inputs numpy or torch; float32 throughout."""
 
 from __future__ import annotations
 
@@ -7,11 +7,19 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .binning import bin_gaussians
+from .binning import bin_splats
 from .camera import Camera
 from .composite import compile_enabled, composite
-from .projection import project
-from .sh import sh_degree, sh_to_rgb
+from .pixels import composite_pixels, estimate_pairs, pixel_pairs
+from .splats import Splats, float_tensor, gaussian_inputs, prepare
+
+METHODS = ("auto", "tiles", "pixels")
+# The pixel-list path holds about 40 bytes per covered pair: above this it would need gigabytes.
+MAX_PIXEL_PAIRS = 24_000_000
+# One covered pixel pair costs about this many tile evaluations (gathers, a sort, a scan; measured on
+# real captures and random clouds, benchmarks/bench_render.py), and tile lists stop early on saturated
+# pixels, which the estimate of the tile work cannot see: prefer pixels only where clearly cheaper.
+PIXEL_PAIR_COST = 3.0
 
 
 @dataclass
@@ -22,97 +30,78 @@ class RenderOutput:
     top_id: torch.Tensor  # (H, W) int64 input index of the largest-weight Gaussian, -1 where none
 
 
-def _default_device(*arrays) -> torch.device:
-    for a in arrays:
-        if isinstance(a, torch.Tensor):
-            return a.device
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+def choose_method(splats: Splats, width: int, height: int) -> str:
+    """'pixels' where the covered pairs are clearly fewer than the tile evaluations, else 'tiles'."""
+    if splats.n == 0:
+        return "tiles"
+    pairs = estimate_pairs(splats, width, height)
+    if pairs > MAX_PIXEL_PAIRS:
+        return "tiles"
+    # Tile evaluations: 64 pixels for every tile of every splat's box.
+    c = splats.cov2d
+    rx = torch.sqrt(splats.q_max * c[:, 0])
+    ry = torch.sqrt(splats.q_max * c[:, 2])
+    tiles = ((2 * rx / 8 + 1).clamp(max=width / 8 + 1) * (2 * ry / 8 + 1).clamp(max=height / 8 + 1)).sum()
+    return "pixels" if PIXEL_PAIR_COST * pairs < 64.0 * float(tiles) else "tiles"
 
 
-def _float_tensor(x, device) -> torch.Tensor:
-    """float32 tensor on ``device``; numpy input is shared when possible.
+def composite_splats(splats: Splats, width: int, height: int, method: str = "auto", need_top: bool = True,
+                     use_compile: bool = False):
+    """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1, method)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "auto":
+        method = choose_method(splats, width, height)
+    if method == "pixels":
+        pairs = pixel_pairs(splats, width, height)
+        return (*composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top), method)
+    bins = bin_splats(splats, width, height)
+    return (*composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
+                       height, use_compile=use_compile, need_top=need_top), method)
 
-    torch.from_numpy warns on read-only arrays (the animation module passes read-only
-    views on purpose): those are copied once, which is cheap next to a render.
-    """
-    if not isinstance(x, torch.Tensor):
-        a = np.asarray(x, dtype=np.float32)
-        if not a.flags.writeable:
-            a = a.copy()
-        x = torch.from_numpy(a)
-    return x.to(device=device, dtype=torch.float32)
 
-
-def _as_tensor(x, device, name: str, shape_tail: tuple, n: int | None) -> torch.Tensor:
-    t = _float_tensor(x, device)
-    if t.dim() != 1 + len(shape_tail) or tuple(t.shape[1:]) != shape_tail:
-        raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}), got {tuple(t.shape)}")
-    if n is not None and t.shape[0] != n:
-        raise ValueError(f"{name} has {t.shape[0]} rows but means has {n}")
-    return t
+def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: bool = False) -> RenderOutput:
+    """Blend the background, normalise depth, map the dominant splat row to the input index
+    (``top_is_id``: ``top`` already holds ids)."""
+    bg = torch.as_tensor(np.asarray(background, dtype=np.float32), device=device).reshape(3)
+    alpha = 1.0 - t_final
+    rgb = (rgb + t_final[..., None] * bg).clamp_(0.0, 1.0)
+    depth = torch.where(alpha > 1e-6, depth_sum / alpha.clamp_min(1e-6), 0.0)
+    if top_is_id:
+        top_id = top
+    elif index.numel():
+        top_id = torch.where(top >= 0, index[top.clamp_min(0)], -1)
+    else:
+        top_id = torch.full_like(top, -1)
+    return RenderOutput(rgb.contiguous(), alpha.contiguous(), depth.contiguous(), top_id.contiguous())
 
 
 def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0, 0.0, 0.0), covars=None,
-           sh_dir_transform=None, device=None, compile: bool | None = None) -> RenderOutput:
+           sh_dir_transform=None, device=None, compile: bool | None = None, need_top: bool = True,
+           method: str = "auto", base_rgb=None, band_gain=None) -> RenderOutput:
     """Render Gaussians through ``camera``.
 
     ``covars`` (N,3,3) replaces quats+scales when given. ``sh_dir_transform``
-    (3x3) multiplies the world view direction before SH evaluation. ``compile``
-    picks the torch.compile compositing kernel (default: env PVFX_RENDER_COMPILE=1).
+    (3x3) multiplies the world view direction before SH evaluation. ``base_rgb``
+    (N,3) replaces the view-independent colour and ``band_gain`` (N,) scales the
+    view-dependent SH bands (recoloured splats). ``method`` picks the compositor
+    ('tiles', 'pixels'; 'auto' estimates which does less work: both give the same
+    image). ``need_top=False`` skips the dominant-Gaussian map (``top_id`` is
+    then -1). ``compile`` picks the torch.compile tile kernel (default: env
+    PVFX_RENDER_COMPILE=1).
     """
-    device = torch.device(device) if device is not None else _default_device(means, sh, covars)
-    means_t = _as_tensor(means, device, "means", (3,), None)
-    n = means_t.shape[0]
-    opac = _float_tensor(opacities, device).reshape(-1)
-    if opac.shape[0] != n:
-        raise ValueError(f"opacities has {opac.shape[0]} values but means has {n} rows")
-    sh_t = _float_tensor(sh, device)
-    if sh_t.dim() == 2 and sh_t.shape[1] == 3:
-        sh_t = sh_t[:, None, :]
-    if sh_t.dim() != 3 or sh_t.shape[0] != n or sh_t.shape[2] != 3:
-        raise ValueError(f"sh must have shape (N, K, 3) with N={n}, got {tuple(sh_t.shape)}")
-    sh_degree(sh_t.shape[1])
-    if covars is not None:
-        cov_t = _as_tensor(covars, device, "covars", (3, 3), n)
-        quats_t = scales_t = None
-    else:
-        quats_t = _as_tensor(quats, device, "quats", (4,), n)
-        scales_t = _as_tensor(scales, device, "scales", (3,), n)
-        cov_t = None
-    bg = torch.as_tensor(np.asarray(background, dtype=np.float32), device=device).reshape(3)
-    H, W = camera.height, camera.width
-    viewmat = torch.as_tensor(camera.viewmat, dtype=torch.float32, device=device)
-    K = torch.as_tensor(camera.K, dtype=torch.float32, device=device)
-
+    g = gaussian_inputs(means, quats, scales, opacities, sh, covars=covars, device=device, base_rgb=base_rgb,
+                        band_gain=band_gain)
     with torch.no_grad():
-        proj = project(means_t, opac, viewmat, K, W, H, quats=quats_t, scales=scales_t, covars=cov_t)
-        bins = bin_gaussians(proj.means2d, proj.cov2d, proj.conic, proj.q_max, proj.depth, W, H)
-        if bins.pair_gauss.numel() == 0:
-            rgb = bg.expand(H, W, 3).clone()
-            zeros = torch.zeros(H, W, device=device)
-            return RenderOutput(rgb, zeros, zeros.clone(), torch.full((H, W), -1, dtype=torch.long, device=device))
-        # Colour only the Gaussians that landed in some tile.
-        used = torch.zeros(proj.index.numel(), dtype=torch.bool, device=device)
-        used.index_fill_(0, bins.pair_gauss, True)
-        rows = used.nonzero().squeeze(1)
-        colors = torch.zeros(proj.index.numel(), 3, device=device)
-        src = proj.index.index_select(0, rows)
-        dirs = None
-        if sh_t.shape[1] > 1:
-            cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
-            dirs = torch.nn.functional.normalize(means_t.index_select(0, src) - cam_pos, dim=-1)
-            if sh_dir_transform is not None:
-                m = _float_tensor(sh_dir_transform, device).reshape(3, 3)
-                dirs = dirs @ m.T
-        colors.index_copy_(0, rows, sh_to_rgb(sh_t.index_select(0, src), dirs))
-
-        rgb, t_final, depth_sum, top = composite(bins, proj.means2d, proj.conic, proj.opacity, colors, proj.depth,
-                                                 W, H, use_compile=compile_enabled(compile))
-        alpha = 1.0 - t_final
-        rgb = (rgb + t_final[..., None] * bg).clamp_(0.0, 1.0)
-        depth = torch.where(alpha > 1e-6, depth_sum / alpha.clamp_min(1e-6), 0.0)
-        top_id = torch.where(top >= 0, proj.index[top.clamp_min(0)], -1)
-    return RenderOutput(rgb.contiguous(), alpha.contiguous(), depth.contiguous(), top_id.contiguous())
+        splats = prepare(g, camera, sh_dir_transform)
+        H, W = camera.height, camera.width
+        if splats.n == 0:
+            zeros = torch.zeros(H, W, device=g.means.device)
+            rgb, t_final, top = torch.zeros(H, W, 3, device=g.means.device), zeros + 1.0, zeros.long() - 1
+            return finish(rgb, t_final, zeros, top, splats.index, background, g.means.device)
+        rgb, t_final, depth_sum, top, _ = composite_splats(splats, W, H, method=method, need_top=need_top,
+                                                           use_compile=compile_enabled(compile))
+        return finish(rgb, t_final, depth_sum, top, splats.index, background, g.means.device)
 
 
 def to_uint8(rgb) -> np.ndarray:
@@ -120,3 +109,6 @@ def to_uint8(rgb) -> np.ndarray:
     if isinstance(rgb, torch.Tensor):
         rgb = rgb.detach().cpu().numpy()
     return (np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+__all__ = ["RenderOutput", "render", "to_uint8", "composite_splats", "choose_method", "finish", "float_tensor"]

@@ -41,11 +41,23 @@ def sh_bases(dirs: torch.Tensor, degree: int) -> torch.Tensor:
     return torch.stack(out, -1)
 
 
-def sh_to_rgb(sh: torch.Tensor, dirs: torch.Tensor) -> torch.Tensor:
-    """(N,K,3) raw SH + (N,3) unit view directions -> (N,3) colour, C0*dc + ... + 0.5, clamped >= 0."""
+def sh_to_rgb(sh: torch.Tensor, dirs: torch.Tensor | None, base_rgb: torch.Tensor | None = None,
+              band_gain: torch.Tensor | None = None) -> torch.Tensor:
+    """(N,K,3) raw SH + (N,3) unit view directions -> (N,3) colour, C0*dc + ... + 0.5, clamped >= 0.
+
+    ``base_rgb`` (N,3) replaces the view-independent part C0*dc + 0.5 and ``band_gain`` (N,)
+    scales the view-dependent bands: a recoloured splat (see pvfx_mcp.animation.apply) without
+    building its SH block.
+    """
     degree = sh_degree(sh.shape[1])
+    if base_rgb is None and band_gain is None:
+        if degree == 0:
+            return (SH_C0 * sh[:, 0, :] + 0.5).clamp_min(0.0)
+        return (torch.einsum("nk,nkc->nc", sh_bases(dirs, degree), sh) + 0.5).clamp_min(0.0)
+    base = SH_C0 * sh[:, 0, :] + 0.5 if base_rgb is None else base_rgb
     if degree == 0:
-        rgb = SH_C0 * sh[:, 0, :]
-    else:
-        rgb = torch.einsum("nk,nkc->nc", sh_bases(dirs, degree), sh)
-    return (rgb + 0.5).clamp_min(0.0)
+        return base.clamp_min(0.0)
+    bands = torch.einsum("nk,nkc->nc", sh_bases(dirs, degree)[:, 1:], sh[:, 1:])
+    if band_gain is not None:
+        bands = bands * band_gain[:, None]
+    return (base + bands).clamp_min(0.0)

@@ -1,0 +1,215 @@
+"""Static + moving layers: one cached pass per camera for what does not move, the moving splats merged in.
+
+In an animation only the selection moves: the rest of the scene has the same
+projection, colours, pair lists and composited pixels in every frame of a
+view. ``static_pass`` keeps all of that for one camera; ``render_over`` then
+prepares only the moving splats, finds the buckets (tiles or pixels) they touch,
+merges their pairs into those buckets' static lists by depth (both lists are
+front to back: one ``searchsorted``), recomposites just those buckets and takes
+every other pixel from the cached image. The result is the full render of
+static + moving, up to float rounding (tests compare them on real captures).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .binning import TILE, Bins, bin_splats
+from .camera import Camera
+from .composite import composite
+from .pixels import PixelPairs, composite_pixels, pixel_pairs
+from .render import RenderOutput, choose_method, finish
+from .splats import GaussianInputs, Splats, prepare
+
+
+@dataclass
+class StaticPass:
+    """The static layer for one camera: splats, sorted pair lists and the composited image."""
+
+    camera: Camera
+    method: str  # "tiles" or "pixels": the moving layers use the same buckets
+    splats: Splats
+    ids: torch.Tensor  # (V,) int64 caller's id of every static splat
+    bucket: torch.Tensor  # (M,) int32 tile or pixel of every pair, sorted
+    pair_splat: torch.Tensor  # (M,) int64
+    pair_alpha: torch.Tensor | None  # (M,) pixels only
+    bucket_start: torch.Tensor  # (B,) int64
+    bucket_end: torch.Tensor  # (B,) int64
+    rgb: torch.Tensor  # (H, W, 3) premultiplied, no background
+    t_final: torch.Tensor  # (H, W)
+    depth_sum: torch.Tensor  # (H, W)
+    top_ids: torch.Tensor  # (H, W) caller ids, -1 where none
+    has_top: bool
+
+    @property
+    def width(self) -> int:
+        return self.camera.width
+
+    @property
+    def height(self) -> int:
+        return self.camera.height
+
+    def nbytes(self) -> int:
+        tensors = [self.ids, self.bucket, self.pair_splat, self.bucket_start, self.bucket_end, self.rgb,
+                   self.t_final, self.depth_sum, self.top_ids, *(getattr(self.splats, f) for f in
+                                                                  ("index", "means2d", "cov2d", "conic", "q_max",
+                                                                   "depth", "opacity", "colors"))]
+        if self.pair_alpha is not None:
+            tensors.append(self.pair_alpha)
+        return sum(t.numel() * t.element_size() for t in tensors)
+
+
+def _n_buckets(method: str, width: int, height: int) -> int:
+    if method == "pixels":
+        return width * height
+    return ((width + TILE - 1) // TILE) * ((height + TILE - 1) // TILE)
+
+
+def _lists(splats: Splats, method: str, width: int, height: int):
+    """(bucket (M,) int32, splat (M,) int64, alpha (M,) or None) sorted by bucket, front to back within."""
+    if method == "pixels":
+        pairs = pixel_pairs(splats, width, height)
+        return pairs.pixel, pairs.splat.long(), pairs.alpha
+    bins = bin_splats(splats, width, height)
+    return bins.pair_tiles().int(), bins.pair_gauss, None
+
+
+def _ranges(bucket: torch.Tensor, n_buckets: int):
+    counts = torch.bincount(bucket.long(), minlength=n_buckets)[:n_buckets]
+    end = torch.cumsum(counts, 0)
+    return end - counts, end
+
+
+def _composite(method, splats: Splats, bucket, splat, alpha, width, height, need_top):
+    if method == "pixels":
+        pairs = PixelPairs(bucket.int(), splat.int(), alpha)
+        return composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top)
+    tiles_x = (width + TILE - 1) // TILE
+    tiles_y = (height + TILE - 1) // TILE
+    start, end = _ranges(bucket, tiles_x * tiles_y)
+    bins = Bins(tiles_x, tiles_y, splat.long(), start, end)
+    return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width, height,
+                     need_top=need_top)
+
+
+def static_pass(g: GaussianInputs, camera: Camera, sh_dir_transform=None, ids: torch.Tensor | None = None,
+                method: str = "auto", need_top: bool = True) -> StaticPass:
+    """Prepare, bin and composite the static Gaussians ``g`` once for ``camera``."""
+    device = g.means.device
+    W, H = camera.width, camera.height
+    with torch.no_grad():
+        splats = prepare(g, camera, sh_dir_transform)
+        if method == "auto":
+            method = choose_method(splats, W, H)
+        ids_all = ids.to(device) if ids is not None else torch.arange(g.n, device=device)
+        splat_ids = ids_all.index_select(0, splats.index)
+        bucket, splat, alpha = _lists(splats, method, W, H)
+        start, end = _ranges(bucket, _n_buckets(method, W, H))
+        rgb, t_final, depth_sum, top = _composite(method, splats, bucket, splat, alpha, W, H, need_top)
+        top_ids = torch.where(top >= 0, splat_ids[top.clamp_min(0)], -1) if splat_ids.numel() else top
+    return StaticPass(camera, method, splats, splat_ids, bucket, splat, alpha, start, end, rgb, t_final, depth_sum,
+                      top_ids, need_top)
+
+
+def _expand_ranges(start: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+    """Concatenated aranges [start_i, start_i + count_i)."""
+    total = int(count.sum())
+    if total == 0:
+        return torch.zeros(0, dtype=torch.long, device=start.device)
+    first = torch.cumsum(count, 0) - count
+    owner = torch.repeat_interleave(torch.arange(count.numel(), device=start.device), count)
+    return start.index_select(0, owner) + torch.arange(total, device=start.device) - first.index_select(0, owner)
+
+
+def _keys(bucket: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+    """int64 (bucket, depth) keys that sort like the pair lists (depth > 0: its float bits order it)."""
+    return (bucket.long() << 31) | depth.view(torch.int32).long()
+
+
+def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0, 0.0), sh_dir_transform=None,
+                ids: torch.Tensor | None = None, need_top: bool = True) -> RenderOutput:
+    """The static pass with ``moving`` Gaussians merged in: the same image as rendering both together.
+
+    ``ids`` (N,) names the moving Gaussians in ``top_id`` (default: their rows 0..N-1; give ids that
+    do not clash with the static pass's). ``need_top`` needs a static pass made with ``need_top=True``.
+    """
+    cam = static.camera
+    W, H = cam.width, cam.height
+    device = static.rgb.device
+    if need_top and not static.has_top:
+        raise ValueError("need_top=True needs a static pass built with need_top=True")
+    with torch.no_grad():
+        ms = prepare(moving, cam, sh_dir_transform)
+        if ms.n == 0:
+            return _finish_static(static, background)
+        m_ids = (ids.to(device) if ids is not None else torch.arange(moving.n, device=device)).index_select(0, ms.index)
+        m_bucket, m_splat, m_alpha = _lists(ms, static.method, W, H)
+        if m_bucket.numel() == 0:
+            return _finish_static(static, background)
+        dirty = torch.unique_consecutive(m_bucket.long())
+        s_idx = _expand_ranges(static.bucket_start.index_select(0, dirty),
+                               (static.bucket_end - static.bucket_start).index_select(0, dirty))
+        s_bucket = static.bucket.index_select(0, s_idx)
+        s_splat = static.pair_splat.index_select(0, s_idx)
+        # Only the static splats these buckets use join the moving ones in one table (rows renumbered).
+        used = torch.zeros(static.splats.n, dtype=torch.bool, device=device)
+        used[s_splat] = True
+        rows = used.nonzero().squeeze(1)
+        renumber = torch.cumsum(used, 0) - 1
+        s_local = renumber.index_select(0, s_splat)
+        table = _cat(static.splats.take(rows), ms)
+        table_ids = torch.cat([static.ids.index_select(0, rows), m_ids])
+        # Merge the two front-to-back lists (ties: static first, as if rendered in one call after it).
+        ks = _keys(s_bucket, static.splats.depth.index_select(0, s_splat))
+        km = _keys(m_bucket, ms.depth.index_select(0, m_splat))
+        pos_m = torch.searchsorted(ks, km, right=True) + torch.arange(km.numel(), device=device)
+        total = ks.numel() + km.numel()
+        is_m = torch.zeros(total, dtype=torch.bool, device=device)
+        is_m[pos_m] = True
+        pos_s = (~is_m).nonzero().squeeze(1)
+        bucket = torch.empty(total, dtype=torch.int32, device=device)
+        splat = torch.empty(total, dtype=torch.long, device=device)
+        bucket[pos_s], bucket[pos_m] = s_bucket, m_bucket.int()
+        splat[pos_s], splat[pos_m] = s_local, m_splat + rows.numel()
+        alpha = None
+        if static.method == "pixels":
+            alpha = torch.empty(total, device=device)
+            alpha[pos_s], alpha[pos_m] = static.pair_alpha.index_select(0, s_idx), m_alpha
+        rgb, t_final, depth_sum, top = _composite(static.method, table, bucket, splat, alpha, W, H, need_top)
+        mask = _dirty_pixels(static.method, dirty, W, H)
+        rgb = torch.where(mask[..., None], rgb, static.rgb)
+        t_final = torch.where(mask, t_final, static.t_final)
+        depth_sum = torch.where(mask, depth_sum, static.depth_sum)
+        if need_top:
+            new_top = torch.where(top >= 0, table_ids[top.clamp_min(0)], -1)
+            top_ids = torch.where(mask, new_top, static.top_ids)
+        else:
+            top_ids = torch.full((H, W), -1, dtype=torch.long, device=device)
+        return finish(rgb, t_final, depth_sum, top_ids, torch.zeros(0, dtype=torch.long, device=device), background,
+                      device, top_is_id=True)
+
+
+def _finish_static(static: StaticPass, background) -> RenderOutput:
+    return finish(static.rgb, static.t_final, static.depth_sum, static.top_ids, torch.zeros(0, dtype=torch.long),
+                  background, static.rgb.device, top_is_id=True)
+
+
+def _cat(a: Splats, b: Splats) -> Splats:
+    fields = ("index", "means2d", "cov2d", "conic", "q_max", "depth", "opacity", "colors")
+    return Splats(*(torch.cat([getattr(a, f), getattr(b, f)]) for f in fields))
+
+
+def _dirty_pixels(method: str, dirty: torch.Tensor, width: int, height: int) -> torch.Tensor:
+    """(H, W) bool: the pixels of the recomposited buckets."""
+    if method == "pixels":
+        m = torch.zeros(width * height, dtype=torch.bool, device=dirty.device)
+        m[dirty] = True
+        return m.reshape(height, width)
+    tiles_x = (width + TILE - 1) // TILE
+    tiles_y = (height + TILE - 1) // TILE
+    t = torch.zeros(tiles_x * tiles_y, dtype=torch.bool, device=dirty.device)
+    t[dirty] = True
+    full = t.reshape(tiles_y, 1, tiles_x, 1).expand(tiles_y, TILE, tiles_x, TILE).reshape(tiles_y * TILE, tiles_x * TILE)
+    return full[:height, :width]

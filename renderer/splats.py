@@ -1,0 +1,158 @@
+"""Screen-space splats: Gaussians projected, coloured and depth-sorted for one camera.
+
+This is what both compositors consume and what the static-layer cache keeps per
+camera. ``prepare`` runs projection (culling included), sorts the survivors
+front to back once, and evaluates their colour (SH at the view direction, or a
+recoloured base plus damped view-dependent bands).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .camera import Camera
+from .projection import project
+from .sh import sh_degree, sh_to_rgb
+
+
+@dataclass
+class Splats:
+    """One row per visible Gaussian, front to back."""
+
+    index: torch.Tensor  # (V,) int64 row in the input arrays
+    means2d: torch.Tensor  # (V, 2) pixels
+    cov2d: torch.Tensor  # (V, 3) dilated covariance xx, xy, yy
+    conic: torch.Tensor  # (V, 3) inverse of cov2d: a, b, c
+    q_max: torch.Tensor  # (V,) visible where q <= q_max
+    depth: torch.Tensor  # (V,) camera z, non-decreasing
+    opacity: torch.Tensor  # (V,)
+    colors: torch.Tensor  # (V, 3) >= 0
+
+    @property
+    def n(self) -> int:
+        return int(self.index.numel())
+
+    def take(self, rows: torch.Tensor) -> "Splats":
+        """A subset of rows (keep them in increasing order to stay depth-sorted)."""
+        return Splats(*(getattr(self, f).index_select(0, rows) for f in _FIELDS))
+
+    @staticmethod
+    def empty(device) -> "Splats":
+        z = torch.zeros(0, device=device)
+        return Splats(torch.zeros(0, dtype=torch.long, device=device), z.reshape(0, 2), z.reshape(0, 3),
+                      z.reshape(0, 3), z, z.clone(), z.clone(), z.reshape(0, 3))
+
+
+_FIELDS = ("index", "means2d", "cov2d", "conic", "q_max", "depth", "opacity", "colors")
+
+
+def default_device(*arrays) -> torch.device:
+    for a in arrays:
+        if isinstance(a, torch.Tensor):
+            return a.device
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def float_tensor(x, device) -> torch.Tensor:
+    """float32 tensor on ``device``; numpy input is shared when possible.
+
+    torch.from_numpy warns on read-only arrays (frames share read-only views of the
+    scene on purpose): those are copied once, which is cheap next to a render.
+    """
+    if not isinstance(x, torch.Tensor):
+        a = np.asarray(x, dtype=np.float32)
+        if not a.flags.writeable:
+            a = a.copy()
+        x = torch.from_numpy(a)
+    return x.to(device=device, dtype=torch.float32)
+
+
+def _as_tensor(x, device, name: str, shape_tail: tuple, n: int | None) -> torch.Tensor:
+    t = float_tensor(x, device)
+    if t.dim() != 1 + len(shape_tail) or tuple(t.shape[1:]) != shape_tail:
+        raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}), got {tuple(t.shape)}")
+    if n is not None and t.shape[0] != n:
+        raise ValueError(f"{name} has {t.shape[0]} rows but means has {n}")
+    return t
+
+
+@dataclass
+class GaussianInputs:
+    """Validated render inputs as float32 tensors on one device."""
+
+    means: torch.Tensor
+    opacities: torch.Tensor
+    sh: torch.Tensor
+    quats: torch.Tensor | None
+    scales: torch.Tensor | None
+    covars: torch.Tensor | None
+    base_rgb: torch.Tensor | None = None  # (N, 3) replaces the DC colour (recoloured splats)
+    band_gain: torch.Tensor | None = None  # (N,) scales the view-dependent bands
+
+    @property
+    def n(self) -> int:
+        return int(self.means.shape[0])
+
+
+def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=None, base_rgb=None,
+                    band_gain=None) -> GaussianInputs:
+    """Check shapes and move everything to one device (see ``render`` for the meaning of each)."""
+    device = torch.device(device) if device is not None else default_device(means, sh, covars)
+    means_t = _as_tensor(means, device, "means", (3,), None)
+    n = means_t.shape[0]
+    opac = float_tensor(opacities, device).reshape(-1)
+    if opac.shape[0] != n:
+        raise ValueError(f"opacities has {opac.shape[0]} values but means has {n} rows")
+    sh_t = float_tensor(sh, device)
+    if sh_t.dim() == 2 and sh_t.shape[1] == 3:
+        sh_t = sh_t[:, None, :]
+    if sh_t.dim() != 3 or sh_t.shape[0] != n or sh_t.shape[2] != 3:
+        raise ValueError(f"sh must have shape (N, K, 3) with N={n}, got {tuple(sh_t.shape)}")
+    sh_degree(sh_t.shape[1])
+    if covars is not None:
+        cov_t, quats_t, scales_t = _as_tensor(covars, device, "covars", (3, 3), n), None, None
+    else:
+        quats_t = _as_tensor(quats, device, "quats", (4,), n)
+        scales_t = _as_tensor(scales, device, "scales", (3,), n)
+        cov_t = None
+    rgb_t = _as_tensor(base_rgb, device, "base_rgb", (3,), n) if base_rgb is not None else None
+    gain_t = float_tensor(band_gain, device).reshape(-1) if band_gain is not None else None
+    if gain_t is not None and gain_t.shape[0] != n:
+        raise ValueError(f"band_gain has {gain_t.shape[0]} values but means has {n} rows")
+    return GaussianInputs(means_t, opac, sh_t, quats_t, scales_t, cov_t, rgb_t, gain_t)
+
+
+def camera_tensors(camera: Camera, device):
+    viewmat = torch.as_tensor(camera.viewmat, dtype=torch.float32, device=device)
+    K = torch.as_tensor(camera.K, dtype=torch.float32, device=device)
+    return viewmat, K
+
+
+def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
+    """Project, depth-sort and colour ``g`` for ``camera``."""
+    device = g.means.device
+    if g.n == 0:
+        return Splats.empty(device)
+    viewmat, K = camera_tensors(camera, device)
+    p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
+                covars=g.covars)
+    # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
+    order = torch.sort(p.depth.view(torch.int32)).indices
+    index = p.index.index_select(0, order)
+    sh = g.sh.index_select(0, index)
+    dirs = None
+    if sh.shape[1] > 1:
+        cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
+        dirs = torch.nn.functional.normalize(g.means.index_select(0, index) - cam_pos, dim=-1)
+        if sh_dir_transform is not None:
+            m = float_tensor(sh_dir_transform, device).reshape(3, 3)
+            dirs = dirs @ m.T
+    base = g.base_rgb.index_select(0, index) if g.base_rgb is not None else None
+    gain = g.band_gain.index_select(0, index) if g.band_gain is not None else None
+    colors = sh_to_rgb(sh, dirs, base_rgb=base, band_gain=gain)
+    pick = lambda t: t.index_select(0, order)  # noqa: E731
+    return Splats(index, pick(p.means2d), pick(p.cov2d), pick(p.conic), pick(p.q_max), pick(p.depth),
+                  pick(p.opacity), colors)
