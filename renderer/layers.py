@@ -20,8 +20,9 @@ from .binning import TILE, Bins, bin_splats
 from .camera import Camera
 from .composite import composite
 from .pixels import PixelPairs, composite_pixels, pixel_pairs
-from .render import RenderOutput, choose_method, finish
+from .render import RenderOutput, choose_method, composite_splats, finish
 from .splats import GaussianInputs, Splats, prepare
+from .timing import stage
 
 
 @dataclass
@@ -69,6 +70,11 @@ def _n_buckets(method: str, width: int, height: int) -> int:
 
 def _lists(splats: Splats, method: str, width: int, height: int):
     """(bucket (M,) int32, splat (M,) int64, alpha (M,) or None) sorted by bucket, front to back within."""
+    with stage("binning"):
+        return _lists_untimed(splats, method, width, height)
+
+
+def _lists_untimed(splats: Splats, method: str, width: int, height: int):
     if method == "pixels":
         pairs = pixel_pairs(splats, width, height)
         return pairs.pixel, pairs.splat.long(), pairs.alpha
@@ -83,6 +89,11 @@ def _ranges(bucket: torch.Tensor, n_buckets: int):
 
 
 def _composite(method, splats: Splats, bucket, splat, alpha, width, height, need_top):
+    with stage("compositing"):
+        return _composite_untimed(method, splats, bucket, splat, alpha, width, height, need_top)
+
+
+def _composite_untimed(method, splats: Splats, bucket, splat, alpha, width, height, need_top):
     if method == "pixels":
         pairs = PixelPairs(bucket.int(), splat.int(), alpha)
         return composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top)
@@ -145,38 +156,14 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
         if ms.n == 0:
             return _finish_static(static, background)
         m_ids = (ids.to(device) if ids is not None else torch.arange(moving.n, device=device)).index_select(0, ms.index)
+        if static.splats.n == 0:  # everything moves: a plain render of the moving splats
+            rgb, t_final, depth_sum, top, _ = composite_splats(ms, W, H, need_top=need_top)
+            return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
         m_bucket, m_splat, m_alpha = _lists(ms, static.method, W, H)
         if m_bucket.numel() == 0:
             return _finish_static(static, background)
-        dirty = torch.unique_consecutive(m_bucket.long())
-        s_idx = _expand_ranges(static.bucket_start.index_select(0, dirty),
-                               (static.bucket_end - static.bucket_start).index_select(0, dirty))
-        s_bucket = static.bucket.index_select(0, s_idx)
-        s_splat = static.pair_splat.index_select(0, s_idx)
-        # Only the static splats these buckets use join the moving ones in one table (rows renumbered).
-        used = torch.zeros(static.splats.n, dtype=torch.bool, device=device)
-        used[s_splat] = True
-        rows = used.nonzero().squeeze(1)
-        renumber = torch.cumsum(used, 0) - 1
-        s_local = renumber.index_select(0, s_splat)
-        table = _cat(static.splats.take(rows), ms)
-        table_ids = torch.cat([static.ids.index_select(0, rows), m_ids])
-        # Merge the two front-to-back lists (ties: static first, as if rendered in one call after it).
-        ks = _keys(s_bucket, static.splats.depth.index_select(0, s_splat))
-        km = _keys(m_bucket, ms.depth.index_select(0, m_splat))
-        pos_m = torch.searchsorted(ks, km, right=True) + torch.arange(km.numel(), device=device)
-        total = ks.numel() + km.numel()
-        is_m = torch.zeros(total, dtype=torch.bool, device=device)
-        is_m[pos_m] = True
-        pos_s = (~is_m).nonzero().squeeze(1)
-        bucket = torch.empty(total, dtype=torch.int32, device=device)
-        splat = torch.empty(total, dtype=torch.long, device=device)
-        bucket[pos_s], bucket[pos_m] = s_bucket, m_bucket.int()
-        splat[pos_s], splat[pos_m] = s_local, m_splat + rows.numel()
-        alpha = None
-        if static.method == "pixels":
-            alpha = torch.empty(total, device=device)
-            alpha[pos_s], alpha[pos_m] = static.pair_alpha.index_select(0, s_idx), m_alpha
+        with stage("binning"):
+            dirty, table, table_ids, bucket, splat, alpha = _merge(static, ms, m_ids, m_bucket, m_splat, m_alpha)
         rgb, t_final, depth_sum, top = _composite(static.method, table, bucket, splat, alpha, W, H, need_top)
         mask = _dirty_pixels(static.method, dirty, W, H)
         rgb = torch.where(mask[..., None], rgb, static.rgb)
@@ -189,6 +176,40 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
             top_ids = torch.full((H, W), -1, dtype=torch.long, device=device)
         return finish(rgb, t_final, depth_sum, top_ids, torch.zeros(0, dtype=torch.long, device=device), background,
                       device, top_is_id=True)
+
+
+def _merge(static: StaticPass, ms: Splats, m_ids, m_bucket, m_splat, m_alpha):
+    """The static pairs of the buckets the moving pairs touch, merged with them front to back, over one
+    splat table (the static splats those buckets use, renumbered, then the moving ones)."""
+    device = ms.means2d.device
+    dirty = torch.unique_consecutive(m_bucket.long())
+    s_idx = _expand_ranges(static.bucket_start.index_select(0, dirty),
+                           (static.bucket_end - static.bucket_start).index_select(0, dirty))
+    s_bucket = static.bucket.index_select(0, s_idx)
+    s_splat = static.pair_splat.index_select(0, s_idx)
+    used = torch.zeros(static.splats.n, dtype=torch.bool, device=device)
+    used[s_splat] = True
+    rows = used.nonzero().squeeze(1)
+    s_local = (torch.cumsum(used, 0) - 1).index_select(0, s_splat)
+    table = _cat(static.splats.take(rows), ms)
+    table_ids = torch.cat([static.ids.index_select(0, rows), m_ids])
+    # Both lists are sorted by (bucket, depth); ties go static first, as if drawn in one call after it.
+    ks = _keys(s_bucket, static.splats.depth.index_select(0, s_splat))
+    km = _keys(m_bucket, ms.depth.index_select(0, m_splat))
+    pos_m = torch.searchsorted(ks, km, right=True) + torch.arange(km.numel(), device=device)
+    total = ks.numel() + km.numel()
+    is_m = torch.zeros(total, dtype=torch.bool, device=device)
+    is_m[pos_m] = True
+    pos_s = (~is_m).nonzero().squeeze(1)
+    bucket = torch.empty(total, dtype=torch.int32, device=device)
+    splat = torch.empty(total, dtype=torch.long, device=device)
+    bucket[pos_s], bucket[pos_m] = s_bucket, m_bucket.int()
+    splat[pos_s], splat[pos_m] = s_local, m_splat + rows.numel()
+    alpha = None
+    if static.method == "pixels":
+        alpha = torch.empty(total, device=device)
+        alpha[pos_s], alpha[pos_m] = static.pair_alpha.index_select(0, s_idx), m_alpha
+    return dirty, table, table_ids, bucket, splat, alpha
 
 
 def _finish_static(static: StaticPass, background) -> RenderOutput:

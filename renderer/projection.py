@@ -113,11 +113,13 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
 
 
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
-            width: int, height: int, quats=None, scales=None, covars=None) -> Projected:
-    """Cull (near plane, opacity, conservative frustum), then EWA-project the survivors."""
+            width: int, height: int, quats=None, scales=None, covars=None, include=None) -> Projected:
+    """Cull (near plane, opacity, conservative frustum, ``include`` (N,) bool), then EWA-project the survivors."""
     means_c = camera_space(means, camera_viewmat)
     z = means_c[:, 2]
     keep = (z > NEAR_PLANE) & (opacities >= MIN_ALPHA)
+    if include is not None:
+        keep &= include
     # Conservative frustum test before the covariance work: a Gaussian's 3.33-sigma
     # ball (largest axis) must reach the image. sqrt(trace) bounds the largest sigma.
     if covars is not None:

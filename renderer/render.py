@@ -12,6 +12,7 @@ from .camera import Camera
 from .composite import compile_enabled, composite
 from .pixels import composite_pixels, estimate_pairs, pixel_pairs
 from .splats import Splats, float_tensor, gaussian_inputs, prepare
+from .timing import stage
 
 METHODS = ("auto", "tiles", "pixels")
 # The pixel-list path holds about 40 bytes per covered pair: above this it would need gigabytes.
@@ -53,11 +54,15 @@ def composite_splats(splats: Splats, width: int, height: int, method: str = "aut
     if method == "auto":
         method = choose_method(splats, width, height)
     if method == "pixels":
-        pairs = pixel_pairs(splats, width, height)
-        return (*composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top), method)
-    bins = bin_splats(splats, width, height)
-    return (*composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
-                       height, use_compile=use_compile, need_top=need_top), method)
+        with stage("binning"):
+            pairs = pixel_pairs(splats, width, height)
+        with stage("compositing"):
+            return (*composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top), method)
+    with stage("binning"):
+        bins = bin_splats(splats, width, height)
+    with stage("compositing"):
+        return (*composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
+                           height, use_compile=use_compile, need_top=need_top), method)
 
 
 def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: bool = False) -> RenderOutput:

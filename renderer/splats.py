@@ -16,6 +16,7 @@ import torch
 from .camera import Camera
 from .projection import project
 from .sh import sh_degree, sh_to_rgb
+from .timing import stage
 
 
 @dataclass
@@ -91,6 +92,7 @@ class GaussianInputs:
     covars: torch.Tensor | None
     base_rgb: torch.Tensor | None = None  # (N, 3) replaces the DC colour (recoloured splats)
     band_gain: torch.Tensor | None = None  # (N,) scales the view-dependent bands
+    include: torch.Tensor | None = None  # (N,) bool: only these are drawn (None: all)
 
     @property
     def n(self) -> int:
@@ -98,7 +100,7 @@ class GaussianInputs:
 
 
 def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=None, base_rgb=None,
-                    band_gain=None) -> GaussianInputs:
+                    band_gain=None, include=None) -> GaussianInputs:
     """Check shapes and move everything to one device (see ``render`` for the meaning of each)."""
     device = torch.device(device) if device is not None else default_device(means, sh, covars)
     means_t = _as_tensor(means, device, "means", (3,), None)
@@ -122,7 +124,12 @@ def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=Non
     gain_t = float_tensor(band_gain, device).reshape(-1) if band_gain is not None else None
     if gain_t is not None and gain_t.shape[0] != n:
         raise ValueError(f"band_gain has {gain_t.shape[0]} values but means has {n} rows")
-    return GaussianInputs(means_t, opac, sh_t, quats_t, scales_t, cov_t, rgb_t, gain_t)
+    inc_t = None
+    if include is not None:
+        inc_t = torch.as_tensor(include, device=device).reshape(-1).bool()
+        if inc_t.shape[0] != n:
+            raise ValueError(f"include has {inc_t.shape[0]} values but means has {n} rows")
+    return GaussianInputs(means_t, opac, sh_t, quats_t, scales_t, cov_t, rgb_t, gain_t, inc_t)
 
 
 def camera_tensors(camera: Camera, device):
@@ -137,11 +144,18 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
     if g.n == 0:
         return Splats.empty(device)
     viewmat, K = camera_tensors(camera, device)
-    p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
-                covars=g.covars)
-    # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
-    order = torch.sort(p.depth.view(torch.int32)).indices
-    index = p.index.index_select(0, order)
+    with stage("projection"):
+        p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
+                    covars=g.covars, include=g.include)
+        # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
+        order = torch.sort(p.depth.view(torch.int32)).indices
+        index = p.index.index_select(0, order)
+    with stage("sh colour"):
+        return _coloured(g, camera, p, order, index, sh_dir_transform)
+
+
+def _coloured(g: GaussianInputs, camera: Camera, p, order, index, sh_dir_transform) -> Splats:
+    device = g.means.device
     sh = g.sh.index_select(0, index)
     dirs = None
     if sh.shape[1] > 1:

@@ -6,12 +6,15 @@ unselected Gaussians are untouched.
 
 Faithful motion: a Gaussian's covariance follows the local deformation of the
 centres field, Sigma' = J Sigma J^T, with J the field's Jacobian at the
-Gaussian's rest centre, measured by forward finite differences (3 extra
-``centers`` evaluations per batch of times, step h = 1e-3 x the selection's
-largest extent or its distance from the origin, whichever is larger;
-``ctx_xyz`` = the rest pose so ``ctx`` is unchanged). The new
-covariance is turned back into quats + linear scales (SVD of J R S), so frames
-stay plain ``GaussianCloud``s that also export as PLY.
+Gaussian's rest centre, measured by forward finite differences along an
+orthonormal basis (up to 3 extra ``centers`` evaluations per batch of times,
+step h = 1e-3 x the selection's largest extent or its distance from the origin,
+whichever is larger; ``ctx_xyz`` = the rest pose so ``ctx`` is unchanged).
+``pvfx_mcp.animation.motion`` evaluates them and skips the per-Gaussian
+Jacobian where one affine map moves the whole selection. For exports the new
+covariance is turned back into quats + linear scales (eigen-decomposition of
+J R S S R^T J^T), so frames stay plain ``GaussianCloud``s that also export as
+PLY; previews hand the covariance to the renderer directly (``pvfx_mcp.view``).
 
 Guards (documented behaviour, see ``stabilise_jacobians``):
 - non-finite J -> identity;
@@ -54,7 +57,7 @@ FD_STEP_REL = 1e-3  # finite-difference step, relative to the selection's larges
 J_SINGULAR_MIN = 1.0 / 20.0
 J_SINGULAR_MAX = 20.0
 J_ZERO_NORM = 1e-4
-J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the rest covariance  # ||J||_F below this: the field does not depend on xyz
+J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the rest covariance
 SH_DAMP_FULL_CHANGE = 0.25  # mean channel change that removes the view-dependent bands
 COLOR_CHANGED_EPS = 1e-6
 DEFAULT_BATCH = 8  # times per executor call
@@ -196,22 +199,45 @@ def apply_frame(
 
     ``frame_fields`` holds any of "centers" (M,3), "colors" (M,3), "opacities" (M,)
     for the M selected Gaussians (missing = unchanged). ``jacobians`` (M,3,3),
-    when given, transforms the selected covariances. Arrays the frame does not
-    change are shared read-only with ``rest_cloud``.
+    when given, transforms the selected covariances (after ``stabilise_jacobians``).
+    Arrays the frame does not change are shared read-only with ``rest_cloud``.
     """
     idx = selection_index(mask, rest_cloud.n)
+    J = stabilise_jacobians(jacobians) if jacobians is not None else None
+    return frame_cloud(rest_cloud, idx, frame_fields, J, rest_rgb)
+
+
+def changed_shapes(J: np.ndarray) -> np.ndarray | bool:
+    """Which Gaussians a finished covariance map reshapes: near-identity maps (translations, up to
+    finite-difference noise) keep the rest shape bit for bit. (M,) for per-Gaussian maps, a bool for one map."""
+    if J.ndim == 2:
+        return bool(np.abs(J - np.eye(3)).max() > J_IDENTITY_TOL)
+    return np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
+
+
+def render_colours(rest_sh_dc: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray):
+    """The recolouring of ``recolour_sh`` as render inputs, without building SH blocks:
+    (base colour (M,3) replacing C0 * dc + 0.5 where a channel changed, band gain (M,))."""
+    new_rgb = np.clip(np.asarray(new_rgb, np.float32), 0.0, 1.0)
+    delta = np.abs(new_rgb - rest_rgb)
+    base = np.where(delta > COLOR_CHANGED_EPS, new_rgb, SH_C0 * rest_sh_dc + 0.5).astype(np.float32)
+    gain = np.clip(1.0 - delta.mean(axis=1) / SH_DAMP_FULL_CHANGE, 0.0, 1.0).astype(np.float32)
+    return base, gain
+
+
+def frame_cloud(rest_cloud: GaussianCloud, idx: np.ndarray, frame_fields: dict, J: np.ndarray | None,
+                rest_rgb: np.ndarray | None = None) -> GaussianCloud:
+    """``apply_frame`` with a finished covariance map: None, one (3,3) map, or (M,3,3) per Gaussian."""
     means, quats, scales = rest_cloud.means, rest_cloud.quats, rest_cloud.scales
     opac, sh = rest_cloud.opacities, rest_cloud.sh
     if "centers" in frame_fields:
         means = means.copy()
         means[idx] = frame_fields["centers"]
-    if jacobians is not None:
-        J = stabilise_jacobians(jacobians)
-        # Near-identity J (translations, up to finite-difference noise) keeps the rest shape bit for bit.
-        moved = np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
-        if moved.any():
-            sub = idx[moved]
-            q, s = transform_covariances(quats[sub], scales[sub], J[moved])
+    if J is not None:
+        moved = changed_shapes(J)
+        if np.any(moved):
+            sub = idx if J.ndim == 2 else idx[moved]
+            q, s = transform_covariances(quats[sub], scales[sub], J if J.ndim == 2 else J[moved])
             quats, scales = quats.copy(), scales.copy()
             quats[sub], scales[sub] = q, s
     if "opacities" in frame_fields:
@@ -254,35 +280,13 @@ def iter_frames(
     ``cloud`` is the whole scene in the canonical frame, ``mask`` the selection.
     Raises whatever the executor raises (FieldFailure / FieldRefused).
     """
-    idx = selection_index(mask, cloud.n)
-    rest = cloud.subset(idx)
-    xyz, rgb, alpha = frozen_inputs(rest)
-    moves = "centers" in program.functions
-    h = fd_step(xyz)
-    nbr = rest_neighbours(xyz.astype(np.float64)) if faithful and moves else None
+    from pvfx_mcp.animation.motion import Motion, RestPose
+
+    rest = RestPose(cloud, mask)
     for ts in _batches(times, batch):
-        frames = executor.evaluate(program, xyz, rgb, alpha, ts, duration, seed)
-        displaced = None
-        if faithful and moves and len(xyz):
-            displaced = []
-            for k in range(3):
-                shifted = xyz.copy()
-                shifted[:, k] += h
-                displaced.append(
-                    executor.evaluate(
-                        program, shifted, rgb, alpha, ts, duration, seed, functions=["centers"], ctx_xyz=xyz
-                    )
-                )
-        for j, fields in enumerate(frames):
-            J = None
-            if displaced is not None and "centers" in fields:
-                base = np.asarray(fields["centers"], np.float64)
-                J = jacobians_from_differences(base, [displaced[k][j].get("centers", base) for k in range(3)], h)
-                if nbr is not None:
-                    J = blend_to_identity(J, coherence_weights(J, xyz.astype(np.float64), base, nbr))
-            yield apply_frame(cloud, idx, fields, J, rest_rgb=rgb)
-
-
+        motion = Motion(rest, program, executor, ts, duration, seed, faithful=faithful)
+        for fields, J in zip(motion.frames, motion.covariance_maps()):
+            yield frame_cloud(cloud, rest.idx, fields, J, rest_rgb=rest.rgb)
 def animate_frames(
     cloud: GaussianCloud,
     mask: np.ndarray,

@@ -56,7 +56,8 @@ def parse_background(text: str) -> tuple[float, float, float]:
 
 def build_camera(scene: Scene, args: argparse.Namespace):
     """(camera, cloud to draw, sh_dir_transform) for the arguments."""
-    from pvfx_mcp.renderer import NAMED_VIEWS, Camera, frame_bbox_camera, orbit_camera
+    from pvfx_mcp.renderer import NAMED_VIEWS, Camera
+    from pvfx_mcp.view.framing import framed_camera, orbit_at
 
     width = 512 if args.width is None else args.width
     height = 512 if args.height is None else args.height
@@ -96,9 +97,9 @@ def build_camera(scene: Scene, args: argparse.Namespace):
         if args.distance is not None:
             if not args.distance > 0:
                 raise InvalidArgument(f"--distance must be > 0, got {args.distance}")
-            cam = orbit_camera((lo + hi) / 2, az, el, args.distance, width=width, height=height, fov_deg=args.fov)
+            cam = orbit_at((lo + hi) / 2, az, el, args.distance, width, height, fov_deg=args.fov)
         else:
-            cam = frame_bbox_camera(lo, hi, az, el, width, height, args.fov)
+            cam = framed_camera(az, el, lo, hi, width, height, fov_deg=args.fov)
     except ValueError as exc:
         raise InvalidArgument(str(exc)) from None
     return cam, scene.cloud, scene.frame.sh_dir_transform
@@ -106,14 +107,13 @@ def build_camera(scene: Scene, args: argparse.Namespace):
 
 def render_image(scene: Scene, args: argparse.Namespace) -> np.ndarray:
     """(H, W, 3) uint8."""
-    from pvfx_mcp.renderer import render, to_uint8
+    from pvfx_mcp.renderer import to_uint8
+    from pvfx_mcp.view import render_gaussians
 
     background = parse_background(args.background)
     cam, cloud, sh_dir = build_camera(scene, args)
-    out = render(
-        cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh, cam,
-        background=background, sh_dir_transform=sh_dir,
-    )
+    out = render_gaussians(cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh, cam,
+                           background=background, sh_dir_transform=sh_dir)
     return to_uint8(out.rgb)
 
 

@@ -209,15 +209,8 @@ def orbit(
     fov_deg: float = 40.0,
     up=(0.0, 0.0, 1.0),
 ) -> list:
-    """One ``renderer.Camera`` per frame circling ``target`` (canonical frame:
-    azimuth 0 = front, 90 = left). The last frame stops one step short of
-    ``turns`` full circles, so a looping video does not repeat a frame."""
-    from pvfx_mcp.renderer import orbit_camera
+    """One ``renderer.Camera`` per frame circling ``target`` (``view.orbit_path``: azimuth 0 = front,
+    90 = left; the last frame stops one step short of ``turns`` full circles)."""
+    from pvfx_mcp.view import orbit_path
 
-    if n_frames < 1:
-        raise InvalidArgument(f"n_frames must be >= 1, got {n_frames}")
-    step = 360.0 * float(turns) / n_frames
-    return [
-        orbit_camera(target, start_azimuth_deg + i * step, elevation_deg, distance, up, width, height, fov_deg)
-        for i in range(n_frames)
-    ]
+    return orbit_path(target, distance, elevation_deg, n_frames, turns, start_azimuth_deg, width, height, fov_deg, up)

@@ -199,6 +199,22 @@ def contact_sheet(
     ``col_headers`` fixes the column count when ``columns`` is not given
     (e.g. rows = hypotheses, columns = times); ``row_headers`` label rows.
     """
+    return laid_out_sheet(cells, columns, title=title, row_headers=row_headers, col_headers=col_headers,
+                          font_size=font_size, gap=gap)[0]
+
+
+def laid_out_sheet(
+    cells: Sequence[Cell | tuple[np.ndarray, str] | np.ndarray],
+    columns: int | None = None,
+    *,
+    title: str | None = None,
+    row_headers: Sequence[str] | None = None,
+    col_headers: Sequence[str] | None = None,
+    font_size: int | None = None,
+    gap: int = 4,
+) -> tuple[np.ndarray, SheetLayout, tuple[Box, ...]]:
+    """``contact_sheet`` plus its layout and where each cell's pixels landed (sheet coordinates), so a
+    pixel of the sheet maps back to a pixel of the cell's image."""
     items = [_as_cell(c) for c in cells]
     for it in items:
         _check_image(it.image)
@@ -216,9 +232,11 @@ def contact_sheet(
     draw = ImageDraw.Draw(sheet)
     f = font(fs)
     pad = max(2, fs // 3)
+    placed = []
     for it, ib, cb in zip(items, layout.image_boxes, layout.caption_boxes):
         h, w = it.image.shape[:2]
-        sheet.paste(Image.fromarray(it.image), (ib.x + (ib.w - w) // 2, ib.y + (ib.h - h) // 2))
+        placed.append(Box(ib.x + (ib.w - w) // 2, ib.y + (ib.h - h) // 2, w, h))
+        sheet.paste(Image.fromarray(it.image), (placed[-1].x, placed[-1].y))
         draw.rectangle([cb.x, cb.y, cb.x + cb.w - 1, cb.y + cb.h - 1], fill=CAPTION_BG)
         if it.label:
             text = fit_text(it.label, fs, cb.w - 2 * pad)
@@ -235,4 +253,4 @@ def contact_sheet(
         lines = _wrap_lines(str(text), fs, hb.w - 2 * pad, max_lines=max(1, hb.h // int(fs * 1.3)))
         draw.multiline_text((hb.x + hb.w // 2, hb.y + hb.h // 2), "\n".join(lines), font=f,
                             fill=HEADER_TEXT, anchor="mm", align="center")
-    return np.asarray(sheet)
+    return np.asarray(sheet), layout, tuple(placed)

@@ -30,6 +30,7 @@ class MarkedView:
     view: str
     image: np.ndarray  # (H, W, 3) uint8 with numbers drawn
     label_xy: dict[int, tuple[int, int]] = field(default_factory=dict)  # candidate id -> pixel of its number
+    camera: object = None  # the renderer.Camera it was drawn from
 
 
 def mark_colors(k: int) -> np.ndarray:
@@ -48,24 +49,24 @@ def tinted_dc(cloud: GaussianCloud, groups: list[np.ndarray], colors: np.ndarray
 
 def robust_bbox(points: np.ndarray, q: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Bounding box that ignores the outer ``q`` percent of points (floaters)."""
-    if len(points) < 50:
-        return points.min(0), points.max(0)
-    return np.percentile(points, q, axis=0), np.percentile(points, 100 - q, axis=0)
+    from pvfx_mcp.view import robust_bounds
+
+    return robust_bounds(points, q=q, min_points=50)
 
 
-def _render(cloud: GaussianCloud, sh, opacities, camera, background):
-    from pvfx_mcp.renderer import render, to_uint8
+def _render(cloud: GaussianCloud, sh, opacities, camera, background, need_top: bool):
+    from pvfx_mcp.renderer import to_uint8
+    from pvfx_mcp.view import render_gaussians
 
-    out = render(cloud.means, cloud.quats, cloud.scales, opacities, sh, camera, background=background)
+    out = render_gaussians(cloud.means, cloud.quats, cloud.scales, opacities, sh, camera, background=background,
+                           need_top=need_top)
     return to_uint8(out.rgb), out.top_id.cpu().numpy()
 
 
 def _camera(view: str, lo, hi, size: int):
-    from pvfx_mcp.renderer import NAMED_VIEWS, named_view_camera
+    from pvfx_mcp.view import MARKS_MARGIN, view_camera
 
-    if view not in NAMED_VIEWS:
-        raise InvalidArgument(f"unknown view {view!r}; valid names: {', '.join(NAMED_VIEWS)}")
-    return named_view_camera(view, lo, hi, width=size, height=size)
+    return view_camera(view, lo, hi, size, margin=MARKS_MARGIN)
 
 
 def _font(size: int):
@@ -129,7 +130,7 @@ def set_of_marks(cloud: GaussianCloud, cands: CandidateSet, views=MARK_VIEWS, si
     out = []
     for view in views:
         cam = _camera(view, lo, hi, size)
-        img_arr, top = _render(cloud, sh, cloud.opacities, cam, background)
+        img_arr, top = _render(cloud, sh, cloud.opacities, cam, background, need_top=True)
         img = Image.fromarray(img_arr)
         placed: dict[int, tuple[int, int]] = {}
         pix_label = np.where(top >= 0, cands.labels[np.clip(top, 0, None)], 0)
@@ -138,7 +139,7 @@ def set_of_marks(cloud: GaussianCloud, cands: CandidateSet, views=MARK_VIEWS, si
             if xy is not None:
                 placed[c.id] = xy
                 draw_number(img, xy, str(c.id), fs)
-        out.append(MarkedView(view, np.asarray(img), placed))
+        out.append(MarkedView(view, np.asarray(img), placed, cam))
     return out
 
 
@@ -146,6 +147,12 @@ def preview_images(cloud: GaussianCloud, mask, views=PREVIEW_VIEWS, size: int = 
                    background=(0.0, 0.0, 0.0), context: float = 0.35) -> list[tuple[str, np.ndarray]]:
     """The selection highlighted (tinted, fully shown) and the rest dimmed and faded, from views
     framed on the selection. ``context`` widens the frame by that fraction of the selection's size."""
+    return [(v, img) for v, img, _ in preview_views(cloud, mask, views, size, background, context)]
+
+
+def preview_views(cloud: GaussianCloud, mask, views=PREVIEW_VIEWS, size: int = 384,
+                  background=(0.0, 0.0, 0.0), context: float = 0.35) -> list[tuple[str, np.ndarray, object]]:
+    """``preview_images`` with each view's camera: (view, image, camera)."""
     mask = as_mask(mask, cloud.n)
     size = _size(size)
     if not mask.any():
@@ -162,8 +169,8 @@ def preview_images(cloud: GaussianCloud, mask, views=PREVIEW_VIEWS, size: int = 
         near = np.percentile(depth[mask], 1)
         fade = np.where(depth < near, 0.06, 0.4)
         opac = np.where(mask, cloud.opacities, cloud.opacities * fade).astype(np.float32)
-        img, _ = _render(cloud, sh, opac, cam, background)
-        out.append((view, img))
+        img, _ = _render(cloud, sh, opac, cam, background, need_top=False)
+        out.append((view, img, cam))
     return out
 
 

@@ -212,8 +212,8 @@ def _pixel(camera, u, v) -> tuple[int, int]:
 
 
 def _render_top_id(cloud: GaussianCloud, camera, sh_dir_transform=None):
-    from pvfx_mcp.renderer import render
+    from pvfx_mcp.view import render_gaussians
 
-    out = render(cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh, camera,
-                 sh_dir_transform=sh_dir_transform)
+    out = render_gaussians(cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh, camera,
+                           sh_dir_transform=sh_dir_transform, need_top=True)
     return out.top_id

@@ -5,9 +5,11 @@ from __future__ import annotations
 import base64
 import hashlib
 import functools
+import inspect
 import json
 import logging
 import math
+import threading
 from typing import Any, Awaitable, Callable
 
 import anyio
@@ -118,10 +120,18 @@ def tool_errors(fn: Callable[..., Awaitable[Any]]) -> Callable[..., Awaitable[An
 
 
 async def run_blocking(ctx: Context | None, work: Callable[..., Any], *args, **kwargs) -> Any:
-    """Run CPU-heavy core work off the event loop, forwarding progress to the client."""
+    """Run CPU-heavy core work off the event loop, forwarding progress to the client and honouring
+    cancellation.
+
+    ``progress`` (when the work takes it) reports to the client; ``should_stop`` (when the work takes
+    it) turns true once the client cancels (``notifications/cancelled``, a timeout, a dropped
+    connection): the thread cannot be interrupted, so the work checks it between steps and stops,
+    instead of running to completion for nobody.
+    """
+    cancelled = threading.Event()
 
     def progress(done: float, total: float, message: str) -> None:
-        if ctx is None:
+        if ctx is None or cancelled.is_set():
             return
         try:
             anyio.from_thread.run(ctx.report_progress, float(done), float(total), message)
@@ -130,4 +140,17 @@ async def run_blocking(ctx: Context | None, work: Callable[..., Any], *args, **k
 
     if "progress" in kwargs:
         kwargs["progress"] = progress
-    return await anyio.to_thread.run_sync(functools.partial(work, *args, **kwargs), abandon_on_cancel=True)
+    if _takes(work, "should_stop"):
+        kwargs["should_stop"] = cancelled.is_set
+    try:
+        return await anyio.to_thread.run_sync(functools.partial(work, *args, **kwargs), abandon_on_cancel=True)
+    except anyio.get_cancelled_exc_class():
+        cancelled.set()
+        raise
+
+
+def _takes(fn: Callable[..., Any], name: str) -> bool:
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False

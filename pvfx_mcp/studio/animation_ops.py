@@ -160,7 +160,10 @@ class AnimationOps:
                          hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
-                         progress: Progress = nop_progress) -> tuple[dict, list[ImageOut]]:
+                         progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
+        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells."""
+        progress = progress or nop_progress
+        should_stop = should_stop or (lambda: False)
         views = list(views or ["front"])
         for v in views:
             snapshots.check_view(v)
@@ -169,7 +172,8 @@ class AnimationOps:
                 raise InvalidArgument("give animation_id (to see an animation) or scene_id (to see a scene)")
             scene = self.scene(scene_id, owner)
             mask = self.resolve_selection(scene_id, selection_id, owner) if selection_id else None
-            image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress)
+            image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress,
+                                           should_stop=should_stop)
             self._save_render(scene_id, image)
             return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
         anim = self.animation(animation_id, owner)
@@ -192,7 +196,8 @@ class AnimationOps:
         scene, mask = self._evaluation_inputs(anim, owner)
         image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
                                                 duration=anim.duration, seed=anim.seed, progress=progress,
-                                                title=anim.description)
+                                                title=anim.description, should_stop=should_stop)
+        progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
@@ -224,13 +229,13 @@ class AnimationOps:
 
     def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
-               progress: Progress = nop_progress) -> tuple[dict, list[ImageOut]]:
+               progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
         hyp, ver, _ = self._program_for(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
-                                             size=size, owner=owner, progress=progress)
+                                             size=size, owner=owner, progress=progress, should_stop=should_stop)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),

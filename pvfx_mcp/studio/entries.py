@@ -28,6 +28,7 @@ class ImageOut:
     mime: str
     width: int
     height: int
+    sheet_map: Any = None  # view.SheetMap: each cell's camera and place, to map a pixel of this image back
 
 
 @dataclass

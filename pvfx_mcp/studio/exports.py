@@ -14,8 +14,8 @@ import numpy as np
 
 from pvfx_mcp.animation import iter_frames
 from pvfx_mcp.errors import InvalidArgument
-from pvfx_mcp.export import orbit, write_bundle, write_gif, write_mp4, write_ply_frames
-from pvfx_mcp.studio import snapshots
+from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
+from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera, view_for
 
 MAX_FRAMES = 1200
 MAX_PLY_FRAMES = 240
@@ -31,12 +31,9 @@ def frame_times(duration: float, fps: int) -> list[float]:
 def _cameras(frames_bounds, camera: str, view: str, width: int, height: int, n: int):
     lo, hi = frames_bounds
     if camera == "fixed":
-        return [snapshots.view_camera(view, lo, hi, width, height)] * n
-    centre = (lo + hi) / 2
-    radius = float(np.linalg.norm(hi - lo)) / 2 + 1e-6
-    az0, el = snapshots.NAMED_VIEWS[view]
-    distance = radius / np.tan(np.radians(20.0)) * 1.05
-    return orbit(centre, distance, el, n, start_azimuth_deg=az0, width=width, height=height)
+        return [view_camera(view, lo, hi, width, height)] * n
+    centre, distance, el, az0 = orbit_framing(lo, hi, view)
+    return orbit_path(centre, distance, el, n, start_azimuth_deg=az0, width=width, height=height)
 
 
 def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
@@ -44,7 +41,24 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
     probe = np.linspace(0.0, duration, 9).tolist()
     pts = [f.means[mask] for f in iter_frames(scene.cloud, mask, program, executor, probe, duration, seed,
                                              faithful=False)]
-    return snapshots.motion_bounds(scene.cloud.means[mask], pts)
+    return motion_bounds(scene.cloud.means[mask], pts)
+
+
+def _video_frames(scene, mask, program, executor, times, duration: float, seed: int, cams):
+    """Full-quality frames (no level of detail): the moved selection drawn over the scene. With a fixed
+    camera the static scene is prepared once for the whole clip."""
+    from pvfx_mcp.animation.apply import DEFAULT_BATCH
+    from pvfx_mcp.animation.motion import Motion, RestPose
+    from pvfx_mcp.view import moved_layer
+
+    rest = RestPose(scene.cloud, mask)
+    sv = view_for(scene)
+    fixed = all(c is cams[0] for c in cams)
+    static = sv.static_pass(cams[0], rest.idx, cache=False) if fixed else None
+    for b in range(0, len(times), DEFAULT_BATCH):
+        motion = Motion(rest, program, executor, times[b:b + DEFAULT_BATCH], duration, seed)
+        for j, (fields, J) in enumerate(zip(motion.frames, motion.covariance_maps())):
+            yield sv.image(cams[b + j], [moved_layer(rest, fields, J)], static=static, cache=False)
 
 
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
@@ -69,14 +83,14 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
                                 extras={"hypothesis": hypothesis, "version": version})
             ctx.progress(1, 1, "bundle written")
             return {"files": [str(path)]}
-        frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
         if format == "ply_frames":
+            frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
             paths = write_ply_frames(frames, out_dir / f"{stem}_ply", to_file=scene.frame.to_file,
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
             return {"files": [str(paths[0].parent)], "frames": len(paths)}
         bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        images = (snapshots.render_cloud(f, cams[i], scene) for i, f in enumerate(frames))
+        images = _video_frames(scene, mask, program, executor, times, duration, seed, cams)
         if format == "mp4":
             path = write_mp4(images, out_dir / f"{stem}.mp4", fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)

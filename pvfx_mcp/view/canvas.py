@@ -1,0 +1,169 @@
+"""Drawing a scene's frames: the only module that calls the renderer.
+
+``SceneView`` holds one scene (canonical frame) as torch views of its arrays
+and draws frames = the static scene + layers (``view.layer``). With layers, the
+static part is prepared once per (camera, hidden set) and kept in a small
+byte-bounded cache (``renderer.layers``): every time and hypothesis of a view
+then costs only its moving Gaussians plus the tiles or pixels they touch.
+``view_for(scene)`` gives each loaded scene one ``SceneView``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from pvfx_mcp.renderer import Camera, RenderOutput, render, to_uint8
+from pvfx_mcp.renderer.layers import StaticPass, render_over, static_pass
+from pvfx_mcp.renderer.splats import GaussianInputs, gaussian_inputs
+from pvfx_mcp.scene import GaussianCloud, Scene
+from pvfx_mcp.scene.model import SH_C0
+
+from .layer import Layer, mapped_covariances
+
+BACKGROUND = (1.0, 1.0, 1.0)
+# Static passes kept per scene (pair lists + images; plant at 256 px: ~40 MB a view).
+STATIC_CACHE_BYTES = 768 << 20
+
+
+def sh_transform(scene: Scene) -> np.ndarray | None:
+    """Canonical -> file rotation for SH view directions (None when SH is degree 0)."""
+    if scene.cloud.sh_degree == 0:
+        return None
+    return np.asarray(scene.frame.rotation, dtype=np.float32).T
+
+
+def render_gaussians(means, quats, scales, opacities, sh, camera: Camera, background=BACKGROUND,
+                     sh_dir_transform=None, need_top: bool = False) -> RenderOutput:
+    """One plain render of arrays (tinted or faded copies of a scene, file-frame clouds)."""
+    return render(means, quats, scales, opacities, sh, camera, background=background,
+                  sh_dir_transform=sh_dir_transform, need_top=need_top)
+
+
+def _camera_key(camera: Camera) -> tuple:
+    return (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat.tobytes())
+
+
+def _ids_key(ids: np.ndarray) -> tuple:
+    return (len(ids), hashlib.blake2b(np.ascontiguousarray(ids).tobytes(), digest_size=16).hexdigest())
+
+
+class SceneView:
+    """Renders frames of one cloud; thread-safe (the cache is locked, renders run in parallel)."""
+
+    def __init__(self, cloud: GaussianCloud, sh_dir_transform=None, cache_bytes: int = STATIC_CACHE_BYTES):
+        self.cloud = cloud
+        self.sh_dir_transform = sh_dir_transform
+        self.cache_bytes = cache_bytes
+        self._cache: OrderedDict[tuple, StaticPass] = OrderedDict()
+        self._cached_bytes = 0
+        self._lock = threading.Lock()
+
+    # ---- plain renders -------------------------------------------------------------------------------------
+    def render(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
+               need_top: bool = False, static: StaticPass | None = None, cache: bool = True) -> RenderOutput:
+        """The scene (less what the layers replace) with the layers drawn in.
+
+        ``static``: a pass from ``static_pass`` for this camera and these layers' hidden set (a caller
+        drawing many frames through one camera may hold it); ``cache=False`` keeps a one-off camera's
+        pass out of the shared cache.
+        """
+        if not layers:
+            c = self.cloud
+            return render_gaussians(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background,
+                                    self.sh_dir_transform, need_top)
+        if static is None:
+            static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache)
+        moving, ids = self._moving_inputs(layers)
+        return render_over(static, moving, background=background, sh_dir_transform=self.sh_dir_transform,
+                           ids=ids, need_top=need_top)
+
+    def image(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
+              static: StaticPass | None = None, cache: bool = True) -> np.ndarray:
+        """(H, W, 3) uint8."""
+        return to_uint8(self.render(camera, layers, background, static=static, cache=cache).rgb)
+
+    # ---- the static part -----------------------------------------------------------------------------------
+    def hidden(self, layers: Sequence[Layer]) -> np.ndarray:
+        """The scene ids the layers replace (not drawn from the static scene)."""
+        parts = [l.ids[l.ids < self.cloud.n] for l in layers if l.replaces]
+        if not parts:
+            return np.zeros(0, np.int64)
+        ids = parts[0] if len(parts) == 1 else np.unique(np.concatenate(parts))
+        return np.asarray(ids, np.int64)
+
+    def static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool = False,
+                    cache: bool = True) -> StaticPass:
+        """The scene less ``hidden`` (scene ids), prepared for ``camera`` (cached unless ``cache=False``)."""
+        key = (_camera_key(camera), _ids_key(hidden), need_top)
+        with self._lock:
+            hit = self._cache.get(key)
+            if hit is None and not need_top:
+                hit = self._cache.get(key[:2] + (True,))  # a pass with the top map serves one without
+            if hit is not None:
+                self._cache.move_to_end(key if key in self._cache else key[:2] + (True,))
+                return hit
+        c = self.cloud
+        include = None
+        if len(hidden):
+            include = np.ones(c.n, dtype=bool)
+            include[hidden] = False
+        g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include)
+        sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top)
+        size = sp.nbytes()
+        with self._lock:
+            if cache and size <= self.cache_bytes and key not in self._cache:
+                self._cache[key] = sp
+                self._cached_bytes += size
+                while self._cached_bytes > self.cache_bytes and self._cache:
+                    _, old = self._cache.popitem(last=False)
+                    self._cached_bytes -= old.nbytes()
+        return sp
+
+    def clear(self) -> None:
+        with self._lock:
+            self._cache.clear()
+            self._cached_bytes = 0
+
+    # ---- the moving part -----------------------------------------------------------------------------------
+    @staticmethod
+    def _moving_inputs(layers: Sequence[Layer]) -> tuple[GaussianInputs, torch.Tensor]:
+        cat = lambda xs: np.concatenate(xs) if len(xs) > 1 else xs[0]  # noqa: E731
+        means = cat([np.asarray(l.means, np.float32) for l in layers])
+        opac = cat([np.asarray(l.opacities, np.float32) for l in layers])
+        sh = cat([np.asarray(l.sh, np.float32) for l in layers])
+        ids = torch.from_numpy(cat([np.asarray(l.ids, np.int64) for l in layers]))
+        base = gain = None
+        if any(l.base_rgb is not None for l in layers):
+            # a layer that is not recoloured keeps exactly C0 * dc + 0.5 (the renderer clamps the sum)
+            base = cat([l.base_rgb if l.base_rgb is not None else SH_C0 * np.asarray(l.sh[:, 0, :]) + 0.5
+                        for l in layers]).astype(np.float32)
+        if any(l.band_gain is not None for l in layers):
+            gain = cat([l.band_gain if l.band_gain is not None else np.ones(l.n, np.float32) for l in layers])
+        if all(l.covars is None for l in layers):
+            quats = cat([np.asarray(l.quats, np.float32) for l in layers])
+            scales = cat([np.asarray(l.scales, np.float32) for l in layers])
+            return gaussian_inputs(means, quats, scales, opac, sh, base_rgb=base, band_gain=gain), ids
+        covs = [l.covars if l.covars is not None else mapped_covariances(l.quats, l.scales, np.eye(3))
+                for l in layers]
+        covs = [torch.as_tensor(c, dtype=torch.float32) for c in covs]
+        covars = torch.cat(covs) if len(covs) > 1 else covs[0]
+        return gaussian_inputs(means, None, None, opac, sh, covars=covars, base_rgb=base, band_gain=gain), ids
+
+
+_VIEWS_LOCK = threading.Lock()
+
+
+def view_for(scene: Scene) -> SceneView:
+    """The scene's ``SceneView``: one per loaded scene, held on the Scene object so it goes with it."""
+    with _VIEWS_LOCK:
+        sv = scene.__dict__.get("_pvfx_view")
+        if sv is None or sv.cloud is not scene.cloud:
+            sv = SceneView(scene.cloud, sh_transform(scene))
+            scene.__dict__["_pvfx_view"] = sv
+        return sv

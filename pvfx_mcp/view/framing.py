@@ -1,0 +1,100 @@
+"""Framing: what a view looks at (robust bounds, where an animation goes) and the cameras that frame it.
+
+The one place for bounds and view cameras: every image pvfx makes (overviews,
+selection previews, set-of-marks, animation sheets, exports, the CLI) frames
+through here, so a pixel picked in one image maps back through the same camera.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.renderer import NAMED_VIEWS, Camera, frame_bbox_camera, orbit_camera
+
+VIEW_NAMES = tuple(NAMED_VIEWS)
+FRAME_MARGIN = 1.2  # a little room around what is framed (leaves and tips are not cut)
+MARKS_MARGIN = 1.1  # set-of-marks and selection previews add their own context padding
+# Percentiles over at most this many points (a fixed subsample): framing a 3M-Gaussian scene
+# must not sort 3M x 3 floats per view, and 200k samples pin a percentile far below a pixel.
+BOUNDS_SAMPLE = 200_000
+
+
+def check_view(view: str) -> None:
+    if view not in NAMED_VIEWS:
+        raise InvalidArgument(f"unknown view {view!r}; views: {', '.join(VIEW_NAMES)}")
+
+
+def _sample(points: np.ndarray, limit: int = BOUNDS_SAMPLE) -> np.ndarray:
+    if len(points) <= limit:
+        return points
+    step = int(np.ceil(len(points) / limit))
+    return points[::step]
+
+
+def robust_bounds(points: np.ndarray, q: float = 0.5, min_points: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """The box between the q-th and (100-q)-th percentiles per axis: a few stray Gaussians (floaters)
+    would otherwise shrink every view. Fewer than ``min_points``: the plain box."""
+    points = np.asarray(points)
+    if len(points) < min_points:
+        return points.min(axis=0), points.max(axis=0)
+    s = _sample(points)
+    return np.percentile(s, q, axis=0), np.percentile(s, 100.0 - q, axis=0)
+
+
+def motion_bounds(rest: np.ndarray, moved: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """What to frame for an animation: the rest pose plus where most of it goes.
+
+    The 10-90th percentiles of the sampled positions follow an object that
+    travels (its whole path is dense) but not the few far-flung pieces of an
+    explosion, which would shrink the object to a speck.
+    """
+    lo, hi = robust_bounds(rest)
+    if moved:
+        per = max(1, BOUNDS_SAMPLE // len(moved))
+        pts = np.concatenate([_sample(np.asarray(m), per) for m in moved])
+        if len(pts) >= 200:
+            mlo, mhi = np.percentile(pts, 10, axis=0), np.percentile(pts, 90, axis=0)
+            lo, hi = np.minimum(lo, mlo), np.maximum(hi, mhi)
+    return lo, hi
+
+
+def view_camera(view: str, lo, hi, width: int, height: int | None = None, margin: float = FRAME_MARGIN,
+                fov_deg: float = 40.0) -> Camera:
+    """The named view (canonical frame) as close as it can be with the box [lo, hi] in frame."""
+    check_view(view)
+    az, el = NAMED_VIEWS[view]
+    return frame_bbox_camera(lo, hi, az, el, width, height or width, fov_deg=fov_deg, margin=margin)
+
+
+def framed_camera(azimuth_deg: float, elevation_deg: float, lo, hi, width: int, height: int,
+                  margin: float = MARKS_MARGIN, fov_deg: float = 40.0) -> Camera:
+    """Any orbit angle, as close as it can be with the box [lo, hi] in frame."""
+    return frame_bbox_camera(lo, hi, azimuth_deg, elevation_deg, width, height, fov_deg=fov_deg, margin=margin)
+
+
+def orbit_at(target, azimuth_deg: float, elevation_deg: float, distance: float, width: int, height: int,
+             fov_deg: float = 40.0) -> Camera:
+    """An orbit camera at an explicit distance from ``target``."""
+    return orbit_camera(target, azimuth_deg, elevation_deg, distance, width=width, height=height, fov_deg=fov_deg)
+
+
+def orbit_path(target, distance: float, elevation_deg: float, n_frames: int, turns: float = 1.0,
+               start_azimuth_deg: float = 0.0, width: int = 512, height: int = 512, fov_deg: float = 40.0,
+               up=(0.0, 0.0, 1.0)) -> list[Camera]:
+    """One camera per frame circling ``target`` (azimuth 0 = front, 90 = left). The last frame stops one
+    step short of ``turns`` full circles, so a looping video does not repeat a frame."""
+    if n_frames < 1:
+        raise InvalidArgument(f"n_frames must be >= 1, got {n_frames}")
+    step = 360.0 * float(turns) / n_frames
+    return [orbit_camera(target, start_azimuth_deg + i * step, elevation_deg, distance, up, width, height, fov_deg)
+            for i in range(n_frames)]
+
+
+def orbit_framing(lo, hi, view: str) -> tuple[np.ndarray, float, float, float]:
+    """(target, distance, elevation, start azimuth) of an orbit that keeps the box in frame from the view."""
+    check_view(view)
+    centre = (np.asarray(lo) + np.asarray(hi)) / 2
+    radius = float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2 + 1e-6
+    az0, el = NAMED_VIEWS[view]
+    return centre, radius / np.tan(np.radians(20.0)) * 1.05, el, az0

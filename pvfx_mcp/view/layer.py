@@ -1,0 +1,87 @@
+"""Layers: sets of Gaussians drawn over the static scene in one frame.
+
+A frame is the static scene (less the Gaussians some layer replaces) plus any
+number of layers: the moved selection of an animation, later several tracks,
+particles or generated Gaussians (ids beyond the scene's). A layer carries
+render-ready values in the canonical frame: centres, either quats + scales or
+full covariances, opacities, raw SH and optionally a recoloured base colour with
+a gain on the view-dependent bands (the colour rule of
+``pvfx_mcp.animation.apply``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pvfx_mcp.animation.apply import changed_shapes, render_colours
+from pvfx_mcp.scene.model import GaussianCloud
+
+
+@dataclass
+class Layer:
+    """M Gaussians of one frame. ``ids``: scene ids of the Gaussians they stand for (>= scene size: added)."""
+
+    ids: np.ndarray  # (M,) int64
+    means: np.ndarray  # (M, 3)
+    opacities: np.ndarray  # (M,)
+    sh: np.ndarray  # (M, K, 3) raw SH (same K as the scene)
+    quats: np.ndarray | None = None  # (M, 4) w x y z, with scales
+    scales: np.ndarray | None = None  # (M, 3) linear
+    covars: np.ndarray | torch.Tensor | None = None  # (M, 3, 3) instead of quats + scales
+    base_rgb: np.ndarray | None = None  # (M, 3) replaces C0 * dc + 0.5
+    band_gain: np.ndarray | None = None  # (M,) scales the view-dependent SH bands
+    replaces: bool = True  # the scene Gaussians ``ids`` are not drawn from the static scene
+
+    @property
+    def n(self) -> int:
+        return int(len(self.ids))
+
+
+def cloud_layer(cloud: GaussianCloud, ids: np.ndarray | None = None, replaces: bool = False) -> Layer:
+    """A whole cloud as a layer (e.g. generated Gaussians added to a scene)."""
+    ids = np.arange(cloud.n, dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
+    return Layer(ids, cloud.means, cloud.opacities, cloud.sh, cloud.quats, cloud.scales, replaces=replaces)
+
+
+def _rest_factors(quats: np.ndarray, scales: np.ndarray) -> torch.Tensor:
+    """(M,3,3) L = R(q) S, so that the rest covariance is L L^T."""
+    q = torch.from_numpy(np.ascontiguousarray(quats, np.float32))
+    q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    w, x, y, z = q.unbind(-1)
+    rot = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                       2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                       2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1).reshape(-1, 3, 3)
+    return rot * torch.from_numpy(np.ascontiguousarray(scales, np.float32))[:, None, :]
+
+
+def mapped_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) -> torch.Tensor:
+    """(M,3,3) J R S S R^T J^T for one (3,3) map or per-Gaussian (M,3,3) maps, float32."""
+    L = _rest_factors(quats, scales)
+    Jt = torch.from_numpy(np.asarray(J, np.float32))
+    if Jt.dim() == 2:
+        # One map: (J L) for every Gaussian is one (3 x 3) @ (3 x 3M) product.
+        JL = (Jt @ L.permute(1, 0, 2).reshape(3, -1)).reshape(3, -1, 3).permute(1, 0, 2)
+    else:
+        JL = torch.einsum("nik,nkj->nij", Jt, L)
+    return JL @ JL.transpose(1, 2)
+
+
+def moved_layer(rest, fields: dict, J: np.ndarray | None) -> Layer:
+    """The selection of ``rest`` (an ``animation.motion.RestPose``) in one frame of its motion."""
+    r = rest.rest
+    means = np.asarray(fields["centers"], np.float32) if "centers" in fields else r.means
+    opac = np.clip(fields["opacities"], 0.0, 1.0).astype(np.float32) if "opacities" in fields else r.opacities
+    base = gain = None
+    if "colors" in fields:
+        base, gain = render_colours(r.sh[:, 0, :], rest.rgb, fields["colors"])
+    layer = Layer(rest.idx.astype(np.int64), means, opac, r.sh, base_rgb=base, band_gain=gain)
+    if J is not None and np.any(changed_shapes(J)):
+        if J.ndim == 3:  # near-identity maps keep the rest shape exactly, as in apply.frame_cloud
+            J = np.where(changed_shapes(J)[:, None, None], J, np.eye(3))
+        layer.covars = mapped_covariances(r.quats, r.scales, J)
+    else:
+        layer.quats, layer.scales = r.quats, r.scales
+    return layer

@@ -1,0 +1,160 @@
+"""The images a client sees: scene overviews, selection previews, static and animation contact sheets.
+
+Every view is framed on what the model is looking at (``view.framing``): the
+scene, the selection, or the rest pose plus where the animated selection goes
+over the sampled times. An animation sheet shares its work: one executor round
+trip per hypothesis for all times, one covariance map per frame for every view
+(``animation.motion``), one static pass per view for everything that does not
+move (``view.canvas``), and level of detail on large scenes (``view.lod``),
+reported with its measured error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from pvfx_mcp.errors import PvfxError
+from pvfx_mcp.imaging import EncodedImage, encode_for_client
+from pvfx_mcp.renderer.timing import stage
+from pvfx_mcp.scene import Scene
+
+from . import lod as lod_mod
+from .canvas import BACKGROUND, view_for
+from .framing import motion_bounds, robust_bounds, view_camera
+from .layer import moved_layer
+from .sheet import SheetMap, view_sheet
+
+MAX_CELLS = 36
+# A whole tool result stays under ~1 MB of base64 (Claude Desktop's cap).
+RESULT_IMAGE_BUDGET = 700_000
+
+Progress = Callable[[float, float, str], None]
+ShouldStop = Callable[[], bool]
+
+
+class RenderCancelled(PvfxError):
+    """The client cancelled the call; the work stopped between two cells."""
+
+
+@dataclass
+class SheetImage:
+    caption: str
+    encoded: EncodedImage
+    map: SheetMap
+
+
+def _no_progress(*_a) -> None:
+    return None
+
+
+def _never() -> bool:
+    return False
+
+
+def encode(sheet: np.ndarray, caption: str, sheet_map: SheetMap, budget: int = RESULT_IMAGE_BUDGET) -> SheetImage:
+    with stage("encoding"):
+        enc = encode_for_client(sheet, budget_bytes=budget)
+    return SheetImage(caption, enc, sheet_map.shown(enc.width, enc.height))
+
+
+def _sheet(images, labels, cameras, columns, title, caption) -> SheetImage:
+    with stage("encoding"):
+        sheet, smap = view_sheet(images, labels, cameras, columns=columns, title=title)
+    return encode(sheet, caption, smap)
+
+
+def scene_overview(scene: Scene, size: int = 320, views: Sequence[str] = ("front", "front-left", "top")) -> SheetImage:
+    sv = view_for(scene)
+    with stage("framing"):
+        lo, hi = robust_bounds(scene.cloud.means)
+        cams = [view_camera(v, lo, hi, size) for v in views]
+    images = [sv.image(c) for c in cams]
+    return _sheet(images, list(views), cams, len(cams), f"{scene.name}: overview",
+                  f"{scene.name}: " + ", ".join(views))
+
+
+def selection_preview(scene: Scene, mask: np.ndarray, size: int = 320,
+                      views: Sequence[str] = ("front", "front-left", "top")) -> SheetImage:
+    """The selection highlighted and the rest dimmed, from views framed on the selection."""
+    from pvfx_mcp.selection.marks import preview_views
+
+    shots = preview_views(scene.cloud, mask, views=views, size=size)
+    return _sheet([img for _, img, _ in shots], [v for v, _, _ in shots], [c for _, _, c in shots], len(shots),
+                  f"selection: {int(mask.sum())} Gaussians (rest dimmed)", "selection preview: " + ", ".join(views))
+
+
+def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray | None = None,
+                 progress: Progress = _no_progress, should_stop: ShouldStop = _never) -> SheetImage:
+    if mask is not None:
+        return selection_preview(scene, mask, size=size, views=views)
+    sv = view_for(scene)
+    with stage("framing"):
+        lo, hi = robust_bounds(scene.cloud.means)
+        cams = [view_camera(v, lo, hi, size) for v in views]
+    images = []
+    for i, (v, cam) in enumerate(zip(views, cams)):
+        if should_stop():
+            raise RenderCancelled(f"cancelled after {i} of {len(views)} views")
+        progress(i, len(views), f"rendering {v}")
+        images.append(sv.image(cam))
+    return _sheet(images, list(views), cams, min(len(cams), 4), scene.name, f"{scene.name}: {', '.join(views)}")
+
+
+def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
+                    times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
+                    progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
+                    lod: bool = True):
+    """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
+
+    ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
+    result says what was simplified and the error measured); exports never do.
+    """
+    from pvfx_mcp.animation.motion import Motion, RestPose
+
+    times = [float(t) for t in times]
+    total = len(programs) * len(views) * len(times)
+    progress(0, total, "evaluating the fields")
+    rest = RestPose(scene.cloud, mask)
+    motions = []
+    for label, program in programs:
+        if should_stop():
+            raise RenderCancelled("cancelled while evaluating the fields")
+        with stage("field evaluation"):
+            motions.append((label, Motion(rest, program, executor, times, duration, seed)))
+    with stage("framing"):
+        moved = [f["centers"] for _, m in motions for f in m.frames if "centers" in f]
+        lo, hi = motion_bounds(rest.xyz, moved)
+        cameras = {v: view_camera(v, lo, hi, size) for v in views}
+    sv = view_for(scene)
+    plan = lod_mod.plan_for(sv, rest, list(cameras.values()), size) if lod else None
+    cells: dict[tuple[int, str, int], np.ndarray] = {}
+    done = 0
+    for h, (label, motion) in enumerate(motions):
+        with stage("jacobian"):
+            maps = motion.covariance_maps()
+        for j, (fields, J) in enumerate(zip(motion.frames, maps)):
+            with stage("covariance"):
+                layer = moved_layer(rest, fields, J)
+            for v in views:
+                if should_stop():
+                    raise RenderCancelled(f"cancelled after {done} of {total} cells")
+                progress(done, total, f"{label} {v} t={times[j]:g}s")
+                cam = cameras[v]
+                cells[(h, v, j)] = plan.image(cam, layer) if plan is not None else sv.image(cam, [layer])
+                done += 1
+    images, labels, cams = [], [], []
+    for h, (label, _) in enumerate(motions):
+        for v in views:
+            for j, t in enumerate(times):
+                images.append(cells[(h, v, j)])
+                labels.append(f"{label} · {v} · t={t:g}s")
+                cams.append(cameras[v])
+    image = _sheet(images, labels, cams, len(times), title[:120], f"{title[:60]}: {len(images)} frames")
+    meta = {"cells": len(images), "layout": "rows = hypothesis x view, columns = time",
+            "motion": sorted({k for _, m in motions for k in m.kinds})}
+    if plan is not None:
+        meta["simplified"] = plan.report()
+    return image, meta
