@@ -1,19 +1,23 @@
-"""Renderer speed: median seconds per frame, first-call cost, peak RSS.
+"""Renderer speed against the CPU peer (../shared/tools/peer_render.py), measured in the same run.
 
-    python benchmarks/bench_render.py [--compile] [--threads N] [--repeats R]
+    python benchmarks/bench_render.py [--threads N] [--repeats R] [--skip-1m] [--peer-runs K]
 
-Scenes: plant.ply (real capture, 113,648 Gaussians) at 512x512 over the 8
-named azimuth views, and 100k / 1M random Gaussians at 512x512. The machines
-are shared: compare ratios within one run. Targets (2-core CPU): plant
-<= 0.25 s/frame, 1M <= 1.0 s/frame, peak RSS <= 1.5 GB at 1M.
+Scenes, both renderers on the same cameras, alternating:
+  plant.ply 512x512 over the 8 named azimuth views (real capture, 113,648 Gaussians);
+  1M random Gaussians (../shared/tools/make_synthetic_ply.py, written under /tmp) 512x512, 4 orbit views.
+Prints medians (seconds per frame), the ratio peer / pvfx, the first call and peak RSS. Issue 10's bar: plant >= 12x the peer, 1M >= 4x.
+The machines are shared: only ratios measured in one run mean anything.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,82 +25,84 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+SHARED = ROOT.parent / "shared"
 
-from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, orbit_camera, render  # noqa: E402
-from pvfx_mcp.renderer import composite as _composite  # noqa: E402
-
-_STAGES = {}
+from pvfx_mcp.renderer import NAMED_VIEWS, Camera, frame_bbox_camera, orbit_camera, render  # noqa: E402
 
 
-def _peak_rss_gb() -> float:
+def peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # Linux reports KiB
 
 
-def _random_cloud(n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    means = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
-    quats = rng.normal(size=(n, 4)).astype(np.float32)
-    # Typical trained-scene sizes: log-normal around 1% of the box.
-    scales = np.exp(rng.normal(np.log(0.01 * (1e5 / n) ** (1 / 3)), 0.5, (n, 3))).astype(np.float32)
-    opac = rng.uniform(0.05, 1.0, n).astype(np.float32)
-    sh = rng.normal(0, 0.5, (n, 1, 3)).astype(np.float32)
-    return means, quats, scales, opac, sh
+def load_peer():
+    path = SHARED / "tools" / "peer_render.py"
+    spec = importlib.util.spec_from_file_location("peer_render", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def _time_frames(args_list, compile_flag):
-    times = []
-    first = None
-    for i, (cloud, cam) in enumerate(args_list):
-        t0 = time.perf_counter()
-        render(*cloud, cam, compile=compile_flag)
-        dt = time.perf_counter() - t0
-        if first is None:
-            first = dt
-        else:
-            times.append(dt)
-    return first, times
+def timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def bench_scene(name: str, ply: Path, cams: list[Camera], peer, repeats: int, peer_runs: int) -> dict:
+    from pvfx_mcp.scene import load_ply
+
+    c = load_ply(ply)
+    arrays = (c.means, c.quats, c.scales, c.opacities, c.sh)
+    g = peer.load_ply(str(ply))
+    first = timed(lambda: render(*arrays, cams[0], need_top=False))
+    times = {"pvfx": [], "peer": []}
+    for r in range(repeats):
+        for i, cam in enumerate(cams):
+            times["pvfx"].append(timed(lambda: render(*arrays, cam, need_top=False)))
+            if r == 0 and i < peer_runs:
+                V = torch.tensor(cam.viewmat, dtype=torch.float32)
+                K = torch.tensor(cam.K, dtype=torch.float32)
+                times["peer"].append(timed(lambda: peer.render(g, V, K, cam.width, cam.height, convention="inria")))
+    med = {k: statistics.median(v) for k, v in times.items() if v}
+    return {"name": name, "n": c.n, "first": first, "median": med, "rss": peak_rss_gb()}
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--compile", action="store_true", help="torch.compile the compositing kernel")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--threads", type=int, default=None)
-    ap.add_argument("--repeats", type=int, default=2, help="passes over the 8 plant views")
+    ap.add_argument("--repeats", type=int, default=2, help="passes over the views (pvfx)")
+    ap.add_argument("--peer-runs", type=int, default=8, help="views the peer renders (it is slow)")
     ap.add_argument("--skip-1m", action="store_true")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile={args.compile}")
-
-    scenes = ROOT.parent / "shared" / "data" / "scenes"
+    scenes = SHARED / "data" / "scenes"
+    if not (scenes / "plant.ply").exists():
+        print(f"{scenes} absent: the benchmark needs ../shared beside the project")
+        return 1
+    peer = load_peer()
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}; peer: {SHARED / 'tools' / 'peer_render.py'}")
     rows = []
-    if (scenes / "plant.ply").exists():
-        from pvfx_mcp.scene import load_ply
+    from pvfx_mcp.scene import load_ply
 
-        c = load_ply(scenes / "plant.ply")
-        cloud = (c.means, c.quats, c.scales, c.opacities, c.sh)
-        lo, hi = c.bbox()
-        views = [frame_bbox_camera(lo, hi, az, el, 512, 512, up=(0, -1, 0))
-                 for name, (az, el) in NAMED_VIEWS.items() if name != "top"]
-        first, times = _time_frames([(cloud, views[0])] + [(cloud, v) for _ in range(args.repeats) for v in views],
-                                    args.compile)
-        rows.append(("plant.ply 512x512 (8 views)", first, times, _peak_rss_gb()))
-    else:
-        print(f"{scenes} absent: skipping plant.ply")
-
-    for n in (100_000, 1_000_000):
-        if n == 1_000_000 and args.skip_1m:
-            continue
-        cloud = _random_cloud(n)
-        cams = [orbit_camera((0, 0, 0), az, 20, 3.2, width=512, height=512) for az in (0, 60, 120, 180)]
-        first, times = _time_frames([(cloud, cams[0])] + [(cloud, c) for c in cams], args.compile)
-        rows.append((f"{n // 1000}k random 512x512", first, times, _peak_rss_gb()))
-        del cloud
-
-    print(f"{'scene':32s} {'median s/frame':>15s} {'first call s':>13s} {'peak RSS GB':>12s}")
-    for name, first, times, rss in rows:
-        print(f"{name:32s} {statistics.median(times):15.3f} {first:13.3f} {rss:12.2f}")
+    plant = scenes / "plant.ply"
+    lo, hi = load_ply(plant).bbox()
+    views = [frame_bbox_camera(lo, hi, az, el, 512, 512, up=(0, -1, 0))
+             for name, (az, el) in NAMED_VIEWS.items() if name != "top"]
+    rows.append(bench_scene("plant.ply 512x512 (8 views)", plant, views, peer, args.repeats, args.peer_runs))
+    if not args.skip_1m:
+        with tempfile.TemporaryDirectory() as tmp:
+            syn = Path(tmp) / "syn_1m.ply"
+            subprocess.run([sys.executable, str(SHARED / "tools" / "make_synthetic_ply.py"), "--n", "1000000",
+                            "--sh-degree", "0", "--out", str(syn)], check=True, capture_output=True)
+            cams = [orbit_camera((0, 0, 0), az, 20, 3.5, width=512, height=512) for az in (0, 60, 120, 180)]
+            rows.append(bench_scene("1M random 512x512 (4 views)", syn, cams, peer, args.repeats, 4))
+    print(f"{'scene':30s} {'pvfx s':>8s} {'peer s':>8s} {'ratio':>6s} {'target':>7s} {'first s':>8s} {'RSS GB':>7s}")
+    for r, target in zip(rows, (12.0, 4.0)):
+        m = r["median"]
+        ratio = m["peer"] / m["pvfx"]
+        print(f"{r['name']:30s} {m['pvfx']:8.3f} {m['peer']:8.3f} {ratio:5.1f}x {'>=' + str(int(target)) + 'x':>7s} "
+              f"{r['first']:8.3f} {r['rss']:7.2f}  {'ok' if ratio >= target else 'MISSED'}")
     return 0
 
 

@@ -3,10 +3,10 @@
 In an animation only the selection moves: the rest of the scene has the same
 projection, colours, pair lists and composited pixels in every frame of a
 view. ``static_pass`` keeps all of that for one camera; ``render_over`` then
-prepares only the moving splats, finds the buckets (tiles or pixels) they touch,
-merges their pairs into those buckets' static lists by depth (both lists are
-front to back: one ``searchsorted``), recomposites just those buckets and takes
-every other pixel from the cached image. The result is the full render of
+prepares only the moving splats, finds the tiles they touch, merges their pairs
+into those tiles' static lists by depth (both lists are front to back: one
+``searchsorted``), recomposites just those tiles and takes every other pixel
+from the cached image. The result is the full render of
 static + moving, up to float rounding (tests compare them on real captures).
 """
 
@@ -19,8 +19,7 @@ import torch
 from .binning import TILE, Bins, bin_splats
 from .camera import Camera
 from .composite import composite
-from .pixels import PixelPairs, composite_pixels, pixel_pairs
-from .render import RenderOutput, choose_method, composite_splats, finish
+from .render import RenderOutput, composite_splats, finish
 from .splats import GaussianInputs, Splats, prepare
 from .timing import stage
 
@@ -30,14 +29,12 @@ class StaticPass:
     """The static layer for one camera: splats, sorted pair lists and the composited image."""
 
     camera: Camera
-    method: str  # "tiles" or "pixels": the moving layers use the same buckets
     splats: Splats
     ids: torch.Tensor  # (V,) int64 caller's id of every static splat
-    bucket: torch.Tensor  # (M,) int32 tile or pixel of every pair, sorted
+    bucket: torch.Tensor  # (M,) int32 tile of every pair, sorted
     pair_splat: torch.Tensor  # (M,) int64
-    pair_alpha: torch.Tensor | None  # (M,) pixels only
-    bucket_start: torch.Tensor  # (B,) int64
-    bucket_end: torch.Tensor  # (B,) int64
+    bucket_start: torch.Tensor  # (T,) int64
+    bucket_end: torch.Tensor  # (T,) int64
     rgb: torch.Tensor  # (H, W, 3) premultiplied, no background
     t_final: torch.Tensor  # (H, W)
     depth_sum: torch.Tensor  # (H, W)
@@ -57,29 +54,18 @@ class StaticPass:
                    self.t_final, self.depth_sum, self.top_ids, *(getattr(self.splats, f) for f in
                                                                   ("index", "means2d", "cov2d", "conic", "q_max",
                                                                    "depth", "opacity", "colors"))]
-        if self.pair_alpha is not None:
-            tensors.append(self.pair_alpha)
         return sum(t.numel() * t.element_size() for t in tensors)
 
 
-def _n_buckets(method: str, width: int, height: int) -> int:
-    if method == "pixels":
-        return width * height
+def _n_tiles(width: int, height: int) -> int:
     return ((width + TILE - 1) // TILE) * ((height + TILE - 1) // TILE)
 
 
-def _lists(splats: Splats, method: str, width: int, height: int):
-    """(bucket (M,) int32, splat (M,) int64, alpha (M,) or None) sorted by bucket, front to back within."""
+def _lists(splats: Splats, width: int, height: int):
+    """(tile (M,) int32, splat (M,) int64) sorted by tile, front to back within."""
     with stage("binning"):
-        return _lists_untimed(splats, method, width, height)
-
-
-def _lists_untimed(splats: Splats, method: str, width: int, height: int):
-    if method == "pixels":
-        pairs = pixel_pairs(splats, width, height)
-        return pairs.pixel, pairs.splat.long(), pairs.alpha
-    bins = bin_splats(splats, width, height)
-    return bins.pair_tiles().int(), bins.pair_gauss, None
+        bins = bin_splats(splats, width, height)
+        return bins.pair_tiles().int(), bins.pair_gauss
 
 
 def _ranges(bucket: torch.Tensor, n_buckets: int):
@@ -88,40 +74,30 @@ def _ranges(bucket: torch.Tensor, n_buckets: int):
     return end - counts, end
 
 
-def _composite(method, splats: Splats, bucket, splat, alpha, width, height, need_top):
-    with stage("compositing"):
-        return _composite_untimed(method, splats, bucket, splat, alpha, width, height, need_top)
-
-
-def _composite_untimed(method, splats: Splats, bucket, splat, alpha, width, height, need_top):
-    if method == "pixels":
-        pairs = PixelPairs(bucket.int(), splat.int(), alpha)
-        return composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top)
+def _composite(splats: Splats, bucket, splat, width, height, need_top):
     tiles_x = (width + TILE - 1) // TILE
     tiles_y = (height + TILE - 1) // TILE
     start, end = _ranges(bucket, tiles_x * tiles_y)
     bins = Bins(tiles_x, tiles_y, splat.long(), start, end)
-    return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width, height,
-                     need_top=need_top)
+    with stage("compositing"):
+        return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
+                         height, need_top=need_top)
 
 
 def static_pass(g: GaussianInputs, camera: Camera, sh_dir_transform=None, ids: torch.Tensor | None = None,
-                method: str = "auto", need_top: bool = True) -> StaticPass:
+                need_top: bool = True) -> StaticPass:
     """Prepare, bin and composite the static Gaussians ``g`` once for ``camera``."""
     device = g.means.device
     W, H = camera.width, camera.height
     with torch.no_grad():
         splats = prepare(g, camera, sh_dir_transform)
-        if method == "auto":
-            method = choose_method(splats, W, H)
         ids_all = ids.to(device) if ids is not None else torch.arange(g.n, device=device)
         splat_ids = ids_all.index_select(0, splats.index)
-        bucket, splat, alpha = _lists(splats, method, W, H)
-        start, end = _ranges(bucket, _n_buckets(method, W, H))
-        rgb, t_final, depth_sum, top = _composite(method, splats, bucket, splat, alpha, W, H, need_top)
+        bucket, splat = _lists(splats, W, H)
+        start, end = _ranges(bucket, _n_tiles(W, H))
+        rgb, t_final, depth_sum, top = _composite(splats, bucket, splat, W, H, need_top)
         top_ids = torch.where(top >= 0, splat_ids[top.clamp_min(0)], -1) if splat_ids.numel() else top
-    return StaticPass(camera, method, splats, splat_ids, bucket, splat, alpha, start, end, rgb, t_final, depth_sum,
-                      top_ids, need_top)
+    return StaticPass(camera, splats, splat_ids, bucket, splat, start, end, rgb, t_final, depth_sum, top_ids, need_top)
 
 
 def _expand_ranges(start: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
@@ -159,13 +135,13 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
         if static.splats.n == 0:  # everything moves: a plain render of the moving splats
             rgb, t_final, depth_sum, top, _ = composite_splats(ms, W, H, need_top=need_top)
             return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
-        m_bucket, m_splat, m_alpha = _lists(ms, static.method, W, H)
+        m_bucket, m_splat = _lists(ms, W, H)
         if m_bucket.numel() == 0:
             return _finish_static(static, background)
         with stage("binning"):
-            dirty, table, table_ids, bucket, splat, alpha = _merge(static, ms, m_ids, m_bucket, m_splat, m_alpha)
-        rgb, t_final, depth_sum, top = _composite(static.method, table, bucket, splat, alpha, W, H, need_top)
-        mask = _dirty_pixels(static.method, dirty, W, H)
+            dirty, table, table_ids, bucket, splat = _merge(static, ms, m_ids, m_bucket, m_splat)
+        rgb, t_final, depth_sum, top = _composite(table, bucket, splat, W, H, need_top)
+        mask = _dirty_pixels(dirty, W, H)
         rgb = torch.where(mask[..., None], rgb, static.rgb)
         t_final = torch.where(mask, t_final, static.t_final)
         depth_sum = torch.where(mask, depth_sum, static.depth_sum)
@@ -178,7 +154,7 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
                       device, top_is_id=True)
 
 
-def _merge(static: StaticPass, ms: Splats, m_ids, m_bucket, m_splat, m_alpha):
+def _merge(static: StaticPass, ms: Splats, m_ids, m_bucket, m_splat):
     """The static pairs of the buckets the moving pairs touch, merged with them front to back, over one
     splat table (the static splats those buckets use, renumbered, then the moving ones)."""
     device = ms.means2d.device
@@ -205,11 +181,7 @@ def _merge(static: StaticPass, ms: Splats, m_ids, m_bucket, m_splat, m_alpha):
     splat = torch.empty(total, dtype=torch.long, device=device)
     bucket[pos_s], bucket[pos_m] = s_bucket, m_bucket.int()
     splat[pos_s], splat[pos_m] = s_local, m_splat + rows.numel()
-    alpha = None
-    if static.method == "pixels":
-        alpha = torch.empty(total, device=device)
-        alpha[pos_s], alpha[pos_m] = static.pair_alpha.index_select(0, s_idx), m_alpha
-    return dirty, table, table_ids, bucket, splat, alpha
+    return dirty, table, table_ids, bucket, splat
 
 
 def _finish_static(static: StaticPass, background) -> RenderOutput:
@@ -222,12 +194,8 @@ def _cat(a: Splats, b: Splats) -> Splats:
     return Splats(*(torch.cat([getattr(a, f), getattr(b, f)]) for f in fields))
 
 
-def _dirty_pixels(method: str, dirty: torch.Tensor, width: int, height: int) -> torch.Tensor:
-    """(H, W) bool: the pixels of the recomposited buckets."""
-    if method == "pixels":
-        m = torch.zeros(width * height, dtype=torch.bool, device=dirty.device)
-        m[dirty] = True
-        return m.reshape(height, width)
+def _dirty_pixels(dirty: torch.Tensor, width: int, height: int) -> torch.Tensor:
+    """(H, W) bool: the pixels of the recomposited tiles."""
     tiles_x = (width + TILE - 1) // TILE
     tiles_y = (height + TILE - 1) // TILE
     t = torch.zeros(tiles_x * tiles_y, dtype=torch.bool, device=dirty.device)

@@ -1,4 +1,4 @@
-"""render(): project, colour, sort, then composite per tile or per pixel. Inputs numpy or torch; float32 throughout."""
+"""render(): project, colour, depth-sort, bin into tiles, composite. Inputs numpy or torch; float32 throughout."""
 
 from __future__ import annotations
 
@@ -10,18 +10,8 @@ import torch
 from .binning import bin_splats
 from .camera import Camera
 from .composite import compile_enabled, composite
-from .pixels import composite_pixels, estimate_pairs, pixel_pairs
 from .splats import Splats, float_tensor, gaussian_inputs, prepare
 from .timing import stage
-
-METHODS = ("auto", "tiles", "pixels")
-# The pixel-list path holds about 40 bytes per covered pair: above this it would need gigabytes.
-MAX_PIXEL_PAIRS = 24_000_000
-# One covered pixel pair costs about this many tile evaluations (gathers, a sort, a scan; measured on
-# real captures and random clouds, benchmarks/bench_render.py), and tile lists stop early on saturated
-# pixels, which the estimate of the tile work cannot see: prefer pixels only where clearly cheaper.
-PIXEL_PAIR_COST = 3.0
-
 
 @dataclass
 class RenderOutput:
@@ -31,38 +21,13 @@ class RenderOutput:
     top_id: torch.Tensor  # (H, W) int64 input index of the largest-weight Gaussian, -1 where none
 
 
-def choose_method(splats: Splats, width: int, height: int) -> str:
-    """'pixels' where the covered pairs are clearly fewer than the tile evaluations, else 'tiles'."""
-    if splats.n == 0:
-        return "tiles"
-    pairs = estimate_pairs(splats, width, height)
-    if pairs > MAX_PIXEL_PAIRS:
-        return "tiles"
-    # Tile evaluations: 64 pixels for every tile of every splat's box.
-    c = splats.cov2d
-    rx = torch.sqrt(splats.q_max * c[:, 0])
-    ry = torch.sqrt(splats.q_max * c[:, 2])
-    tiles = ((2 * rx / 8 + 1).clamp(max=width / 8 + 1) * (2 * ry / 8 + 1).clamp(max=height / 8 + 1)).sum()
-    return "pixels" if PIXEL_PAIR_COST * pairs < 64.0 * float(tiles) else "tiles"
-
-
-def composite_splats(splats: Splats, width: int, height: int, method: str = "auto", need_top: bool = True,
-                     use_compile: bool = False):
-    """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1, method)."""
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if method == "auto":
-        method = choose_method(splats, width, height)
-    if method == "pixels":
-        with stage("binning"):
-            pairs = pixel_pairs(splats, width, height)
-        with stage("compositing"):
-            return (*composite_pixels(pairs, splats.colors, splats.depth, width, height, need_top=need_top), method)
+def composite_splats(splats: Splats, width: int, height: int, need_top: bool = True, use_compile: bool = False):
+    """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1)."""
     with stage("binning"):
         bins = bin_splats(splats, width, height)
     with stage("compositing"):
-        return (*composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
-                           height, use_compile=use_compile, need_top=need_top), method)
+        return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
+                         height, use_compile=use_compile, need_top=need_top)
 
 
 def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: bool = False) -> RenderOutput:
@@ -83,16 +48,14 @@ def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: b
 
 def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0, 0.0, 0.0), covars=None,
            sh_dir_transform=None, device=None, compile: bool | None = None, need_top: bool = True,
-           method: str = "auto", base_rgb=None, band_gain=None) -> RenderOutput:
+           base_rgb=None, band_gain=None) -> RenderOutput:
     """Render Gaussians through ``camera``.
 
     ``covars`` (N,3,3) replaces quats+scales when given. ``sh_dir_transform``
     (3x3) multiplies the world view direction before SH evaluation. ``base_rgb``
     (N,3) replaces the view-independent colour and ``band_gain`` (N,) scales the
-    view-dependent SH bands (recoloured splats). ``method`` picks the compositor
-    ('tiles', 'pixels'; 'auto' estimates which does less work: both give the same
-    image). ``need_top=False`` skips the dominant-Gaussian map (``top_id`` is
-    then -1). ``compile`` picks the torch.compile tile kernel (default: env
+    view-dependent SH bands (recoloured splats). ``need_top=False`` skips the
+    dominant-Gaussian map (``top_id`` is then -1). ``compile`` picks the torch.compile tile kernel (default: env
     PVFX_RENDER_COMPILE=1).
     """
     g = gaussian_inputs(means, quats, scales, opacities, sh, covars=covars, device=device, base_rgb=base_rgb,
@@ -104,8 +67,8 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
             zeros = torch.zeros(H, W, device=g.means.device)
             rgb, t_final, top = torch.zeros(H, W, 3, device=g.means.device), zeros + 1.0, zeros.long() - 1
             return finish(rgb, t_final, zeros, top, splats.index, background, g.means.device)
-        rgb, t_final, depth_sum, top, _ = composite_splats(splats, W, H, method=method, need_top=need_top,
-                                                           use_compile=compile_enabled(compile))
+        rgb, t_final, depth_sum, top = composite_splats(splats, W, H, need_top=need_top,
+                                                        use_compile=compile_enabled(compile))
         return finish(rgb, t_final, depth_sum, top, splats.index, background, g.means.device)
 
 
@@ -116,4 +79,4 @@ def to_uint8(rgb) -> np.ndarray:
     return (np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-__all__ = ["RenderOutput", "render", "to_uint8", "composite_splats", "choose_method", "finish", "float_tensor"]
+__all__ = ["RenderOutput", "render", "to_uint8", "composite_splats", "finish", "float_tensor"]
