@@ -133,7 +133,7 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
             return _finish_static(static, background)
         m_ids = (ids.to(device) if ids is not None else torch.arange(moving.n, device=device)).index_select(0, ms.index)
         if static.splats.n == 0:  # everything moves: a plain render of the moving splats
-            rgb, t_final, depth_sum, top, _ = composite_splats(ms, W, H, need_top=need_top)
+            rgb, t_final, depth_sum, top = composite_splats(ms, W, H, need_top=need_top)
             return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
         m_bucket, m_splat = _lists(ms, W, H)
         if m_bucket.numel() == 0:

@@ -139,7 +139,7 @@ def camera_tensors(camera: Camera, device):
 
 
 def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
-    """Project, depth-sort and colour ``g`` for ``camera``."""
+    """Project, colour and depth-sort ``g`` for ``camera``."""
     device = g.means.device
     if g.n == 0:
         return Splats.empty(device)
@@ -147,26 +147,30 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
     with stage("projection"):
         p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
                     covars=g.covars, include=g.include)
+    with stage("sh colour"):
+        # In input order (p.index increases): the SH rows are read front to back, not at random.
+        colors = _colours(g, camera, p.index, sh_dir_transform)
+    with stage("projection"):
         # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
         order = torch.sort(p.depth.view(torch.int32)).indices
-        index = p.index.index_select(0, order)
-    with stage("sh colour"):
-        return _coloured(g, camera, p, order, index, sh_dir_transform)
+        # One gather of packed rows instead of one per field.
+        packed = torch.cat([p.means2d, p.cov2d, p.conic, p.q_max[:, None], p.depth[:, None], p.opacity[:, None],
+                            colors], 1).index_select(0, order)
+        m2, cov, con, qm, dep, op, col = packed.split([2, 3, 3, 1, 1, 1, 3], 1)
+        return Splats(p.index.index_select(0, order), m2, cov, con, qm.squeeze(1), dep.squeeze(1), op.squeeze(1),
+                      col)
 
 
-def _coloured(g: GaussianInputs, camera: Camera, p, order, index, sh_dir_transform) -> Splats:
+def _colours(g: GaussianInputs, camera: Camera, rows: torch.Tensor, sh_dir_transform) -> torch.Tensor:
     device = g.means.device
-    sh = g.sh.index_select(0, index)
+    sh = g.sh.index_select(0, rows)
     dirs = None
     if sh.shape[1] > 1:
         cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
-        dirs = torch.nn.functional.normalize(g.means.index_select(0, index) - cam_pos, dim=-1)
+        dirs = torch.nn.functional.normalize(g.means.index_select(0, rows) - cam_pos, dim=-1)
         if sh_dir_transform is not None:
             m = float_tensor(sh_dir_transform, device).reshape(3, 3)
             dirs = dirs @ m.T
-    base = g.base_rgb.index_select(0, index) if g.base_rgb is not None else None
-    gain = g.band_gain.index_select(0, index) if g.band_gain is not None else None
-    colors = sh_to_rgb(sh, dirs, base_rgb=base, band_gain=gain)
-    pick = lambda t: t.index_select(0, order)  # noqa: E731
-    return Splats(index, pick(p.means2d), pick(p.cov2d), pick(p.conic), pick(p.q_max), pick(p.depth),
-                  pick(p.opacity), colors)
+    base = g.base_rgb.index_select(0, rows) if g.base_rgb is not None else None
+    gain = g.band_gain.index_select(0, rows) if g.band_gain is not None else None
+    return sh_to_rgb(sh, dirs, base_rgb=base, band_gain=gain)
