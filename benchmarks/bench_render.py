@@ -11,6 +11,8 @@ The machines are shared: only ratios measured in one run mean anything.
 
 from __future__ import annotations
 
+import pvfx_mcp  # noqa: F401  (first: its thread-pool settings must precede numpy and torch, as in the server)
+
 import argparse
 import importlib.util
 import resource

@@ -74,30 +74,36 @@ def _large_rows(rows, tx0, tx1, ty0, th, mx, my, conic, cov2d, q_max, tiles_x: i
 
 def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int, presorted: bool = False) -> Bins:
     """Tile lists for splats; ``presorted``: the rows are already front to back (``Splats``)."""
+    if presorted:
+        return _bin_sorted(means2d, cov2d, conic, q_max, width, height)
+    # Depths are > 0 (near plane), and positive float32s order like their int32 bits: an integer sort.
+    order = torch.sort(depth.view(torch.int32)).indices
+    pick = lambda t: t.index_select(0, order)  # noqa: E731
+    bins = _bin_sorted(pick(means2d), pick(cov2d), pick(conic), pick(q_max), width, height)
+    bins.pair_gauss = order.index_select(0, bins.pair_gauss)
+    return bins
+
+
+def _bin_sorted(means2d, cov2d, conic, q_max, width: int, height: int) -> Bins:
     device = means2d.device
     tiles_x, tiles_y = tile_grid(width, height)
     n_tiles = tiles_x * tiles_y
+    nv = means2d.shape[0]
     px0, px1, py0, py1 = pixel_box(means2d, cov2d, q_max, width, height)
-    mx, my = means2d[:, 0], means2d[:, 1]
-    on_screen = (px1 >= px0) & (py1 >= py0)
-    vis = on_screen.nonzero().squeeze(1)
-    if not presorted:
-        # Depths are > 0 (near plane), and positive float32s order like their int32 bits: an integer sort.
-        vis = vis.index_select(0, torch.sort(depth.index_select(0, vis).view(torch.int32)).indices)
-    # Tile ranges in int32 (pixel bounds are non-negative integers here, so truncation is floor).
-    tx0 = px0.index_select(0, vis).int() // TILE
-    ty0 = py0.index_select(0, vis).int() // TILE
-    tx1 = px1.index_select(0, vis).int() // TILE
+    on = (px1 >= px0) & (py1 >= py0)
+    # Tile ranges in int32 over every row (pixel bounds of visible rows are non-negative integers, so
+    # truncation is floor; rows off screen get no slots). 1-D ops over all rows, no gathers.
+    tx0 = px0.int() // TILE
+    ty0 = py0.int() // TILE
+    tx1 = px1.clamp_min(0).int() // TILE
     tw = tx1 - tx0 + 1
-    th = py1.index_select(0, vis).int() // TILE - ty0 + 1
-    nv = vis.numel()
-    small = (tw <= 2) & (th <= 2)
-    counts = (tw * th).long()
-    large_rows = (~small).nonzero().squeeze(1)
+    th = py1.clamp_min(0).int() // TILE - ty0 + 1
+    small = on & (tw <= 2) & (th <= 2)
+    counts = torch.where(on, tw * th, 0).long()
+    large_rows = (on & ~small).nonzero().squeeze(1)
     if large_rows.numel():
-        sel = lambda t: t.index_select(0, vis)  # noqa: E731
-        g_row, tile_row, cnt_row = _large_rows(large_rows, tx0, tx1, ty0, th, sel(mx), sel(my), sel(conic),
-                                               sel(cov2d), sel(q_max), tiles_x, height)
+        g_row, tile_row, cnt_row = _large_rows(large_rows, tx0, tx1, ty0, th, means2d[:, 0], means2d[:, 1], conic,
+                                               cov2d, q_max, tiles_x, height)
         cnt_large = torch.zeros(large_rows.numel(), dtype=torch.long, device=device)
         cnt_large.index_add_(0, g_row, cnt_row.long())
         counts.index_copy_(0, large_rows, cnt_large)
@@ -105,28 +111,28 @@ def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int, 
     first = torch.cumsum(counts, 0) - counts
     total = int(first[-1] + counts[-1]) if nv else 0
     tile_buf = torch.empty(total + 1, dtype=torch.int32, device=device)  # last entry: dump for unused slots
-    # gauss_buf holds the splat row itself (not the depth rank): the final lookup is then one gather.
+    # gauss_buf holds the splat row itself: the final lookup is then one gather.
     gauss_buf = torch.empty(total + 1, dtype=torch.int32, device=device)
-    vis32 = vis.int()
 
-    rows = small.nonzero().squeeze(1)
-    if rows.numel():
-        sx = torch.tensor(_SLOT_X, dtype=torch.int32, device=device)
-        sy = torch.tensor(_SLOT_Y, dtype=torch.int32, device=device)
-        tws, ths = tw.index_select(0, rows)[:, None], th.index_select(0, rows)[:, None]
-        in_box = (sx < tws) & (sy < ths)  # (Ns, 4)
-        tile = (ty0.index_select(0, rows)[:, None] + sy) * tiles_x + tx0.index_select(0, rows)[:, None] + sx
-        pos = torch.where(in_box, first.index_select(0, rows)[:, None] + (sy * tws + sx), total).reshape(-1)
-        tile_buf.index_copy_(0, pos, tile.reshape(-1))
-        gauss_buf.index_copy_(0, pos, vis32.index_select(0, rows)[:, None].expand(-1, 4).reshape(-1))
+    if bool(small.any()):
+        # Slot s of a small box is tile (s % 2, s // 2) from its corner: four 1-D passes over every row.
+        base = ty0 * tiles_x + tx0
+        rows32 = torch.arange(nv, dtype=torch.int32, device=device)
+        pos_parts, tile_parts = [], []
+        for sx, sy in zip(_SLOT_X, _SLOT_Y):
+            use = small & (tw > sx) & (th > sy)
+            pos_parts.append(torch.where(use, first + (sy * tw + sx), total))
+            tile_parts.append(base + (sy * tiles_x + sx))
+        pos = torch.cat(pos_parts)
+        tile_buf.index_copy_(0, pos, torch.cat(tile_parts))
+        gauss_buf.index_copy_(0, pos, rows32.repeat(4))
     if large_rows.numel():
         # Pair p of row r: tile tile_row[r] + k and slot slot_row[r] + k, k = p - (first pair of r).
         pair_first = torch.cumsum(cnt_row.long(), 0) - cnt_row
         splat_first = torch.cumsum(cnt_large, 0) - cnt_large  # first pair of each large splat
         slot_row = first.index_select(0, large_rows).index_select(0, g_row) + pair_first \
             - splat_first.index_select(0, g_row)
-        packed = torch.stack([pair_first, tile_row.long(), slot_row, vis.index_select(0, large_rows)
-                              .index_select(0, g_row)], 1)
+        packed = torch.stack([pair_first, tile_row.long(), slot_row, large_rows.index_select(0, g_row)], 1)
         r = torch.repeat_interleave(torch.arange(cnt_row.numel(), device=device), cnt_row.long())
         pr = packed.index_select(0, r)
         k = torch.arange(r.numel(), device=device) - pr[:, 0]

@@ -51,7 +51,8 @@ def camera_space(means: torch.Tensor, viewmat: torch.Tensor) -> torch.Tensor:
 
 
 def _jacobian_rows(means_c, rot, K, width: int, height: int):
-    """2D means (N,2) and the rows a0, a1 (N,3) of J R_cam, J the perspective Jacobian.
+    """2D means (N,2) and the rows a0, a1 of J R_cam as three (N,) components each, J the perspective
+    Jacobian (1-D tensors throughout: ops over a trailing axis of 3 are several times slower).
 
     The Jacobian clamps x/z and y/z to 1.3x the field of view (gsplat), which keeps far
     off-screen Gaussians from exploding. Rows of J R_cam: (fx/z) (r0 - jx r2) and
@@ -64,9 +65,10 @@ def _jacobian_rows(means_c, rot, K, width: int, height: int):
     inv_z = 1.0 / tz
     jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
     jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
-    a0 = (fx * inv_z)[:, None] * (rot[0] - jx[:, None] * rot[2])
-    a1 = (fy * inv_z)[:, None] * (rot[1] - jy[:, None] * rot[2])
-    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
+    sx, sy = fx * inv_z, fy * inv_z
+    a0 = tuple(sx * (rot[0, k] - jx * rot[2, k]) for k in range(3))
+    a1 = tuple(sy * (rot[1, k] - jy * rot[2, k]) for k in range(3))
+    means2d = torch.stack([sx * tx + cx, sy * ty + cy], -1)
     return means2d, a0, a1
 
 
@@ -79,33 +81,33 @@ def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.
 
 
 def _sandwich(a0, a1, cov):
-    """(a0 cov a0, a0 cov a1, a1 cov a1) for rows a0, a1 (N,3) and covariances (N,3,3), elementwise
-    (batched 3x3 matmuls are ~5x slower on the CPU)."""
-    u0 = a0[:, 0:1] * cov[:, 0] + a0[:, 1:2] * cov[:, 1] + a0[:, 2:3] * cov[:, 2]  # a0^T cov, (N, 3)
-    u1 = a1[:, 0:1] * cov[:, 0] + a1[:, 1:2] * cov[:, 1] + a1[:, 2:3] * cov[:, 2]
-    return (u0 * a0).sum(-1), (u0 * a1).sum(-1), (u1 * a1).sum(-1)
+    """(a0 cov a0, a0 cov a1, a1 cov a1) for rows a0, a1 (three (N,) components) and covariances (N,3,3)."""
+    c = [[cov[:, i, j] for j in range(3)] for i in range(3)]
+    u0 = [a0[0] * c[0][j] + a0[1] * c[1][j] + a0[2] * c[2][j] for j in range(3)]  # a0^T cov
+    u1 = [a1[0] * c[0][j] + a1[1] * c[1][j] + a1[2] * c[2][j] for j in range(3)]
+    dot = lambda u, a: u[0] * a[0] + u[1] * a[1] + u[2] * a[2]  # noqa: E731
+    return dot(u0, a0), dot(u0, a1), dot(u1, a1)
 
 
 def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
     """2D means and covariance (xx, xy, yy) of Sigma = R_q S S R_q^T without (N,3,3) matmuls.
 
-    cov2d = T T^T with T = J R_cam R_q S (2x3): built from column vectors with
-    elementwise ops.
+    cov2d = T T^T with T = J R_cam R_q S (2x3), built column by column from (N,) components.
     """
     means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
     q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     w, x, y, z = q.unbind(-1)
-    # Columns of R_q (rotation of the Gaussian), each scaled by its axis length.
+    s0, s1, s2 = scales.unbind(-1)
+    # Columns of R_q (the Gaussian's axes), each scaled by its length.
     cols = (
-        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1),
-        torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1),
-        torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1),
+        ((1 - 2 * (y * y + z * z)) * s0, 2 * (x * y + w * z) * s0, 2 * (x * z - w * y) * s0),
+        (2 * (x * y - w * z) * s1, (1 - 2 * (x * x + z * z)) * s1, 2 * (y * z + w * x) * s1),
+        (2 * (x * z + w * y) * s2, 2 * (y * z - w * x) * s2, (1 - 2 * (x * x + y * y)) * s2),
     )
     sxx = sxy = syy = 0.0
-    for j, col in enumerate(cols):
-        s = scales[:, j]
-        t0 = (a0 * col).sum(-1) * s
-        t1 = (a1 * col).sum(-1) * s
+    for col in cols:
+        t0 = a0[0] * col[0] + a0[1] * col[1] + a0[2] * col[2]
+        t1 = a1[0] * col[0] + a1[1] * col[1] + a1[2] * col[2]
         sxx = sxx + t0 * t0
         sxy = sxy + t0 * t1
         syy = syy + t1 * t1

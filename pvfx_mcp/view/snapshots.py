@@ -112,6 +112,34 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
     ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
     result says what was simplified and the error measured); exports never do.
     """
+    frames = animation_frames(scene, mask, programs, executor, times, views, size, duration, seed, progress,
+                              should_stop, lod)
+    times = [float(t) for t in times]
+    images, labels, cams = [], [], []
+    for label in frames.labels:
+        for v in views:
+            for j, t in enumerate(times):
+                images.append(frames.cells[(label, v, j)])
+                labels.append(f"{label} · {v} · t={t:g}s")
+                cams.append(frames.cameras[v])
+    image = _sheet(images, labels, cams, len(times), title[:120], f"{title[:60]}: {len(images)} frames")
+    meta = {"cells": len(images), "layout": "rows = hypothesis x view, columns = time", **frames.facts}
+    return image, meta
+
+
+@dataclass
+class AnimationFrames:
+    labels: list[str]
+    cameras: dict  # view -> Camera
+    cells: dict  # (label, view, time index) -> (H, W, 3) uint8
+    facts: dict
+
+
+def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
+                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
+                     progress: Progress = _no_progress, should_stop: ShouldStop = _never,
+                     lod: bool = True) -> AnimationFrames:
+    """Every cell of an animation sheet, each hypothesis's fields evaluated once for all times and views."""
     from pvfx_mcp.animation.motion import Motion, RestPose
 
     times = [float(t) for t in times]
@@ -130,9 +158,9 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
         cameras = {v: view_camera(v, lo, hi, size) for v in views}
     sv = view_for(scene)
     plan = lod_mod.plan_for(sv, rest, list(cameras.values()), size) if lod else None
-    cells: dict[tuple[int, str, int], np.ndarray] = {}
+    cells: dict = {}
     done = 0
-    for h, (label, motion) in enumerate(motions):
+    for label, motion in motions:
         with stage("jacobian"):
             maps = motion.covariance_maps()
         for j, (fields, J) in enumerate(zip(motion.frames, maps)):
@@ -143,18 +171,9 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
-                cells[(h, v, j)] = plan.image(cam, layer) if plan is not None else sv.image(cam, [layer])
+                cells[(label, v, j)] = plan.image(cam, layer) if plan is not None else sv.image(cam, [layer])
                 done += 1
-    images, labels, cams = [], [], []
-    for h, (label, _) in enumerate(motions):
-        for v in views:
-            for j, t in enumerate(times):
-                images.append(cells[(h, v, j)])
-                labels.append(f"{label} · {v} · t={t:g}s")
-                cams.append(cameras[v])
-    image = _sheet(images, labels, cams, len(times), title[:120], f"{title[:60]}: {len(images)} frames")
-    meta = {"cells": len(images), "layout": "rows = hypothesis x view, columns = time",
-            "motion": sorted({k for _, m in motions for k in m.kinds})}
+    facts = {"shape_maps": sorted({k for _, m in motions for k in m.kinds})}
     if plan is not None:
-        meta["simplified"] = plan.report()
-    return image, meta
+        facts["simplified"] = plan.report()
+    return AnimationFrames([label for label, _ in motions], cameras, cells, facts)

@@ -1,0 +1,98 @@
+"""Motion: one round trip per pass, the affine shortcut only where one map moves everything."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pvfx_mcp.animation.apply import fd_step, jacobians_from_differences, stabilise_jacobians
+from pvfx_mcp.animation.motion import Motion, RestPose, fit_affine
+from pvfx_mcp.executor import compile_field
+
+SPIN = """
+def centers(t, xyz, ctx):
+    a = 0.7 * t
+    d = xyz - ctx.center
+    out = xyz.copy()
+    out[:, 0] = ctx.center[0] + np.cos(a) * d[:, 0] - np.sin(a) * d[:, 1]
+    out[:, 1] = ctx.center[1] + np.sin(a) * d[:, 0] + np.cos(a) * d[:, 1]
+    out[:, 2] = ctx.center[2] + (1.0 + 0.2 * t) * d[:, 2]
+    return out
+"""
+BEND = """
+def centers(t, xyz, ctx):
+    h = (xyz[:, 2] - ctx.bbox_min[2]) / ctx.extent[2]
+    out = xyz.copy()
+    out[:, 0] += 0.3 * t * ctx.extent[2] * h * h
+    return out
+"""
+CTX_ONLY = "def centers(t, xyz, ctx):\n    return ctx.xyz * (1.0 + t)\n"
+SLIDE = "def centers(t, xyz, ctx):\n    return xyz + 0.1 * t\n"
+
+
+def _axis_fd(rest, prog, executor, t):
+    """The reference: forward differences along the axes, as apply's docstring defines J."""
+    h = fd_step(rest.xyz)
+    base = executor.evaluate(prog, rest.xyz, rest.rgb, rest.alpha, [t], 4.0, 7)[0]["centers"]
+    cols = []
+    for k in range(3):
+        x = rest.xyz.copy()
+        x[:, k] += h
+        cols.append(executor.evaluate(prog, x, rest.rgb, rest.alpha, [t], 4.0, 7, functions=["centers"],
+                                      ctx_xyz=rest.xyz)[0]["centers"])
+    return stabilise_jacobians(jacobians_from_differences(np.asarray(base, np.float64), cols, h))
+
+
+@pytest.mark.shared_data
+def test_kinds_and_maps_match_axis_differences(plant, executor):
+    sub = plant.subset(np.arange(0, plant.n, 20))
+    rest = RestPose(sub, np.ones(sub.n, bool))
+    times = [0.0, 1.5, 3.0]
+    for src, kinds in ((SPIN, ["rest", "affine", "affine"]), (BEND, ["rest", "per-gaussian", "per-gaussian"]),
+                       (CTX_ONLY, ["per-gaussian"] * 3), (SLIDE, ["rest"] * 3)):
+        prog = compile_field(src)
+        m = Motion(rest, prog, executor, times, 4.0, 7)
+        maps = m.covariance_maps()
+        assert m.kinds == kinds, (src, m.kinds)
+        for t, J, kind in zip(times, maps, kinds):
+            if kind == "rest":
+                assert J is None
+                continue
+            ref = _axis_fd(rest, prog, executor, t)
+            if kind == "affine":
+                assert J.shape == (3, 3)
+                np.testing.assert_allclose(np.broadcast_to(J, ref.shape), ref, atol=2e-3)
+            elif src != CTX_ONLY:  # (the tear blend applies to per-Gaussian maps; BEND is smooth: weight 1)
+                np.testing.assert_allclose(J, ref, atol=5e-3)
+        if src == CTX_ONLY:  # a field that ignores xyz: J = 0 -> the identity guard, rest shapes
+            np.testing.assert_allclose(maps[1], np.broadcast_to(np.eye(3), maps[1].shape), atol=1e-6)
+
+
+def test_fit_affine_is_exact_only_for_affine_motion():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (5000, 3)).astype(np.float32)
+    A = np.array([[0.9, -0.3, 0.0], [0.3, 0.9, 0.1], [0.0, 0.0, 1.2]])
+    fit = fit_affine(x, (x.astype(np.float64) @ A.T + [1, 2, 3]).astype(np.float32))
+    assert fit.fits and np.allclose(fit.A, A, atol=1e-5)
+    bent = x.copy()
+    bent[:, 0] += 0.01 * x[:, 2] ** 2
+    assert not fit_affine(x, bent).fits
+    assert not fit_affine(x[:3], x[:3]).fits  # too few points to say
+
+
+def test_one_round_trip_per_pass(plant, executor, monkeypatch):
+    sub = plant.subset(np.arange(0, plant.n, 50))
+    rest = RestPose(sub, np.ones(sub.n, bool))
+    calls = []
+    real = executor.evaluate
+
+    def counting(*a, **k):
+        calls.append(len(a[4]) if len(a) > 4 else len(k["times"]))
+        return real(*a, **k)
+
+    monkeypatch.setattr(executor, "evaluate", counting)
+    Motion(rest, compile_field(SPIN), executor, [0.5, 1.0, 2.0, 3.0], 4.0, 7).covariance_maps()
+    assert calls == [4, 4]  # the fields at every time, then one directional derivative
+    calls.clear()
+    Motion(rest, compile_field(BEND), executor, [0.5, 1.0, 2.0, 3.0], 4.0, 7).covariance_maps()
+    assert calls == [4, 4, 4, 4]  # plus the two other directions, each once for all times
