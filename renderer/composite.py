@@ -61,7 +61,8 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True):
     alpha = F.threshold_(alpha.clamp_(_LOG_ALPHA_FLOOR, LOG_MAX_ALPHA).exp_(), MIN_ALPHA, 0.0)
     one_m = torch.rsub(alpha, 1.0)
     odds = alpha.div_(one_m)  # alpha / (1 - alpha): w = T_after * odds = alpha * T_before
-    t_after = one_m.cumprod_(dim=2).mul_(t_in[:, :, None])
+    one_m[:, :, 0].mul_(t_in)  # the incoming T folded into the first factor: one (G,P) pass, not (G,P,K)
+    t_after = one_m.cumprod_(dim=2)
     stopped = t_after[:, :, -1] < T_EPS
     # T is non-increasing along the list, so "T_after >= 1e-4" keeps exactly the prefix Inria adds.
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)

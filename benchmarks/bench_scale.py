@@ -1,0 +1,349 @@
+"""Issue 10 at real-scene scale: tool calls through the official MCP client, stage by stage, against the targets.
+
+    python benchmarks/bench_scale.py [--scenes plant,500k,3m] [--repeats 2] [--skip-peer] [--skip-session]
+
+Scenes: plant.ply (113k, real capture), playbot_lod0 (500k, SH 2) and a 3M scene made by
+../shared/tools/tile_ply.py (6 playbot tiles) under /tmp (never in the repository).
+
+For each scene:
+  1. a session against `pvfx-mcp serve` over stdio (the SDK's client, a separate server process):
+     every tool call timed, the peak memory of the server and its field workers summed (PSS, so
+     shared input segments count once), the first render of the session against later ones;
+  2. the 16-cell sheet (2 hypotheses x 2 views x 4 times at 256 px, every Gaussian selected and
+     moving, each call at times never rendered before): median of the warm calls, for a rigid sway
+     (one affine map) and a bend (per-Gaussian Jacobians), and for a one-object selection;
+  3. in process, the same sheet stage by stage, and load_scene stage by stage;
+then the renderer against the peer (benchmarks/bench_render.py) in the same run.
+The machines are shared: the load average is printed beside the numbers.
+"""
+
+from __future__ import annotations
+
+import pvfx_mcp  # noqa: F401  (first: its thread-pool settings must precede numpy and torch, as in the server)
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import anyio
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+SCENES = SHARED / "data" / "scenes"
+TILED = Path(tempfile.gettempdir()) / "pvfx_bench_playbot_3m.ply"
+
+SHEET_TARGET = {"plant": 3.0, "500k": 6.0, "3m": 10.0}
+CALL_LIMIT_S = 30.0
+LOAD_TARGET_3M = 15.0
+MEMORY_TARGET_GB = 4.0
+
+SWAY = """
+def centers(t, xyz, ctx):
+    # the whole capture sways about the middle of its base: one rotation per frame
+    a = {amp} * np.sin(2.0 * np.pi * t / ctx.duration)
+    px, pz = ctx.center[0], ctx.bbox_min[2]
+    dx, dz = xyz[:, 0] - px, xyz[:, 2] - pz
+    out = xyz.copy()
+    out[:, 0] = px + np.cos(a) * dx + np.sin(a) * dz
+    out[:, 2] = pz - np.sin(a) * dx + np.cos(a) * dz
+    return out
+
+def colors(t, rgb, ctx):
+    return lerp(rgb, {tint}, 0.5 * smoothstep(0.0, ctx.duration, t))
+"""
+BEND = """
+def centers(t, xyz, ctx):
+    # bends over, more the higher up: a different Jacobian at every height
+    h = (xyz[:, 2] - ctx.bbox_min[2]) / ctx.extent[2]
+    out = xyz.copy()
+    out[:, 0] += {amp} * np.sin(2.0 * np.pi * t / ctx.duration) * ctx.extent[2] * h * h
+    return out
+"""
+PHASES = [{"start": 0.0, "end": 4.0, "title": "sway", "centers": "sway about the base"}]
+SHEET_TIMES = ([0.1, 1.1, 2.1, 3.1], [0.35, 1.35, 2.35, 3.35], [0.6, 1.6, 2.6, 3.6], [0.85, 1.85, 2.85, 3.85])
+
+
+def load_average() -> str:
+    return "load %.1f %.1f %.1f" % os.getloadavg()
+
+
+# ---- memory of the server and its workers -------------------------------------------------------------------
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                if int(fields[1]) == pid:
+                    out.append(int(d))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+def _pss_kb(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+class TreeMemory:
+    """Samples the summed PSS of a process and all its descendants (psutil is not a dependency here)."""
+
+    def __init__(self, root_pid: int, every_s: float = 0.25):
+        self.root, self.every = root_pid, every_s
+        self.peak_kb = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+
+    def _tree(self) -> list[int]:
+        todo, seen = [self.root], []
+        while todo:
+            p = todo.pop()
+            seen.append(p)
+            todo.extend(_children(p))
+        return seen
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.peak_kb = max(self.peak_kb, sum(_pss_kb(p) for p in self._tree()))
+            self._stop.wait(self.every)
+
+    def __enter__(self):
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+
+
+def _server_pid() -> int | None:
+    for p in _children(os.getpid()):
+        try:
+            with open(f"/proc/{p}/cmdline", "rb") as f:
+                cmd = f.read()
+                if b"pvfx_mcp" in cmd and b"serve" in cmd:
+                    return p
+        except OSError:
+            pass
+    return None
+
+
+# ---- one session through the official client -------------------------------------------------------------------
+
+async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -> dict:
+    from mcp import Client, StdioServerParameters
+
+    params = StdioServerParameters(command=sys.executable,
+                                   args=["-m", "pvfx_mcp", "serve", "--workspace", str(workspace),
+                                         "--allow-root", str(scene_path.parent)], env={**os.environ})
+    calls: list[tuple[str, float]] = []
+    res: dict = {"calls": calls}
+
+    async with Client(params) as c:
+        async def call(name, args, key=None):
+            t0 = time.perf_counter()
+            r = await c.call_tool(name, args)
+            dt = time.perf_counter() - t0
+            if r.is_error:
+                raise RuntimeError(f"{name}: {r.content[0].text}")
+            calls.append((key or name, dt))
+            return json.loads(r.content[0].text), dt
+
+        mem = TreeMemory(_server_pid() or os.getpid())
+        with mem:
+            scene, res["load_s"] = await call("load_scene", {"path": str(scene_path)})
+            sid = scene["scene_id"]
+            sel, res["select_all_s"] = await call("select_gaussians", {"scene_id": sid, "all": True},
+                                                  "select_gaussians all")
+            _, res["find_objects_s"] = await call("find_objects", {"scene_id": sid})
+            _, res["scene_sheet_s"] = await call("render_snapshots", {"scene_id": sid,
+                                                                      "views": ["front", "left", "top"]},
+                                                 "render_snapshots scene")
+            for kind, src in (("sway", SWAY), ("bend", BEND)):
+                anim, _ = await call("propose_phases", {"scene_id": sid, "selection_id": sel["selection_id"],
+                                                        "description": f"the whole capture: {kind}",
+                                                        "phases": PHASES})
+                aid = anim["animation_id"]
+                await call("set_field", {"animation_id": aid, "hypothesis": "A",
+                                         "code": src.format(amp=0.2, tint="[1.0, 0.8, 0.2]")})
+                await call("set_field", {"animation_id": aid, "hypothesis": "B",
+                                         "code": src.format(amp=0.35, tint="[0.2, 0.5, 1.0]")})
+                times = []
+                for k in range(repeats + 1):
+                    info, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"],
+                                                               "size": 256, "times": SHEET_TIMES[k]},
+                                          f"render_snapshots 16 cells ({kind})")
+                    assert info["cells"] == 16
+                    times.append(dt)
+                    res.setdefault("simplified", info.get("simplified"))
+                res[f"sheet_{kind}_first_s"], res[f"sheet_{kind}_s"] = times[0], statistics.median(times[1:])
+            # one object: the top third (plant's leaves, the robots), everything else static
+            lo, hi = np.array(scene["bbox_min"]), np.array(scene["bbox_max"])
+            box_min = [float(lo[0]), float(lo[1]), float(lo[2] + 0.66 * (hi[2] - lo[2]))]
+            one, _ = await call("select_gaussians", {"scene_id": sid, "box_min": box_min,
+                                                     "box_max": [float(v) for v in hi], "preview": False},
+                                "select_gaussians box")
+            anim, _ = await call("propose_phases", {"scene_id": sid, "selection_id": one["selection_id"],
+                                                    "description": "one part sways", "phases": PHASES})
+            aid = anim["animation_id"]
+            await call("set_field", {"animation_id": aid, "hypothesis": "A",
+                                     "code": SWAY.format(amp=0.2, tint="[1.0, 0.8, 0.2]")})
+            await call("set_field", {"animation_id": aid, "hypothesis": "B",
+                                     "code": SWAY.format(amp=0.35, tint="[0.2, 0.5, 1.0]")})
+            times = []
+            for k in range(repeats + 1):
+                _, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"], "size": 256,
+                                                        "times": SHEET_TIMES[k]}, "render_snapshots 16 cells (one part)")
+                times.append(dt)
+            res["sheet_one_s"] = statistics.median(times[1:])
+            res["one_count"] = one["count"]
+        res["peak_gb"] = mem.peak_kb / 1024**2
+        res["count"] = scene["count"]
+    return res
+
+
+# ---- in process: stages ------------------------------------------------------------------------------------------
+
+def stage_breakdown(scene_path: Path, executor) -> dict:
+    from pvfx_mcp.executor import compile_field
+    from pvfx_mcp.renderer.timing import recording
+    from pvfx_mcp.scene.frame import CanonicalFrame
+    from pvfx_mcp.scene.ply_io import read_ply
+    from pvfx_mcp.scene.scene import scene_from_cloud
+    from pvfx_mcp.scene.up_detect import detect_up
+    from pvfx_mcp.view import snapshots
+
+    out: dict = {}
+    t0 = time.perf_counter()
+    cloud, names = read_ply(scene_path)
+    out["load: read"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    found = detect_up(cloud)
+    out["load: up detection"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scene = scene_from_cloud(cloud, frame=CanonicalFrame.for_up(found.axis, found.confidence, "detected", found.cue),
+                             source=str(scene_path), format="ply", label_names=names)
+    out["load: canonical frame"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    snapshots.scene_overview(scene)
+    out["load: overview render"] = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        from pvfx_mcp.workspace import Workspace
+
+        t0 = time.perf_counter()
+        Workspace(Path(tmp) / "ws").save_scene_record("scn_bench", {"id": "scn_bench", "source": str(scene_path)})
+        out["load: record save"] = time.perf_counter() - t0
+    mask = np.ones(scene.cloud.n, bool)
+    progs = [("A v1", compile_field(SWAY.format(amp=0.2, tint="[1.0, 0.8, 0.2]"))),
+             ("B v1", compile_field(SWAY.format(amp=0.35, tint="[0.2, 0.5, 1.0]")))]
+    snapshots.animation_sheet(scene, mask, progs, executor, SHEET_TIMES[0], ["front", "left"], 256, 4.0, 7)
+    with recording() as st:
+        t0 = time.perf_counter()
+        _, meta = snapshots.animation_sheet(scene, mask, progs, executor, SHEET_TIMES[1], ["front", "left"], 256,
+                                            4.0, 7)
+        out["sheet total (in process)"] = time.perf_counter() - t0
+    out["sheet stages"] = dict(st)
+    out["simplified"] = meta.get("simplified")
+    return out
+
+
+def ensure_tiled() -> Path:
+    if not TILED.exists():
+        subprocess.run([sys.executable, str(SHARED / "tools" / "tile_ply.py"), str(SCENES / "extra" / "playbot_lod0.ply"),
+                        str(TILED), "3", "2"], check=True, capture_output=True)
+    return TILED
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", default="plant,500k,3m")
+    ap.add_argument("--repeats", type=int, default=2, help="warm sheets per kind (after the first)")
+    ap.add_argument("--skip-peer", action="store_true")
+    ap.add_argument("--skip-session", action="store_true")
+    ap.add_argument("--skip-stages", action="store_true")
+    args = ap.parse_args()
+    if not SCENES.exists():
+        print(f"{SCENES} absent: the benchmark needs ../shared beside the project")
+        return 1
+    paths = {"plant": SCENES / "plant.ply", "500k": SCENES / "extra" / "playbot_lod0.ply"}
+    wanted = [s.strip() for s in args.scenes.split(",") if s.strip()]
+    if "3m" in wanted:
+        paths["3m"] = ensure_tiled()
+    from pvfx_mcp.executor import FieldExecutor
+
+    print(f"pvfx bench_scale, {load_average()}, {os.cpu_count()} cores")
+    results, stages = {}, {}
+    executor = FieldExecutor()
+    try:
+        for name in wanted:
+            path = paths[name]
+            if not args.skip_stages:
+                stages[name] = stage_breakdown(path, executor)
+                print(f"[{name}] stages done ({load_average()})", flush=True)
+            if not args.skip_session:
+                with tempfile.TemporaryDirectory() as ws:
+                    results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
+                print(f"[{name}] session done ({load_average()})", flush=True)
+    finally:
+        executor.close()
+
+    if stages:
+        print("\nStage breakdown of one warm 16-cell sheet (in process, seconds; the renderer's stages summed "
+              "over the 16 cells):")
+        keys = ["field evaluation", "jacobian", "covariance", "framing", "projection", "sh colour", "binning",
+                "compositing", "lod", "encoding"]
+        print(f"{'scene':8s} " + " ".join(f"{k[:11]:>11s}" for k in keys) + f" {'total':>7s}")
+        for name, st in stages.items():
+            s = st["sheet stages"]
+            print(f"{name:8s} " + " ".join(f"{s.get(k, 0.0):11.2f}" for k in keys)
+                  + f" {st['sheet total (in process)']:7.2f}")
+        print("\nload_scene stage by stage (in process, seconds):")
+        for name, st in stages.items():
+            print(f"  {name:6s} " + ", ".join(f"{k[6:]} {v:.2f}" for k, v in st.items() if k.startswith("load: ")))
+    if results:
+        print(f"\nThrough stdio with the official client (seconds; {load_average()}):")
+        print(f"{'scene':6s} {'N':>9s} {'load':>6s} {'sel all':>7s} {'objects':>7s} {'sheet':>6s} {'target':>6s} "
+              f"{'bend':>6s} {'1 part':>6s} {'first':>6s} {'max call':>8s} {'peak GB':>8s}")
+        for name, r in results.items():
+            worst = max(r["calls"], key=lambda c: c[1])
+            tgt = SHEET_TARGET.get(name, 0.0)
+            ok = r["sheet_sway_s"] <= tgt and worst[1] <= CALL_LIMIT_S
+            print(f"{name:6s} {r['count']:9d} {r['load_s']:6.1f} {r['select_all_s']:7.1f} {r['find_objects_s']:7.1f} "
+                  f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r['sheet_bend_s']:6.2f} {r['sheet_one_s']:6.2f} "
+                  f"{r['sheet_sway_first_s']:6.2f} {worst[1]:8.1f} {r['peak_gb']:8.2f}  {'ok' if ok else 'MISSED'}")
+            print(f"        slowest call: {worst[0]} {worst[1]:.1f} s; cold start: first sheet "
+                  f"{r['sheet_sway_first_s']:.2f} s = {r['sheet_sway_first_s'] / r['sheet_sway_s']:.2f}x a warm one "
+                  f"(target <= 2x); simplified: {json.dumps(r.get('simplified'))}")
+        if "3m" in results:
+            r = results["3m"]
+            print(f"  3M: load_scene {r['load_s']:.1f} s (target <= {LOAD_TARGET_3M:g}), peak {r['peak_gb']:.2f} GB "
+                  f"(target <= {MEMORY_TARGET_GB:g})")
+    if not args.skip_peer:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        import bench_render
+
+        print(f"\nRenderer against the peer, same run ({load_average()}):")
+        sys.argv = [sys.argv[0], "--repeats", "1"]
+        bench_render.main()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
