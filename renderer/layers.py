@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from .binning import TILE, Bins, bin_splats
@@ -115,12 +116,53 @@ def _keys(bucket: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
     return (bucket.long() << 31) | depth.view(torch.int32).long()
 
 
-def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0, 0.0), sh_dir_transform=None,
-                ids: torch.Tensor | None = None, need_top: bool = True) -> RenderOutput:
-    """The static pass with ``moving`` Gaussians merged in: the same image as rendering both together.
+@dataclass
+class MovingSet:
+    """Gaussians drawn over a static pass: ``inputs`` in their own coordinates, placed in the world by
+    ``pose`` (4x4 rigid: rotation + translation; None = identity). A rigidly moved set is its rest
+    pose seen through a moved camera: projected from rest quats and scales, no covariance per frame."""
 
-    ``ids`` (N,) names the moving Gaussians in ``top_id`` (default: their rows 0..N-1; give ids that
-    do not clash with the static pass's). ``need_top`` needs a static pass made with ``need_top=True``.
+    inputs: GaussianInputs
+    ids: torch.Tensor | None = None  # (N,) names in top_id (default rows 0..N-1)
+    pose: np.ndarray | None = None
+
+
+def posed_camera(camera: Camera, pose: np.ndarray | None) -> Camera:
+    """The camera that sees a set's own coordinates as ``camera`` sees the set placed by ``pose``."""
+    if pose is None:
+        return camera
+    pose = np.asarray(pose, np.float64).reshape(4, 4)
+    rot = pose[:3, :3]
+    if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5) or np.linalg.det(rot) <= 0:
+        raise ValueError("a moving set's pose must be rigid (a rotation and a translation)")
+    return Camera(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat @ pose)
+
+
+def prepare_moving(sets, camera: Camera, sh_dir_transform=None) -> tuple[Splats, torch.Tensor]:
+    """The sets' splats for ``camera``, merged front to back, and their ids."""
+    parts, ids = [], []
+    for m in sets:
+        cam = posed_camera(camera, m.pose)
+        sh = sh_dir_transform
+        if m.pose is not None:  # view directions come out in the set's frame: turn them into the world's
+            rot = np.asarray(m.pose, np.float64)[:3, :3]
+            sh = rot if sh_dir_transform is None else np.asarray(sh_dir_transform, np.float64) @ rot
+        sp = prepare(m.inputs, cam, sh)
+        parts.append(sp)
+        own = m.ids if m.ids is not None else torch.arange(m.inputs.n)
+        ids.append(own.to(sp.index.device).index_select(0, sp.index))
+    if len(parts) == 1:
+        return parts[0], ids[0]
+    merged = _cat(*parts)
+    order = torch.sort(merged.depth.view(torch.int32), stable=True).indices
+    return merged.take(order), torch.cat(ids).index_select(0, order)
+
+
+def render_over(static: StaticPass, moving, background=(0.0, 0.0, 0.0), sh_dir_transform=None,
+                need_top: bool = True) -> RenderOutput:
+    """The static pass with the ``moving`` sets (``MovingSet``s) merged in: the same image as rendering
+    everything together. Ids in ``top_id`` come from the sets (give ids that do not clash with the
+    static pass's). ``need_top`` needs a static pass made with ``need_top=True``.
     """
     cam = static.camera
     W, H = cam.width, cam.height
@@ -128,10 +170,9 @@ def render_over(static: StaticPass, moving: GaussianInputs, background=(0.0, 0.0
     if need_top and not static.has_top:
         raise ValueError("need_top=True needs a static pass built with need_top=True")
     with torch.no_grad():
-        ms = prepare(moving, cam, sh_dir_transform)
+        ms, m_ids = prepare_moving(moving, cam, sh_dir_transform)
         if ms.n == 0:
             return _finish_static(static, background)
-        m_ids = (ids.to(device) if ids is not None else torch.arange(moving.n, device=device)).index_select(0, ms.index)
         if static.splats.n == 0:  # everything moves: a plain render of the moving splats
             rgb, t_final, depth_sum, top = composite_splats(ms, W, H, need_top=need_top)
             return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
@@ -189,9 +230,9 @@ def _finish_static(static: StaticPass, background) -> RenderOutput:
                   background, static.rgb.device, top_is_id=True)
 
 
-def _cat(a: Splats, b: Splats) -> Splats:
+def _cat(*parts: Splats) -> Splats:
     fields = ("index", "means2d", "cov2d", "conic", "q_max", "depth", "opacity", "colors")
-    return Splats(*(torch.cat([getattr(a, f), getattr(b, f)]) for f in fields))
+    return Splats(*(torch.cat([getattr(p, f) for p in parts]) for f in fields))
 
 
 def _dirty_pixels(dirty: torch.Tensor, width: int, height: int) -> torch.Tensor:

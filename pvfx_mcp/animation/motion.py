@@ -33,6 +33,7 @@ import numpy as np
 from pvfx_mcp.scene.model import GaussianCloud
 
 from .apply import (
+    J_IDENTITY_TOL as IDENTITY_TOL,
     blend_to_identity,
     coherence_weights,
     fd_step,
@@ -50,7 +51,6 @@ _BASIS[:, 0] *= np.sign(_BASIS[:, 0] @ _U)
 AFFINE_ULPS = 64
 # Directional derivatives within this of A u count as agreeing (finite-difference noise is ~1e-4).
 AFFINE_DERIVATIVE_TOL = 2e-3
-IDENTITY_TOL = 2e-3  # |A - I| below this: a translation, the splats keep their rest shape
 
 
 class RestPose:
@@ -117,6 +117,7 @@ class Motion:
                                                     self.duration, self.seed) if self.times else []
         self._maps: list | None = None
         self.kinds: list[str] = []  # per frame: "rest", "affine" or "per-gaussian"
+        self.fits: list[AffineFit | None] = [None] * len(self.frames)  # per frame, where "affine"
 
     def _derivatives(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray]:
         """(f(x + h d) - f(x)) / h at the rest centres for the given frames, ctx at rest (one round trip)."""
@@ -151,6 +152,7 @@ class Motion:
                 A = stabilise_jacobians(fit.A[None])[0]
                 if np.abs(A - np.eye(3)).max() > IDENTITY_TOL:
                     maps[i], kinds[i] = A, "affine"
+                    self.fits[i] = fit
             else:
                 general.append(i)
         if general:

@@ -58,7 +58,7 @@ def _video_frames(scene, mask, program, executor, times, duration: float, seed: 
     for b in range(0, len(times), DEFAULT_BATCH):
         motion = Motion(rest, program, executor, times[b:b + DEFAULT_BATCH], duration, seed)
         for j, (fields, J) in enumerate(zip(motion.frames, motion.covariance_maps())):
-            yield sv.image(cams[b + j], [moved_layer(rest, fields, J)], static=static, cache=False)
+            yield sv.image(cams[b + j], [moved_layer(rest, fields, J, motion.fits[j])], static=static, cache=False)
 
 
 def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from pvfx_mcp.renderer import Camera, RenderOutput, render, to_uint8
-from pvfx_mcp.renderer.layers import StaticPass, render_over, static_pass
+from pvfx_mcp.renderer.layers import MovingSet, StaticPass, render_over, static_pass
 from pvfx_mcp.renderer.splats import GaussianInputs, gaussian_inputs
 from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.model import SH_C0
@@ -79,9 +79,8 @@ class SceneView:
                                     self.sh_dir_transform, need_top)
         if static is None:
             static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache)
-        moving, ids = self._moving_inputs(layers)
-        return render_over(static, moving, background=background, sh_dir_transform=self.sh_dir_transform,
-                           ids=ids, need_top=need_top)
+        return render_over(static, self._moving_sets(layers), background=background,
+                           sh_dir_transform=self.sh_dir_transform, need_top=need_top)
 
     def image(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
               static: StaticPass | None = None, cache: bool = True) -> np.ndarray:
@@ -132,28 +131,38 @@ class SceneView:
 
     # ---- the moving part -----------------------------------------------------------------------------------
     @staticmethod
-    def _moving_inputs(layers: Sequence[Layer]) -> tuple[GaussianInputs, torch.Tensor]:
-        cat = lambda xs: np.concatenate(xs) if len(xs) > 1 else xs[0]  # noqa: E731
-        means = cat([np.asarray(l.means, np.float32) for l in layers])
-        opac = cat([np.asarray(l.opacities, np.float32) for l in layers])
-        sh = cat([np.asarray(l.sh, np.float32) for l in layers])
-        ids = torch.from_numpy(cat([np.asarray(l.ids, np.int64) for l in layers]))
-        base = gain = None
-        if any(l.base_rgb is not None for l in layers):
-            # a layer that is not recoloured keeps exactly C0 * dc + 0.5 (the renderer clamps the sum)
-            base = cat([l.base_rgb if l.base_rgb is not None else SH_C0 * np.asarray(l.sh[:, 0, :]) + 0.5
-                        for l in layers]).astype(np.float32)
-        if any(l.band_gain is not None for l in layers):
-            gain = cat([l.band_gain if l.band_gain is not None else np.ones(l.n, np.float32) for l in layers])
-        if all(l.covars is None for l in layers):
-            quats = cat([np.asarray(l.quats, np.float32) for l in layers])
-            scales = cat([np.asarray(l.scales, np.float32) for l in layers])
-            return gaussian_inputs(means, quats, scales, opac, sh, base_rgb=base, band_gain=gain), ids
-        covs = [l.covars if l.covars is not None else mapped_covariances(l.quats, l.scales, np.eye(3))
-                for l in layers]
-        covs = [torch.as_tensor(c, dtype=torch.float32) for c in covs]
-        covars = torch.cat(covs) if len(covs) > 1 else covs[0]
-        return gaussian_inputs(means, None, None, opac, sh, covars=covars, base_rgb=base, band_gain=gain), ids
+    def _moving_sets(layers: Sequence[Layer]) -> list[MovingSet]:
+        """Layers placed by a pose stay their own sets (their rest pose through a moved camera); the others
+        are drawn as one set."""
+        sets = [MovingSet(_inputs([l]), torch.from_numpy(np.asarray(l.ids, np.int64)), l.pose)
+                for l in layers if l.pose is not None]
+        plain = [l for l in layers if l.pose is None]
+        if plain:
+            ids = np.concatenate([np.asarray(l.ids, np.int64) for l in plain])
+            sets.append(MovingSet(_inputs(plain), torch.from_numpy(ids)))
+        return sets
+
+
+def _inputs(layers: Sequence[Layer]) -> GaussianInputs:
+    cat = lambda xs: np.concatenate(xs) if len(xs) > 1 else xs[0]  # noqa: E731
+    means = cat([np.asarray(l.means, np.float32) for l in layers])
+    opac = cat([np.asarray(l.opacities, np.float32) for l in layers])
+    sh = cat([np.asarray(l.sh, np.float32) for l in layers])
+    base = gain = None
+    if any(l.base_rgb is not None for l in layers):
+        # a layer that is not recoloured keeps exactly C0 * dc + 0.5 (the renderer clamps the sum)
+        base = cat([l.base_rgb if l.base_rgb is not None else SH_C0 * np.asarray(l.sh[:, 0, :]) + 0.5
+                    for l in layers]).astype(np.float32)
+    if any(l.band_gain is not None for l in layers):
+        gain = cat([l.band_gain if l.band_gain is not None else np.ones(l.n, np.float32) for l in layers])
+    if all(l.covars is None for l in layers):
+        quats = cat([np.asarray(l.quats, np.float32) for l in layers])
+        scales = cat([np.asarray(l.scales, np.float32) for l in layers])
+        return gaussian_inputs(means, quats, scales, opac, sh, base_rgb=base, band_gain=gain)
+    covs = [l.covars if l.covars is not None else mapped_covariances(l.quats, l.scales, np.eye(3)) for l in layers]
+    covs = [torch.as_tensor(c, dtype=torch.float32) for c in covs]
+    covars = torch.cat(covs) if len(covs) > 1 else covs[0]
+    return gaussian_inputs(means, None, None, opac, sh, covars=covars, base_rgb=base, band_gain=gain)
 
 
 _VIEWS_LOCK = threading.Lock()

@@ -34,6 +34,7 @@ class Layer:
     base_rgb: np.ndarray | None = None  # (M, 3) replaces C0 * dc + 0.5
     band_gain: np.ndarray | None = None  # (M,) scales the view-dependent SH bands
     replaces: bool = True  # the scene Gaussians ``ids`` are not drawn from the static scene
+    pose: np.ndarray | None = None  # (4, 4) rigid: draw these (rest) Gaussians at R x + t
 
     @property
     def n(self) -> int:
@@ -69,14 +70,34 @@ def mapped_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) -> 
     return JL @ JL.transpose(1, 2)
 
 
-def moved_layer(rest, fields: dict, J: np.ndarray | None) -> Layer:
-    """The selection of ``rest`` (an ``animation.motion.RestPose``) in one frame of its motion."""
+def rigid_pose(fit) -> np.ndarray | None:
+    """A 4x4 pose for an affine fit that is a rotation + translation (to float32 rounding), else None."""
+    if fit is None or not fit.fits:
+        return None
+    A = fit.A
+    if not np.allclose(A @ A.T, np.eye(3), atol=1e-5) or np.linalg.det(A) <= 0:
+        return None
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = A, fit.b
+    return pose
+
+
+def moved_layer(rest, fields: dict, J: np.ndarray | None, fit=None) -> Layer:
+    """The selection of ``rest`` (an ``animation.motion.RestPose``) in one frame of its motion.
+
+    ``fit``: the frame's ``motion.AffineFit`` when one affine map moves the whole selection; a rigid one
+    is drawn as the rest pose placed by a pose (exact, and no covariance to build).
+    """
     r = rest.rest
-    means = np.asarray(fields["centers"], np.float32) if "centers" in fields else r.means
     opac = np.clip(fields["opacities"], 0.0, 1.0).astype(np.float32) if "opacities" in fields else r.opacities
     base = gain = None
     if "colors" in fields:
         base, gain = render_colours(r.sh[:, 0, :], rest.rgb, fields["colors"])
+    pose = rigid_pose(fit) if J is not None and J.ndim == 2 else None
+    if pose is not None:
+        return Layer(rest.idx.astype(np.int64), r.means, opac, r.sh, r.quats, r.scales, base_rgb=base,
+                     band_gain=gain, pose=pose)
+    means = np.asarray(fields["centers"], np.float32) if "centers" in fields else r.means
     layer = Layer(rest.idx.astype(np.int64), means, opac, r.sh, base_rgb=base, band_gain=gain)
     if J is not None and np.any(changed_shapes(J)):
         if J.ndim == 3:  # near-identity maps keep the rest shape exactly, as in apply.frame_cloud

@@ -165,7 +165,7 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
             maps = motion.covariance_maps()
         for j, (fields, J) in enumerate(zip(motion.frames, maps)):
             with stage("covariance"):
-                layer = moved_layer(rest, fields, J)
+                layer = moved_layer(rest, fields, J, motion.fits[j])
             for v in views:
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")

@@ -115,3 +115,28 @@ def test_everything_moving_and_added_gaussians(plant):
     tops = out.top_id.numpy()
     assert (tops >= cloud.n).any() and (tops < cloud.n + 500).all()
     assert float((out.top_id == ref.top_id).float().mean()) > 0.999
+
+
+def test_rigidly_moved_layer_is_its_rest_pose_through_a_moved_camera(playbot):
+    """A layer placed by a pose (rotation + translation) renders as the moved Gaussians do, SH
+    included: view directions are turned back into the world's frame."""
+    scene, cloud = playbot, playbot.cloud
+    ids = _top_part(scene, 0.5)
+    cam = _camera(scene, "front-right", 160)
+    R = Rotation.from_euler("zyx", [40, 15, -10], degrees=True).as_matrix()
+    t = np.array([0.05, -0.1, 0.02])
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = R, t
+    layer = Layer(ids, cloud.means[ids], cloud.opacities[ids], cloud.sh[ids], cloud.quats[ids], cloud.scales[ids],
+                  pose=pose)
+    out = SceneView(cloud, sh_transform(scene)).render(cam, [layer])
+    centers = (cloud.means[ids].astype(np.float64) @ R.T + t).astype(np.float32)
+    ref = _full(scene, frame_cloud(cloud, ids, {"centers": centers}, R), cam)
+    assert float(ref.alpha.mean()) > 0.05
+    assert psnr(out.rgb.numpy(), ref.rgb.numpy()) > 55.0
+    with pytest.raises(ValueError, match="rigid"):
+        bad = pose.copy()
+        bad[:3, :3] *= 1.5
+        SceneView(cloud, sh_transform(scene)).render(cam, [Layer(ids, cloud.means[ids], cloud.opacities[ids],
+                                                                 cloud.sh[ids], cloud.quats[ids],
+                                                                 cloud.scales[ids], pose=bad)])
