@@ -109,43 +109,78 @@ def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray]
 
 
 def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarray | None:
-    """(M, k) indices of each rest centre's nearest neighbours (None when too few points)."""
+    """(M, k) int32 indices of each rest centre's nearest neighbours (None when too few points)."""
     if len(rest_xyz) <= k:
         return None
     from scipy.spatial import cKDTree
 
-    _, idx = cKDTree(rest_xyz).query(rest_xyz, k=k + 1)
-    return idx[:, 1:]
+    _, idx = cKDTree(rest_xyz).query(rest_xyz, k=k + 1, workers=-1)
+    return idx[:, 1:].astype(np.int32)
 
 
-def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray) -> np.ndarray:
-    """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears."""
-    rest_xyz, moved_xyz = rest_xyz.astype(np.float32), moved_xyz.astype(np.float32)  # a weight needs no float64
-    d_rest = rest_xyz[nbr] - rest_xyz[:, None, :]  # (M, k, 3)
-    d_new = moved_xyz[nbr] - moved_xyz[:, None, :]
-    pred = np.einsum("mij,mkj->mki", J.astype(np.float32), d_rest)
-    err = np.linalg.norm(d_new - pred, axis=2)
-    ref = np.linalg.norm(pred, axis=2) + np.linalg.norm(d_rest, axis=2) + 1e-12
-    ratio = np.median(err / ref, axis=1)
-    return np.clip((TEAR_RATIO_HIGH - ratio) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
+def _offsets(xyz: np.ndarray, nbr: np.ndarray) -> list[np.ndarray]:
+    """Neighbour offsets per axis: three (M, k) float32 arrays."""
+    return [xyz[:, a][nbr] - xyz[:, a, None] for a in range(3)]
+
+
+def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray,
+                      rest_offsets: list[np.ndarray] | None = None) -> np.ndarray:
+    """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears.
+
+    Per axis on (M, k) arrays (a weight needs no float64; einsum and norms over small trailing axes
+    are several times slower). ``rest_offsets``: ``_offsets(rest, nbr)``, shared by every frame.
+    """
+    d_rest = rest_offsets or _offsets(rest_xyz.astype(np.float32), nbr)
+    d_new = _offsets(np.asarray(moved_xyz, np.float32), nbr)
+    J = J.astype(np.float32)
+    err2 = np.zeros_like(d_rest[0])
+    pred2 = np.zeros_like(d_rest[0])
+    for i in range(3):
+        pred = J[:, i, 0, None] * d_rest[0] + J[:, i, 1, None] * d_rest[1] + J[:, i, 2, None] * d_rest[2]
+        err2 += (d_new[i] - pred) ** 2
+        pred2 += pred * pred
+    rest_len = np.sqrt(d_rest[0] ** 2 + d_rest[1] ** 2 + d_rest[2] ** 2)
+    ratio = np.sqrt(err2) / (np.sqrt(pred2) + rest_len + 1e-12)
+    k = ratio.shape[1]
+    if k % 2:
+        med = np.partition(ratio, k // 2, axis=1)[:, k // 2]
+    else:
+        part = np.partition(ratio, [k // 2 - 1, k // 2], axis=1)
+        med = 0.5 * (part[:, k // 2 - 1] + part[:, k // 2])
+    return np.clip((TEAR_RATIO_HIGH - med) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
 
 
 def blend_to_identity(J: np.ndarray, w: np.ndarray) -> np.ndarray:
-    return w[:, None, None] * J + (1.0 - w)[:, None, None] * np.eye(3)
+    out = J * w[:, None, None]
+    for i in range(3):
+        out[:, i, i] += 1.0 - w
+    return out
+
+
+def _det3(J: np.ndarray) -> np.ndarray:
+    a, b, c = J[:, 0, 0], J[:, 0, 1], J[:, 0, 2]
+    d, e, f = J[:, 1, 0], J[:, 1, 1], J[:, 1, 2]
+    g, h, i = J[:, 2, 0], J[:, 2, 1], J[:, 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def stabilise_jacobians(J: np.ndarray) -> np.ndarray:
     """Replace wild or degenerate Jacobians (see module doc); returns float64 (N,3,3)."""
     J = np.array(J, dtype=np.float64)
     eye = np.eye(3)
-    finite = np.isfinite(J).all(axis=(1, 2))
-    J[~finite] = eye
-    fro = np.linalg.norm(J, axis=(1, 2))
-    J[fro < J_ZERO_NORM] = eye
+    flat = J.reshape(len(J), 9)
+    bad = ~np.isfinite(flat).all(axis=1)
+    fro2 = np.einsum("ni,ni->n", flat, flat) if not bad.any() else None
+    if bad.any():
+        J[bad] = eye
+        fro2 = np.einsum("ni,ni->n", flat, flat)
+    zero = fro2 < J_ZERO_NORM ** 2
+    if zero.any():
+        J[zero] = eye
+        fro2[zero] = 3.0
     # sigma_max <= ||J||_F and sigma_min >= |det J| / ||J||_F^2: where these bounds already sit inside
     # [J_SINGULAR_MIN, J_SINGULAR_MAX] the clamp is a no-op, so only the others pay for an SVD.
-    fro = np.linalg.norm(J, axis=(1, 2))
-    safe = (fro <= J_SINGULAR_MAX) & (np.abs(np.linalg.det(J)) >= J_SINGULAR_MIN * fro * fro)
+    safe = (fro2 <= J_SINGULAR_MAX ** 2) & (np.abs(_det3(J)) >= J_SINGULAR_MIN * fro2)
     if not safe.all():
         U, sv, Vt = np.linalg.svd(J[~safe])
         sv = np.clip(sv, J_SINGULAR_MIN, J_SINGULAR_MAX)
@@ -161,7 +196,12 @@ def transform_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) 
     """
     R = Rotation.from_quat(np.asarray(quats, np.float64), scalar_first=True).as_matrix()
     M = J @ (R * np.asarray(scales, np.float64)[:, None, :])  # J R S
-    lam, U = np.linalg.eigh(M @ np.swapaxes(M, 1, 2))  # covariance = U diag(lam) U^T
+    return quats_scales_of(M @ np.swapaxes(M, 1, 2))
+
+
+def quats_scales_of(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(quats wxyz, linear scales) float32 of symmetric covariances (N,3,3)."""
+    lam, U = np.linalg.eigh(np.asarray(cov, np.float64))  # covariance = U diag(lam) U^T
     flip = np.linalg.det(U) < 0
     U[flip, :, 2] *= -1.0  # a proper rotation spans the same ellipsoid
     q = Rotation.from_matrix(U).as_quat(scalar_first=True)

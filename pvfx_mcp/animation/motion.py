@@ -24,6 +24,10 @@ The per-Gaussian maps equal those of the axis-aligned forward differences
 
 from __future__ import annotations
 
+import hashlib
+import threading
+import weakref
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -34,6 +38,7 @@ from pvfx_mcp.scene.model import GaussianCloud
 
 from .apply import (
     J_IDENTITY_TOL as IDENTITY_TOL,
+    _offsets,
     blend_to_identity,
     coherence_weights,
     fd_step,
@@ -51,6 +56,10 @@ _BASIS[:, 0] *= np.sign(_BASIS[:, 0] @ _U)
 AFFINE_ULPS = 64
 # Directional derivatives within this of A u count as agreeing (finite-difference noise is ~1e-4).
 AFFINE_DERIVATIVE_TOL = 2e-3
+# Rest neighbours of the last few selections (a k-d tree over 3M centres takes seconds).
+_NEIGHBOURS: OrderedDict = OrderedDict()
+_NEIGHBOURS_LOCK = threading.Lock()
+_NEIGHBOURS_KEPT = 4
 
 
 class RestPose:
@@ -69,7 +78,24 @@ class RestPose:
 
     @cached_property
     def neighbours(self) -> np.ndarray | None:
-        return rest_neighbours(self.xyz.astype(np.float64))
+        """Each rest centre's nearest neighbours (the tear test), kept across calls for the same selection."""
+        key = (id(self.cloud), self.cloud.n, hashlib.blake2b(self.idx.tobytes(), digest_size=16).hexdigest())
+        with _NEIGHBOURS_LOCK:
+            hit = _NEIGHBOURS.get(key)
+            if hit is not None and hit[0]() is self.cloud:
+                _NEIGHBOURS.move_to_end(key)
+                return hit[1]
+        nbr = rest_neighbours(self.xyz.astype(np.float64))
+        with _NEIGHBOURS_LOCK:
+            _NEIGHBOURS[key] = (weakref.ref(self.cloud), nbr)
+            while len(_NEIGHBOURS) > _NEIGHBOURS_KEPT:
+                _NEIGHBOURS.popitem(last=False)
+        return nbr
+
+    @cached_property
+    def neighbour_offsets(self) -> list[np.ndarray] | None:
+        nbr = self.neighbours
+        return None if nbr is None else _offsets(self.xyz, nbr)
 
     def displaced(self, direction: np.ndarray) -> np.ndarray:
         """The rest centres moved by h along ``direction`` (read-only: the executor may reuse it)."""
@@ -163,7 +189,8 @@ class Motion:
                 J = np.stack([du[i], dv[k], dw[k]], axis=2) @ _BASIS.T  # J @ basis = the derivatives
                 if nbr is not None:
                     base = np.asarray(self.frames[i]["centers"], np.float64)
-                    J = blend_to_identity(J, coherence_weights(J, self.rest.xyz.astype(np.float64), base, nbr))
+                    J = blend_to_identity(J, coherence_weights(J, self.rest.xyz, base, nbr,
+                                                               self.rest.neighbour_offsets))
                 maps[i], kinds[i] = stabilise_jacobians(J), "per-gaussian"
         self._maps, self.kinds = maps, kinds
         return maps

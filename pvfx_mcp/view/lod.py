@@ -1,7 +1,322 @@
-"""Level of detail for previews (placeholder until the plan is built)."""
+"""Level of detail for previews: Gaussians smaller than a pixel merged per pixel-sized cell, error measured.
+
+At preview sizes a large scene has many Gaussians per pixel. For a sheet, the
+cell is a cube of ``level`` pixels at the nearest depth any of its views sees
+(so it is at most that on screen); Gaussians no larger than a cell that share one
+are merged by moment matching, weighted by opacity: the mean, the covariance
+(members' own plus their spread), SH (and a recoloured base colour), and the
+union opacity 1 - prod(1 - o). Larger Gaussians and lone ones are kept as they
+are. The moving selection is grouped at rest and merged again every frame from
+its moved values (a rigidly moved one: merged once, then placed by its pose,
+which commutes with moment matching).
+
+Every plan is checked before use: one cell is rendered in full and simplified,
+the coarsest level whose PSNR is at least ``MIN_PSNR_DB`` is kept, and the
+result says what was simplified and the error measured. No level passes: no
+simplification. Exports and final renders never come here.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
 
-def plan_for(scene_view, rest, cameras, size):
-    return None
+import numpy as np
+import torch
+
+from pvfx_mcp.animation.apply import quats_scales_of
+from pvfx_mcp.renderer.timing import stage
+from pvfx_mcp.scene.model import GaussianCloud
+
+from .canvas import SceneView
+from .layer import Layer, _rest_factors
+
+MIN_GAUSSIANS = 400_000  # smaller scenes draw every Gaussian
+MIN_PSNR_DB = 35.0
+LEVELS = (1.0, 0.7, 0.5)  # cell sizes in pixels, coarsest first
+MIN_GAIN = 0.8  # a level that keeps more than this fraction of the Gaussians is not worth it
+_PLANS: OrderedDict = OrderedDict()
+_PLANS_LOCK = threading.Lock()
+_PLANS_KEPT = 2
+
+
+@dataclass
+class Groups:
+    """Members of merged groups: ``member`` rows, their group ``inv``; ``keep`` rows stay as they are."""
+
+    member: torch.Tensor  # (Mm,) int64
+    inv: torch.Tensor  # (Mm,) int64 group of each member
+    n_groups: int
+    keep: torch.Tensor  # (Mk,) int64
+
+    @property
+    def drawn(self) -> int:
+        return self.n_groups + int(self.keep.numel())
+
+
+def group(means: np.ndarray, scales: np.ndarray, cell: float) -> Groups:
+    """Gaussians no larger than ``cell`` grouped by the cell of their centre (groups of one are kept)."""
+    m = torch.from_numpy(np.ascontiguousarray(means, np.float32))
+    if m.shape[0] == 0:
+        e = torch.zeros(0, dtype=torch.long)
+        return Groups(e, e, 0, e)
+    small = torch.from_numpy(np.ascontiguousarray(scales, np.float32)).amax(1) <= cell
+    rows = small.nonzero().squeeze(1)
+    if rows.numel() == 0:
+        return Groups(rows, rows, 0, torch.arange(m.shape[0]))
+    v = torch.floor(m.index_select(0, rows) / cell).long()
+    v -= v.min(0).values
+    span = v.max(0).values + 1
+    key = v[:, 0] + span[0] * (v[:, 1] + span[1] * v[:, 2])
+    _, inv, counts = torch.unique(key, return_inverse=True, return_counts=True)
+    multi = counts.index_select(0, inv) > 1
+    member = rows[multi]
+    # renumber the groups that have several members
+    used = counts > 1
+    renumber = torch.cumsum(used, 0) - 1
+    inv = renumber.index_select(0, inv[multi])
+    keep = torch.cat([(~small).nonzero().squeeze(1), rows[~multi]]).sort().values
+    return Groups(member, inv, int(used.sum()), keep)
+
+
+def _segment_sum(inv: torch.Tensor, values: torch.Tensor, n: int) -> torch.Tensor:
+    out = torch.zeros((n,) + tuple(values.shape[1:]), dtype=values.dtype)
+    return out.index_add_(0, inv, values)
+
+
+def merge(g: Groups, means, opac, sh, quats=None, scales=None, covars=None, base_rgb=None, band_gain=None) -> dict:
+    """Moment-matched group Gaussians (torch float32): means, covars, opacities, sh, base_rgb, band_gain."""
+    rows, inv, n = g.member, g.inv, g.n_groups
+    if n == 0:
+        k = np.asarray(sh).shape[1] if not isinstance(sh, torch.Tensor) else sh.shape[1]
+        out = {"means": torch.zeros(0, 3), "covars": torch.zeros(0, 3, 3), "opacities": torch.zeros(0),
+               "sh": torch.zeros(0, k, 3)}
+        if base_rgb is not None:
+            out["base_rgb"] = torch.zeros(0, 3)
+        if band_gain is not None:
+            out["band_gain"] = torch.zeros(0)
+        return out
+    pick = lambda a: torch.as_tensor(np.asarray(a) if not isinstance(a, torch.Tensor) else a).index_select(0, rows)  # noqa: E731
+    mu_i = pick(means).float()
+    o_i = pick(opac).float().clamp(1e-4, 0.99)
+    W = _segment_sum(inv, o_i, n)
+    w = (o_i / W.index_select(0, inv))[:, None]
+    mu = _segment_sum(inv, mu_i * w, n)
+    d = mu_i - mu.index_select(0, inv)
+    if covars is not None:
+        cov_i = pick(covars).float().reshape(-1, 9)
+    else:
+        L = _rest_factors(pick(quats).numpy(), pick(scales).numpy())
+        cov_i = (L @ L.transpose(1, 2)).reshape(-1, 9)
+    spread = (d[:, :, None] * d[:, None, :]).reshape(-1, 9)
+    cov = _segment_sum(inv, (cov_i + spread) * w, n).reshape(n, 3, 3)
+    out = {"means": mu, "covars": cov,
+           "opacities": 1.0 - torch.exp(_segment_sum(inv, torch.log1p(-o_i), n)),
+           "sh": _segment_sum(inv, pick(sh).float().reshape(len(rows), -1) * w, n).reshape(n, -1, 3)}
+    if base_rgb is not None:
+        out["base_rgb"] = _segment_sum(inv, pick(base_rgb).float() * w, n)
+    if band_gain is not None:
+        out["band_gain"] = _segment_sum(inv, pick(band_gain).float()[:, None] * w, n)[:, 0]
+    return out
+
+
+def merge_appearance(g: Groups, opac, base_rgb=None, band_gain=None) -> dict:
+    """Only what a field changes per frame besides the centres: opacity, base colour, band gain (the
+    geometry of a rigidly moved group is merged once at rest)."""
+    rows, inv, n = g.member, g.inv, g.n_groups
+    if n == 0:
+        return {}
+    o_i = torch.as_tensor(np.asarray(opac)).index_select(0, rows).float().clamp(1e-4, 0.99)
+    out = {"opacities": 1.0 - torch.exp(_segment_sum(inv, torch.log1p(-o_i), n))}
+    if base_rgb is None and band_gain is None:
+        return out
+    W = _segment_sum(inv, o_i, n)
+    w = (o_i / W.index_select(0, inv))[:, None]
+    if base_rgb is not None:
+        out["base_rgb"] = _segment_sum(inv, torch.as_tensor(base_rgb).index_select(0, rows).float() * w, n)
+    if band_gain is not None:
+        out["band_gain"] = _segment_sum(inv, torch.as_tensor(band_gain).index_select(0, rows).float()[:, None] * w,
+                                        n)[:, 0]
+    return out
+
+
+def _kept(g: Groups, arr):
+    if arr is None:
+        return None
+    t = torch.as_tensor(np.asarray(arr) if not isinstance(arr, torch.Tensor) else arr)
+    return t.index_select(0, g.keep)
+
+
+def _cat(a, b):
+    if a is None and b is None:
+        return None
+    return torch.cat([torch.as_tensor(a), torch.as_tensor(b)])
+
+
+class LodPlan:
+    """One sheet's simplification: the static scene merged once, the moving selection per frame."""
+
+    def __init__(self, sv: SceneView, rest, cell: float, level: float):
+        self.sv, self.rest, self.cell, self.level = sv, rest, cell, level
+        cloud = sv.cloud
+        hidden = np.zeros(cloud.n, bool)
+        hidden[rest.idx] = True
+        static_rows = np.flatnonzero(~hidden)
+        with stage("lod"):
+            st = cloud.subset(static_rows)
+            gs = group(st.means, st.scales, cell)
+            merged = merge(gs, st.means, st.opacities, st.sh, st.quats, st.scales)
+            quats, scales = quats_scales_of(merged["covars"].double().numpy())
+            keep = gs.keep.numpy()
+            # The simplified static scene is a scene of its own: its passes are cached per camera.
+            simple = GaussianCloud(np.concatenate([st.means[keep], merged["means"].numpy()]),
+                                   np.concatenate([st.quats[keep], quats]), np.concatenate([st.scales[keep], scales]),
+                                   np.concatenate([st.opacities[keep], merged["opacities"].numpy()]).astype(np.float32),
+                                   np.concatenate([st.sh[keep], merged["sh"].numpy()]).astype(np.float32))
+            self.static_view = SceneView(simple, sv.sh_dir_transform)
+            self.static_cloud_n, self.static_drawn = st.n, gs.drawn
+            r = rest.rest
+            self.moving_groups = group(r.means, r.scales, cell)
+            self._rest_merge = None
+        self.moving_n = rest.n
+        self.psnr_db: float | None = None
+        self.measured_on = ""
+
+    def layer(self, layer: Layer) -> Layer:
+        """The simplified moving layer of one frame (``layer``: ``view.moved_layer`` of the full selection)."""
+        g = self.moving_groups
+        with stage("lod"):
+            if layer.pose is not None:
+                return self._posed(layer)
+            m = merge(g, layer.means, layer.opacities, layer.sh, layer.quats, layer.scales, layer.covars,
+                      layer.base_rgb, layer.band_gain)
+            if layer.covars is not None:
+                kept_cov = _kept(g, layer.covars).float()
+            else:
+                L = _rest_factors(np.asarray(layer.quats)[g.keep.numpy()], np.asarray(layer.scales)[g.keep.numpy()])
+                kept_cov = L @ L.transpose(1, 2)
+            return Layer(self._ids(layer), _cat(_kept(g, layer.means), m["means"]).numpy(),
+                         _cat(_kept(g, layer.opacities), m["opacities"]).numpy(),
+                         _cat(_kept(g, layer.sh), m["sh"]).numpy(), covars=torch.cat([kept_cov, m["covars"]]),
+                         base_rgb=self._appearance(layer.base_rgb, m.get("base_rgb")),
+                         band_gain=self._appearance(layer.band_gain, m.get("band_gain")), replaces=False)
+
+    def _ids(self, layer: Layer) -> np.ndarray:
+        g = self.moving_groups
+        return np.concatenate([np.asarray(layer.ids)[g.keep.numpy()],
+                               np.full(g.n_groups, -1, np.int64)])  # merged groups name no scene Gaussian
+
+    def _appearance(self, full, merged):
+        if full is None:
+            return None
+        return _cat(_kept(self.moving_groups, full), merged).numpy()
+
+    def _posed(self, layer: Layer) -> Layer:
+        """A rigidly moved selection: its geometry merged once at rest, the pose places it; only what the
+        fields change per frame (opacity, colour) is merged again."""
+        g = self.moving_groups
+        if self._rest_merge is None:
+            m = merge(g, layer.means, self.rest.rest.opacities, layer.sh, layer.quats, layer.scales)
+            L = _rest_factors(np.asarray(layer.quats)[g.keep.numpy()], np.asarray(layer.scales)[g.keep.numpy()])
+            self._rest_merge = Layer(self._ids(layer), _cat(_kept(g, layer.means), m["means"]).numpy(),
+                                     _cat(_kept(g, self.rest.rest.opacities), m["opacities"]).numpy(),
+                                     _cat(_kept(g, layer.sh), m["sh"]).numpy(),
+                                     covars=torch.cat([L @ L.transpose(1, 2), m["covars"]]), replaces=False)
+        rest = self._rest_merge
+        out = Layer(rest.ids, rest.means, rest.opacities, rest.sh, covars=rest.covars, replaces=False, pose=layer.pose)
+        if layer.base_rgb is not None or layer.band_gain is not None or layer.opacities is not self.rest.rest.opacities:
+            per = merge_appearance(g, layer.opacities, layer.base_rgb, layer.band_gain)
+            out.opacities = _cat(_kept(g, layer.opacities), per["opacities"]).numpy()
+            out.base_rgb = self._appearance(layer.base_rgb, per.get("base_rgb"))
+            out.band_gain = self._appearance(layer.band_gain, per.get("band_gain"))
+        return out
+
+    def image(self, camera, layer: Layer) -> np.ndarray:
+        return self.static_view.image(camera, [self.layer(layer)])
+
+    def drawn(self) -> int:
+        return self.static_drawn + self.moving_groups.drawn
+
+    def report(self) -> dict:
+        n = self.static_cloud_n + self.moving_n
+        return {"gaussians": int(n), "drawn": int(self.drawn()), "cell_px": self.level,
+                "what": f"Gaussians at most {self.level:g} px across merged per {self.level:g}-px cell "
+                        "(moment matched: mean, covariance, SH, union opacity)",
+                "psnr_db": None if self.psnr_db is None else round(self.psnr_db, 1),
+                "measured_on": self.measured_on, "threshold_db": MIN_PSNR_DB}
+
+
+def _footprint(cloud: GaussianCloud, cameras) -> float:
+    """World size of a pixel at the nearest depth the views see (a sample of the centres)."""
+    pts = cloud.means[:: max(1, cloud.n // 100_000)].astype(np.float64)
+    best = np.inf
+    for cam in cameras:
+        z = pts @ cam.viewmat[2, :3] + cam.viewmat[2, 3]
+        z = z[z > 1e-6]
+        if len(z):
+            best = min(best, float(np.percentile(z, 1)) / cam.fx)
+    return best
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean()) / 255.0 ** 2
+    return float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
+
+
+def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None):
+    """A checked ``LodPlan`` for this sheet; ``Unsimplified`` (with what was tried) when no level keeps
+    ``MIN_PSNR_DB`` or simplifies enough; None for a small scene.
+
+    ``probe``: the first frame's moved layer, the cell the error is measured on (default: the rest pose).
+    """
+    cloud = sv.cloud
+    if cloud.n < MIN_GAUSSIANS or not cameras:
+        return None
+    fp = _footprint(cloud, cameras)
+    if not np.isfinite(fp):
+        return None
+    q = float(2.0 ** (np.round(np.log2(fp) * 4) / 4))  # quantised to 2^(1/4): nearby framings share a plan
+    key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q)
+    with _PLANS_LOCK:
+        if key in _PLANS:
+            _PLANS.move_to_end(key)
+            return _PLANS[key]
+    from .layer import moved_layer
+
+    cam = cameras[0]
+    layer = probe if probe is not None else moved_layer(rest, {}, None)
+    with stage("lod"):
+        full = sv.image(cam, [layer], cache=False)
+    chosen, tried = None, []
+    for level in LEVELS:
+        plan = LodPlan(sv, rest, level * q, level)
+        if plan.drawn() > MIN_GAIN * cloud.n:
+            tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
+            break  # finer levels keep even more
+        with stage("lod"):
+            db = _psnr(plan.image(cam, layer), full)
+        tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
+        if db >= MIN_PSNR_DB:
+            plan.psnr_db, plan.measured_on = db, f"{cam.width}x{cam.height} px, the sheet's first cell"
+            chosen = plan
+            break
+    result = chosen or Unsimplified(int(cloud.n), tried)
+    with _PLANS_LOCK:
+        _PLANS[key] = result
+        while len(_PLANS) > _PLANS_KEPT:
+            _PLANS.popitem(last=False)
+    return result
+
+
+@dataclass
+class Unsimplified:
+    """No level kept the error bound (or would have dropped enough): every Gaussian is drawn."""
+
+    gaussians: int
+    tried: list
+
+    def report(self) -> dict:
+        return {"gaussians": self.gaussians, "drawn": self.gaussians, "what": "nothing simplified",
+                "tried": self.tried, "threshold_db": MIN_PSNR_DB}
