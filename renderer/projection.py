@@ -50,32 +50,13 @@ def camera_space(means: torch.Tensor, viewmat: torch.Tensor) -> torch.Tensor:
     return means @ viewmat[:3, :3].T + viewmat[:3, 3]
 
 
-def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
-    """Perspective EWA: camera-space means/covariances -> 2D means (N,2) and undilated covariances (N,2,2)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    tx, ty, tz = means_c.unbind(-1)
-    tan_fovx = 0.5 * width / fx
-    tan_fovy = 0.5 * height / fy
-    lim_x_pos = (width - cx) / fx + 0.3 * tan_fovx
-    lim_x_neg = cx / fx + 0.3 * tan_fovx
-    lim_y_pos = (height - cy) / fy + 0.3 * tan_fovy
-    lim_y_neg = cy / fy + 0.3 * tan_fovy
-    inv_z = 1.0 / tz
-    # Clamp in the Jacobian only: keeps far off-screen Gaussians from exploding.
-    jx = torch.clamp(tx * inv_z, -lim_x_neg, lim_x_pos)
-    jy = torch.clamp(ty * inv_z, -lim_y_neg, lim_y_pos)
-    zeros = torch.zeros_like(tz)
-    J = torch.stack([fx * inv_z, zeros, -fx * jx * inv_z, zeros, fy * inv_z, -fy * jy * inv_z], -1).reshape(-1, 2, 3)
-    cov2d = J @ covars_c @ J.transpose(1, 2)
-    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
-    return means2d, cov2d
+def _jacobian_rows(means_c, rot, K, width: int, height: int):
+    """2D means (N,2) and the rows a0, a1 of J R_cam as three (N,) components each, J the perspective
+    Jacobian (1-D tensors throughout: ops over a trailing axis of 3 are several times slower).
 
-
-def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
-    """Like project_covariances(R_cam Sigma R_cam^T) for Sigma = R_q S S R_q^T, without (N,3,3) matmuls.
-
-    cov2d = T T^T with T = J R_cam R_q S (2x3): built from column vectors with
-    elementwise ops, ~5x faster than batched 3x3 matmuls on the CPU.
+    The Jacobian clamps x/z and y/z to 1.3x the field of view (gsplat), which keeps far
+    off-screen Gaussians from exploding. Rows of J R_cam: (fx/z) (r0 - jx r2) and
+    (fy/z) (r1 - jy r2), r_i the camera rotation rows.
     """
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     tx, ty, tz = means_c.unbind(-1)
@@ -84,36 +65,63 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
     inv_z = 1.0 / tz
     jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
     jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
-    # Rows of J R_cam: (fx/z) (r0 - jx r2) and (fy/z) (r1 - jy r2), r_i the camera rotation rows.
-    a0 = (fx * inv_z)[:, None] * (rot[0] - jx[:, None] * rot[2])  # (N, 3)
-    a1 = (fy * inv_z)[:, None] * (rot[1] - jy[:, None] * rot[2])
+    sx, sy = fx * inv_z, fy * inv_z
+    a0 = tuple(sx * (rot[0, k] - jx * rot[2, k]) for k in range(3))
+    a1 = tuple(sy * (rot[1, k] - jy * rot[2, k]) for k in range(3))
+    means2d = torch.stack([sx * tx + cx, sy * ty + cy], -1)
+    return means2d, a0, a1
+
+
+def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
+    """Perspective EWA: camera-space means/covariances -> 2D means (N,2) and undilated covariances (N,2,2)."""
+    eye = torch.eye(3, dtype=means_c.dtype, device=means_c.device)
+    means2d, a0, a1 = _jacobian_rows(means_c, eye, K, width, height)
+    sxx, sxy, syy = _sandwich(a0, a1, covars_c)
+    return means2d, torch.stack([sxx, sxy, sxy, syy], -1).reshape(-1, 2, 2)
+
+
+def _sandwich(a0, a1, cov):
+    """(a0 cov a0, a0 cov a1, a1 cov a1) for rows a0, a1 (three (N,) components) and covariances (N,3,3)."""
+    c = [[cov[:, i, j] for j in range(3)] for i in range(3)]
+    u0 = [a0[0] * c[0][j] + a0[1] * c[1][j] + a0[2] * c[2][j] for j in range(3)]  # a0^T cov
+    u1 = [a1[0] * c[0][j] + a1[1] * c[1][j] + a1[2] * c[2][j] for j in range(3)]
+    dot = lambda u, a: u[0] * a[0] + u[1] * a[1] + u[2] * a[2]  # noqa: E731
+    return dot(u0, a0), dot(u0, a1), dot(u1, a1)
+
+
+def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
+    """2D means and covariance (xx, xy, yy) of Sigma = R_q S S R_q^T without (N,3,3) matmuls.
+
+    cov2d = T T^T with T = J R_cam R_q S (2x3), built column by column from (N,) components.
+    """
+    means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
     q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     w, x, y, z = q.unbind(-1)
-    # Columns of R_q (rotation of the Gaussian), each scaled by its axis length.
+    s0, s1, s2 = scales.unbind(-1)
+    # Columns of R_q (the Gaussian's axes), each scaled by its length.
     cols = (
-        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1),
-        torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1),
-        torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1),
+        ((1 - 2 * (y * y + z * z)) * s0, 2 * (x * y + w * z) * s0, 2 * (x * z - w * y) * s0),
+        (2 * (x * y - w * z) * s1, (1 - 2 * (x * x + z * z)) * s1, 2 * (y * z + w * x) * s1),
+        (2 * (x * z + w * y) * s2, 2 * (y * z - w * x) * s2, (1 - 2 * (x * x + y * y)) * s2),
     )
     sxx = sxy = syy = 0.0
-    for j, col in enumerate(cols):
-        s = scales[:, j]
-        t0 = (a0 * col).sum(-1) * s
-        t1 = (a1 * col).sum(-1) * s
+    for col in cols:
+        t0 = a0[0] * col[0] + a0[1] * col[1] + a0[2] * col[2]
+        t1 = a1[0] * col[0] + a1[1] * col[1] + a1[2] * col[2]
         sxx = sxx + t0 * t0
         sxy = sxy + t0 * t1
         syy = syy + t1 * t1
-    means2d = torch.stack([fx * tx * inv_z + cx, fy * ty * inv_z + cy], -1)
-    cov2d = torch.stack([sxx, sxy, sxy, syy], -1).reshape(-1, 2, 2)
-    return means2d, cov2d
+    return means2d, sxx, sxy, syy
 
 
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
-            width: int, height: int, quats=None, scales=None, covars=None) -> Projected:
-    """Cull (near plane, opacity, conservative frustum), then EWA-project the survivors."""
+            width: int, height: int, quats=None, scales=None, covars=None, include=None) -> Projected:
+    """Cull (near plane, opacity, conservative frustum, ``include`` (N,) bool), then EWA-project the survivors."""
     means_c = camera_space(means, camera_viewmat)
     z = means_c[:, 2]
     keep = (z > NEAR_PLANE) & (opacities >= MIN_ALPHA)
+    if include is not None:
+        keep &= include
     # Conservative frustum test before the covariance work: a Gaussian's 3.33-sigma
     # ball (largest axis) must reach the image. sqrt(trace) bounds the largest sigma.
     if covars is not None:
@@ -135,14 +143,14 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
     means_c = means_c.index_select(0, index)
     rot = camera_viewmat[:3, :3]
     if covars is not None:
-        cov_c = rot @ covars.index_select(0, index) @ rot.T
-        means2d, cov2d = project_covariances(means_c, cov_c, K, width, height)
+        # World covariances: J R_cam Sigma R_cam^T J^T, with the camera rotation folded into J's rows.
+        means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
+        sxx, sxy, syy = _sandwich(a0, a1, covars.index_select(0, index))
     else:
-        means2d, cov2d = _project_quat_scale(means_c, quats.index_select(0, index), scales.index_select(0, index),
-                                             rot, K, width, height)
-    sxx = cov2d[:, 0, 0] + EPS2D
-    syy = cov2d[:, 1, 1] + EPS2D
-    sxy = 0.5 * (cov2d[:, 0, 1] + cov2d[:, 1, 0])
+        means2d, sxx, sxy, syy = _project_quat_scale(means_c, quats.index_select(0, index),
+                                                     scales.index_select(0, index), rot, K, width, height)
+    sxx = sxx + EPS2D
+    syy = syy + EPS2D
     det = (sxx * syy - sxy * sxy).clamp_min(1e-10)
     conic = torch.stack([syy / det, -sxy / det, sxx / det], -1)
     op = opacities[index]

@@ -6,12 +6,15 @@ unselected Gaussians are untouched.
 
 Faithful motion: a Gaussian's covariance follows the local deformation of the
 centres field, Sigma' = J Sigma J^T, with J the field's Jacobian at the
-Gaussian's rest centre, measured by forward finite differences (3 extra
-``centers`` evaluations per batch of times, step h = 1e-3 x the selection's
-largest extent or its distance from the origin, whichever is larger;
-``ctx_xyz`` = the rest pose so ``ctx`` is unchanged). The new
-covariance is turned back into quats + linear scales (SVD of J R S), so frames
-stay plain ``GaussianCloud``s that also export as PLY.
+Gaussian's rest centre, measured by forward finite differences along an
+orthonormal basis (up to 3 extra ``centers`` evaluations per batch of times,
+step h = 1e-3 x the selection's largest extent or its distance from the origin,
+whichever is larger; ``ctx_xyz`` = the rest pose so ``ctx`` is unchanged).
+``pvfx_mcp.animation.motion`` evaluates them and skips the per-Gaussian
+Jacobian where one affine map moves the whole selection. For exports the new
+covariance is turned back into quats + linear scales (eigen-decomposition of
+J R S S R^T J^T), so frames stay plain ``GaussianCloud``s that also export as
+PLY; previews hand the covariance to the renderer directly (``pvfx_mcp.view``).
 
 Guards (documented behaviour, see ``stabilise_jacobians``):
 - non-finite J -> identity;
@@ -54,7 +57,7 @@ FD_STEP_REL = 1e-3  # finite-difference step, relative to the selection's larges
 J_SINGULAR_MIN = 1.0 / 20.0
 J_SINGULAR_MAX = 20.0
 J_ZERO_NORM = 1e-4
-J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the rest covariance  # ||J||_F below this: the field does not depend on xyz
+J_IDENTITY_TOL = 2e-3  # |J - I| below this is finite-difference noise: keep the rest covariance
 SH_DAMP_FULL_CHANGE = 0.25  # mean channel change that removes the view-dependent bands
 COLOR_CHANGED_EPS = 1e-6
 DEFAULT_BATCH = 8  # times per executor call
@@ -106,43 +109,78 @@ def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray]
 
 
 def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarray | None:
-    """(M, k) indices of each rest centre's nearest neighbours (None when too few points)."""
+    """(M, k) int32 indices of each rest centre's nearest neighbours (None when too few points)."""
     if len(rest_xyz) <= k:
         return None
     from scipy.spatial import cKDTree
 
-    _, idx = cKDTree(rest_xyz).query(rest_xyz, k=k + 1)
-    return idx[:, 1:]
+    _, idx = cKDTree(rest_xyz).query(rest_xyz, k=k + 1, workers=-1)
+    return idx[:, 1:].astype(np.int32)
 
 
-def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray) -> np.ndarray:
-    """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears."""
-    rest_xyz, moved_xyz = rest_xyz.astype(np.float32), moved_xyz.astype(np.float32)  # a weight needs no float64
-    d_rest = rest_xyz[nbr] - rest_xyz[:, None, :]  # (M, k, 3)
-    d_new = moved_xyz[nbr] - moved_xyz[:, None, :]
-    pred = np.einsum("mij,mkj->mki", J.astype(np.float32), d_rest)
-    err = np.linalg.norm(d_new - pred, axis=2)
-    ref = np.linalg.norm(pred, axis=2) + np.linalg.norm(d_rest, axis=2) + 1e-12
-    ratio = np.median(err / ref, axis=1)
-    return np.clip((TEAR_RATIO_HIGH - ratio) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
+def _offsets(xyz: np.ndarray, nbr: np.ndarray) -> list[np.ndarray]:
+    """Neighbour offsets per axis: three (M, k) float32 arrays."""
+    return [xyz[:, a][nbr] - xyz[:, a, None] for a in range(3)]
+
+
+def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray,
+                      rest_offsets: list[np.ndarray] | None = None) -> np.ndarray:
+    """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears.
+
+    Per axis on (M, k) arrays (a weight needs no float64; einsum and norms over small trailing axes
+    are several times slower). ``rest_offsets``: ``_offsets(rest, nbr)``, shared by every frame.
+    """
+    d_rest = rest_offsets or _offsets(rest_xyz.astype(np.float32), nbr)
+    d_new = _offsets(np.asarray(moved_xyz, np.float32), nbr)
+    J = J.astype(np.float32)
+    err2 = np.zeros_like(d_rest[0])
+    pred2 = np.zeros_like(d_rest[0])
+    for i in range(3):
+        pred = J[:, i, 0, None] * d_rest[0] + J[:, i, 1, None] * d_rest[1] + J[:, i, 2, None] * d_rest[2]
+        err2 += (d_new[i] - pred) ** 2
+        pred2 += pred * pred
+    rest_len = np.sqrt(d_rest[0] ** 2 + d_rest[1] ** 2 + d_rest[2] ** 2)
+    ratio = np.sqrt(err2) / (np.sqrt(pred2) + rest_len + 1e-12)
+    k = ratio.shape[1]
+    if k % 2:
+        med = np.partition(ratio, k // 2, axis=1)[:, k // 2]
+    else:
+        part = np.partition(ratio, [k // 2 - 1, k // 2], axis=1)
+        med = 0.5 * (part[:, k // 2 - 1] + part[:, k // 2])
+    return np.clip((TEAR_RATIO_HIGH - med) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
 
 
 def blend_to_identity(J: np.ndarray, w: np.ndarray) -> np.ndarray:
-    return w[:, None, None] * J + (1.0 - w)[:, None, None] * np.eye(3)
+    out = J * w[:, None, None]
+    for i in range(3):
+        out[:, i, i] += 1.0 - w
+    return out
+
+
+def _det3(J: np.ndarray) -> np.ndarray:
+    a, b, c = J[:, 0, 0], J[:, 0, 1], J[:, 0, 2]
+    d, e, f = J[:, 1, 0], J[:, 1, 1], J[:, 1, 2]
+    g, h, i = J[:, 2, 0], J[:, 2, 1], J[:, 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def stabilise_jacobians(J: np.ndarray) -> np.ndarray:
     """Replace wild or degenerate Jacobians (see module doc); returns float64 (N,3,3)."""
     J = np.array(J, dtype=np.float64)
     eye = np.eye(3)
-    finite = np.isfinite(J).all(axis=(1, 2))
-    J[~finite] = eye
-    fro = np.linalg.norm(J, axis=(1, 2))
-    J[fro < J_ZERO_NORM] = eye
+    flat = J.reshape(len(J), 9)
+    bad = ~np.isfinite(flat).all(axis=1)
+    fro2 = np.einsum("ni,ni->n", flat, flat) if not bad.any() else None
+    if bad.any():
+        J[bad] = eye
+        fro2 = np.einsum("ni,ni->n", flat, flat)
+    zero = fro2 < J_ZERO_NORM ** 2
+    if zero.any():
+        J[zero] = eye
+        fro2[zero] = 3.0
     # sigma_max <= ||J||_F and sigma_min >= |det J| / ||J||_F^2: where these bounds already sit inside
     # [J_SINGULAR_MIN, J_SINGULAR_MAX] the clamp is a no-op, so only the others pay for an SVD.
-    fro = np.linalg.norm(J, axis=(1, 2))
-    safe = (fro <= J_SINGULAR_MAX) & (np.abs(np.linalg.det(J)) >= J_SINGULAR_MIN * fro * fro)
+    safe = (fro2 <= J_SINGULAR_MAX ** 2) & (np.abs(_det3(J)) >= J_SINGULAR_MIN * fro2)
     if not safe.all():
         U, sv, Vt = np.linalg.svd(J[~safe])
         sv = np.clip(sv, J_SINGULAR_MIN, J_SINGULAR_MAX)
@@ -158,7 +196,12 @@ def transform_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) 
     """
     R = Rotation.from_quat(np.asarray(quats, np.float64), scalar_first=True).as_matrix()
     M = J @ (R * np.asarray(scales, np.float64)[:, None, :])  # J R S
-    lam, U = np.linalg.eigh(M @ np.swapaxes(M, 1, 2))  # covariance = U diag(lam) U^T
+    return quats_scales_of(M @ np.swapaxes(M, 1, 2))
+
+
+def quats_scales_of(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(quats wxyz, linear scales) float32 of symmetric covariances (N,3,3)."""
+    lam, U = np.linalg.eigh(np.asarray(cov, np.float64))  # covariance = U diag(lam) U^T
     flip = np.linalg.det(U) < 0
     U[flip, :, 2] *= -1.0  # a proper rotation spans the same ellipsoid
     q = Rotation.from_matrix(U).as_quat(scalar_first=True)
@@ -196,22 +239,45 @@ def apply_frame(
 
     ``frame_fields`` holds any of "centers" (M,3), "colors" (M,3), "opacities" (M,)
     for the M selected Gaussians (missing = unchanged). ``jacobians`` (M,3,3),
-    when given, transforms the selected covariances. Arrays the frame does not
-    change are shared read-only with ``rest_cloud``.
+    when given, transforms the selected covariances (after ``stabilise_jacobians``).
+    Arrays the frame does not change are shared read-only with ``rest_cloud``.
     """
     idx = selection_index(mask, rest_cloud.n)
+    J = stabilise_jacobians(jacobians) if jacobians is not None else None
+    return frame_cloud(rest_cloud, idx, frame_fields, J, rest_rgb)
+
+
+def changed_shapes(J: np.ndarray) -> np.ndarray | bool:
+    """Which Gaussians a finished covariance map reshapes: near-identity maps (translations, up to
+    finite-difference noise) keep the rest shape bit for bit. (M,) for per-Gaussian maps, a bool for one map."""
+    if J.ndim == 2:
+        return bool(np.abs(J - np.eye(3)).max() > J_IDENTITY_TOL)
+    return np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
+
+
+def render_colours(rest_sh_dc: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray):
+    """The recolouring of ``recolour_sh`` as render inputs, without building SH blocks:
+    (base colour (M,3) replacing C0 * dc + 0.5 where a channel changed, band gain (M,))."""
+    new_rgb = np.clip(np.asarray(new_rgb, np.float32), 0.0, 1.0)
+    delta = np.abs(new_rgb - rest_rgb)
+    base = np.where(delta > COLOR_CHANGED_EPS, new_rgb, SH_C0 * rest_sh_dc + 0.5).astype(np.float32)
+    gain = np.clip(1.0 - delta.mean(axis=1) / SH_DAMP_FULL_CHANGE, 0.0, 1.0).astype(np.float32)
+    return base, gain
+
+
+def frame_cloud(rest_cloud: GaussianCloud, idx: np.ndarray, frame_fields: dict, J: np.ndarray | None,
+                rest_rgb: np.ndarray | None = None) -> GaussianCloud:
+    """``apply_frame`` with a finished covariance map: None, one (3,3) map, or (M,3,3) per Gaussian."""
     means, quats, scales = rest_cloud.means, rest_cloud.quats, rest_cloud.scales
     opac, sh = rest_cloud.opacities, rest_cloud.sh
     if "centers" in frame_fields:
         means = means.copy()
         means[idx] = frame_fields["centers"]
-    if jacobians is not None:
-        J = stabilise_jacobians(jacobians)
-        # Near-identity J (translations, up to finite-difference noise) keeps the rest shape bit for bit.
-        moved = np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
-        if moved.any():
-            sub = idx[moved]
-            q, s = transform_covariances(quats[sub], scales[sub], J[moved])
+    if J is not None:
+        moved = changed_shapes(J)
+        if np.any(moved):
+            sub = idx if J.ndim == 2 else idx[moved]
+            q, s = transform_covariances(quats[sub], scales[sub], J if J.ndim == 2 else J[moved])
             quats, scales = quats.copy(), scales.copy()
             quats[sub], scales[sub] = q, s
     if "opacities" in frame_fields:
@@ -254,35 +320,13 @@ def iter_frames(
     ``cloud`` is the whole scene in the canonical frame, ``mask`` the selection.
     Raises whatever the executor raises (FieldFailure / FieldRefused).
     """
-    idx = selection_index(mask, cloud.n)
-    rest = cloud.subset(idx)
-    xyz, rgb, alpha = frozen_inputs(rest)
-    moves = "centers" in program.functions
-    h = fd_step(xyz)
-    nbr = rest_neighbours(xyz.astype(np.float64)) if faithful and moves else None
+    from pvfx_mcp.animation.motion import Motion, RestPose
+
+    rest = RestPose(cloud, mask)
     for ts in _batches(times, batch):
-        frames = executor.evaluate(program, xyz, rgb, alpha, ts, duration, seed)
-        displaced = None
-        if faithful and moves and len(xyz):
-            displaced = []
-            for k in range(3):
-                shifted = xyz.copy()
-                shifted[:, k] += h
-                displaced.append(
-                    executor.evaluate(
-                        program, shifted, rgb, alpha, ts, duration, seed, functions=["centers"], ctx_xyz=xyz
-                    )
-                )
-        for j, fields in enumerate(frames):
-            J = None
-            if displaced is not None and "centers" in fields:
-                base = np.asarray(fields["centers"], np.float64)
-                J = jacobians_from_differences(base, [displaced[k][j].get("centers", base) for k in range(3)], h)
-                if nbr is not None:
-                    J = blend_to_identity(J, coherence_weights(J, xyz.astype(np.float64), base, nbr))
-            yield apply_frame(cloud, idx, fields, J, rest_rgb=rgb)
-
-
+        motion = Motion(rest, program, executor, ts, duration, seed, faithful=faithful)
+        for fields, J in zip(motion.frames, motion.covariance_maps()):
+            yield frame_cloud(cloud, rest.idx, fields, J, rest_rgb=rest.rgb)
 def animate_frames(
     cloud: GaussianCloud,
     mask: np.ndarray,

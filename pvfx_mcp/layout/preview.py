@@ -15,9 +15,10 @@ from PIL import Image, ImageDraw
 
 from pvfx_mcp.imaging import contact_sheet
 from pvfx_mcp.layout.body import Pose
-from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera, render, to_uint8
+from pvfx_mcp.renderer import NAMED_VIEWS
 from pvfx_mcp.scene.model import GaussianCloud
 from pvfx_mcp.selection.marks import HIGHLIGHT_RGB, robust_bbox, tinted_dc
+from pvfx_mcp.view import cloud_image, framed_camera
 
 PREVIEW_VIEWS = ("front-left", "top")
 ROUTE_RGB = (255, 214, 102)
@@ -55,7 +56,7 @@ def _draw_route(img: np.ndarray, camera, points: np.ndarray, color=ROUTE_RGB) ->
 
 def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_mask: np.ndarray | None,
                     route_pivots: np.ndarray | None, title: str, views: Sequence[str] = PREVIEW_VIEWS,
-                    size: int = 320, route_clear: bool = True) -> np.ndarray:
+                    size: int = 320, route_clear: bool = True, sh_dir_transform=None) -> np.ndarray:
     after = moved_cloud(cloud, mask, pose)
     focus = [cloud.means[mask], after.means[mask]]
     if target_mask is not None and target_mask.any():
@@ -76,9 +77,8 @@ def placement_sheet(cloud: GaussianCloud, mask: np.ndarray, pose: Pose, target_m
     for row, state, v in shots:
         sh = tinted_dc(state, [mask], np.array([HIGHLIGHT_RGB]), mix=0.35, dim=1.0)
         az, el = NAMED_VIEWS[v]
-        cam = frame_bbox_camera(lo, hi, az, el, size, size, margin=1.1)
-        out = render(state.means, state.quats, state.scales, state.opacities, sh, cam, background=(1.0, 1.0, 1.0))
-        img = to_uint8(out.rgb)
+        cam = framed_camera(az, el, lo, hi, size, size, margin=1.1)
+        img = cloud_image(state, cam, sh=sh, sh_dir_transform=sh_dir_transform)
         if row == "placed" and route_pivots is not None:
             img = _draw_route(img, cam, np.asarray(route_pivots, np.float64) + lift,
                               ROUTE_RGB if route_clear else BLOCKED_RGB)

@@ -53,11 +53,10 @@ def frame_times(duration: float, fps: int) -> list[float]:
 def orbit_framing(lo: np.ndarray, hi: np.ndarray, view: str) -> dict:
     """The page's initial orbit (target, distance, azimuth, elevation), framed as the server frames its views."""
     from pvfx_mcp.renderer import NAMED_VIEWS
-    from pvfx_mcp.studio import snapshots
+    from pvfx_mcp.view import view_camera
 
-    snapshots.check_view(view)
+    cam = view_camera(view, lo, hi, ASPECT[0], ASPECT[1])  # checks the name
     az, el = NAMED_VIEWS[view]
-    cam = snapshots.view_camera(view, lo, hi, ASPECT[0], ASPECT[1])
     target = (np.asarray(lo, np.float64) + np.asarray(hi, np.float64)) / 2
     return {"target": target.round(6).tolist(), "distance": round(float(np.linalg.norm(cam.position - target)), 6),
             "azimuth": az, "elevation": el, "fov": FOV_DEG, "up": [0.0, 0.0, 1.0]}

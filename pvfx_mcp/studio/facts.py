@@ -8,7 +8,7 @@ import numpy as np
 
 from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.units import format_metres
-from pvfx_mcp.studio.view_words import CAMERA_SIDE, view_description
+from pvfx_mcp.view.words import CAMERA_SIDE, view_description
 
 OVERVIEW_VIEWS = ("front", "front-left", "top")
 

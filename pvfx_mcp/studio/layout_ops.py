@@ -132,7 +132,8 @@ class LayoutOps:
             way = "" if p.route is None or p.route.clear else f" (route blocked by {', '.join(p.route.blocked_by)})"
             sheet = placement_sheet(scene.cloud, obj.mask, p.pose, tgt.mask if tgt is not None else None, pivots,
                                     title=f"{p.object} {_RELATION_WORDS[p.relation]} {p.target or p.surface}{way}",
-                                    size=size, route_clear=p.route is None or p.route.clear)
+                                    size=size, route_clear=p.route is None or p.route.clear,
+                                    sh_dir_transform=snapshots.sh_transform(scene))
             images.append(snapshots._encode(sheet, f"placement preview: {p.object} now and placed"))
         return info, images
 

@@ -2,7 +2,7 @@
 
 A model reading "front" needs to know which way +x and +y go on screen to
 write "move toward the viewer" or "step left" as field code. The words come
-from the real view cameras (``renderer.camera``): x right, y down, z forward.
+from the real view cameras (``view.framing``): x right, y down, z forward.
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from pvfx_mcp.renderer import NAMED_VIEWS, frame_bbox_camera
+from pvfx_mcp.renderer import NAMED_VIEWS
+from pvfx_mcp.view.framing import framed_camera
 
 AXIS_VECTORS = {"+x": (1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "+z": (0.0, 0.0, 1.0)}
 # The camera of each side view sits on this canonical direction (azimuth 0 = +x, 90 = +y).
@@ -38,7 +39,7 @@ def _image_direction(v: np.ndarray, rot: np.ndarray) -> str:
 def axis_words(view: str) -> dict[str, str]:
     """{'+x': 'toward you', '+y': 'right', '+z': 'up'} for a named view."""
     az, el = NAMED_VIEWS[view]
-    cam = frame_bbox_camera(np.full(3, -1.0), np.full(3, 1.0), az, el, 64, 64)
+    cam = framed_camera(az, el, np.full(3, -1.0), np.full(3, 1.0), 64, 64)
     rot = cam.viewmat[:3, :3]
     return {axis: _image_direction(np.array(vec), rot) for axis, vec in AXIS_VECTORS.items()}
 
