@@ -135,13 +135,13 @@ def server_frame(studio, animation_id: str, hypothesis: str, t: float, camera_js
     """The server's own render of the animation at time t through the page's camera."""
     from pvfx_mcp.animation import iter_frames
     from pvfx_mcp.renderer import Camera
-    from pvfx_mcp.studio import snapshots
+    from pvfx_mcp.view import cloud_image, sh_transform
 
     anim = studio.animation(animation_id, owner)
     _, _, program = studio._program_for(anim, hypothesis, version)
     scene, mask = studio._evaluation_inputs(anim, owner)
     frame = next(iter_frames(scene.cloud, mask, program, studio.executor, [t], anim.duration, anim.seed))
-    return snapshots.render_cloud(frame, Camera.from_json(camera_json), scene)
+    return cloud_image(frame, Camera.from_json(camera_json), sh_dir_transform=sh_transform(scene))
 
 
 def wait_for(page, predicate_js: str, timeout_s: float = 120.0, what: str = "the page"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pvfx_mcp.scene import Scene
-from pvfx_mcp.studio.snapshots import render_cloud, view_camera
+from pvfx_mcp.view import cloud_image, sh_transform, view_camera
 
 VIEWS = ("front", "top")  # a side and the top: an upside-down or mirrored scene differs in both
 
@@ -18,7 +18,8 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
 def render_views(scene: Scene, frame_on: Scene, size: int = 192) -> list[np.ndarray]:
     """Black-background renders of ``scene`` from cameras framed on ``frame_on``'s canonical box."""
     lo, hi = frame_on.cloud.bbox()
-    return [render_cloud(scene.cloud, view_camera(v, lo, hi, size), scene, background=(0, 0, 0)) for v in VIEWS]
+    return [cloud_image(scene.cloud, view_camera(v, lo, hi, size), sh_dir_transform=sh_transform(scene),
+                        background=(0, 0, 0)) for v in VIEWS]
 
 
 def min_psnr(scene: Scene, reference: Scene, size: int = 192) -> float:

@@ -115,7 +115,7 @@ def test_forward_along_up_is_a_clear_error():
 
 
 def test_forward_brings_the_side_seen_from_the_left_to_the_front_view(scenes_dir):
-    from pvfx_mcp.studio.snapshots import render_cloud, robust_bounds, view_camera
+    from pvfx_mcp.view import cloud_image, robust_bounds, sh_transform, view_camera
 
     default = load_scene_file(scenes_dir / "plant.ply")
     left_side = default.frame.file_axis_of("+y")  # the file axis the 'left' view looks at
@@ -124,7 +124,7 @@ def test_forward_brings_the_side_seen_from_the_left_to_the_front_view(scenes_dir
 
     def view(scene, name):
         lo, hi = robust_bounds(scene.cloud.means)
-        return render_cloud(scene.cloud, view_camera(name, lo, hi, 128), scene).astype(np.float64)
+        return cloud_image(scene.cloud, view_camera(name, lo, hi, 128), sh_dir_transform=sh_transform(scene)).astype(np.float64)
 
     a, b = view(default, "left"), view(turned, "front")
     psnr = 10 * np.log10(255.0**2 / max(np.mean((a - b) ** 2), 1e-12))
