@@ -51,6 +51,18 @@ def signature(key: str, d: dict, facts: dict) -> list[tuple[float, int, str]]:
         return [(_frac(c.get("moved_from_rest_max", 0), 2.0 * ext), 15, "debris flies far"),
                 (1.0 - _frac(op.get("visible_share_end", 1), 0.5), 10, "the debris fades away"),
                 (_frac(col.get("change_from_rest_max", 0), 0.3), 10, "a hot glow before the burst")]
+    if key == "sway":
+        moved = c.get("moved_from_rest_max", 0)
+        return [(_frac(moved, 0.04 * ext) * (1.0 - _frac(moved - 0.3 * ext, 0.1 * ext)), 15,
+                 "a visible but gentle sway"),
+                (1.0 - _frac(abs(shift[2]), 0.05 * ext), 5, "stays standing (no sinking or lifting)"),
+                (1.0 - _frac(c.get("moved_from_rest_mean_end", 1), 0.01 * ext), 10, "ends where it started")]
+    if key == "hop":
+        phases = d.get("phases") or [{}]
+        peak = max((ph.get("centers") or {}).get("moved_from_rest_max", 0) for ph in phases) if phases else 0
+        return [(_frac(peak, 0.3 * size[2]), 15, "leaves the ground by a good part of its height"),
+                (1.0 - _frac(c.get("moved_from_rest_mean_end", 1), 0.01 * ext), 10, "lands where it started"),
+                (1.0 - _frac(abs(shift[0]) + abs(shift[1]), 0.05 * ext), 5, "hops straight up")]
     if key == "breathing":
         moved = c.get("moved_from_rest_max", 0)
         return [(_frac(moved, 0.08 * ext) * (1.0 - _frac(moved - 0.25 * ext, 0.1 * ext)), 15,

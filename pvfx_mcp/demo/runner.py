@@ -19,6 +19,7 @@ from pathlib import Path
 from mcp import Client
 
 from pvfx_mcp.demo.judge import judge
+from pvfx_mcp.demo.fitting import candidates_from, fitting_prompts
 from pvfx_mcp.demo.scripts import DemoPrompt, accel_refinement, demo_prompts
 from pvfx_mcp.errors import PvfxError
 
@@ -114,25 +115,28 @@ async def play(server, out_dir: Path, scene: str | None, bar: ProgressBar | None
         scene_id = info["scene_id"]
         labels = info.get("labels") or {}
         bar and bar.step(f"loaded {info['name']} ({info['count']} Gaussians)")
-        targets = await _pick_targets(c, scene_id, labels, out_dir)
-        bar and bar.step("picked the objects")
+        prompts, how = await _pick_prompts(c, scene_id, labels, out_dir)
+        bar and bar.step(f"picked the objects ({how})")
         table = await _support_box(c, scene_id, labels)
-        for prompt in demo_prompts(targets["roles"]):
-            results.append(await _one_prompt(c, scene_id, prompt, targets, table, out_dir, bar))
+        for prompt in prompts:
+            results.append(await _one_prompt(c, scene_id, prompt, table, out_dir, bar))
     return results
 
 
-async def _pick_targets(c: Client, scene_id: str, labels: dict, out_dir: Path) -> dict:
-    """Labelled scene: the object named for each prompt. Otherwise: the largest candidate object."""
+async def _pick_prompts(c: Client, scene_id: str, labels: dict, out_dir: Path) -> tuple[list[DemoPrompt], str]:
+    """Labelled tabletop: the paper's five prompts on the named objects. A user's capture: prompts that fit the
+    candidate objects find_objects detects there (see pvfx_mcp.demo.fitting); none: the whole scene."""
     if all(v in labels for v in DEFAULT_ROLES.values()):
-        return {"roles": DEFAULT_ROLES, "by": "label"}
+        return demo_prompts(DEFAULT_ROLES), "by label"
     r = await _call(c, "find_objects", {"scene_id": scene_id})
     found = _json(r)
     _save_image(r, out_dir / "candidates.jpg")
-    cands = sorted(found["candidates"], key=lambda k: -k["count"])
-    if not cands:
-        return {"roles": {k: "*" for k in DEFAULT_ROLES}, "by": "all"}
-    return {"roles": {k: f"#{cands[0]['id']}" for k in DEFAULT_ROLES}, "by": "candidate"}
+    layout = _json(await _call(c, "describe_scene", {"scene_id": scene_id, "layout": True})).get("layout")
+    prompts = fitting_prompts(candidates_from(found, layout))
+    if prompts:
+        return prompts, f"{len({p.label for p in prompts})} candidate object(s)"
+    return [p for p in demo_prompts({k: "*" for k in DEFAULT_ROLES}) if p.key in ("rainbow", "breathing")], \
+        "no candidate object: the whole scene"
 
 
 async def _support_box(c: Client, scene_id: str, labels: dict) -> dict | None:
@@ -151,7 +155,7 @@ def _selection_args(target: str) -> dict:
     return {"label": target}
 
 
-async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, targets: dict, table: dict | None, out_dir: Path,
+async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, table: dict | None, out_dir: Path,
                       bar: ProgressBar | None) -> PromptResult:
     def step(msg: str):
         bar and bar.step(f"{p.key}: {msg}")

@@ -38,7 +38,7 @@ from scipy.spatial import cKDTree
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.scene.model import GaussianCloud
-from pvfx_mcp.selection.colors import color_name
+from pvfx_mcp.selection.colors import color_name, dominant_color_name
 
 
 @dataclass
@@ -545,7 +545,7 @@ def _assemble(cloud: GaussianCloud, labels, supports, floaters, radius) -> Candi
         cands.append(Candidate(
             id=len(cands) + 1, mask=m, count=cnt,
             bbox_min=_r(pts.min(0)), bbox_max=_r(pts.max(0)), center=_r(pts.mean(0)),
-            rgb=_r(col, 3), color=color_name(col)))
+            rgb=_r(col, 3), color=dominant_color_name(rgb[m], cloud.opacities[m])))
     sups = []
     for i, (m, plane) in enumerate(supports):
         if not m.any():
