@@ -325,9 +325,15 @@ Origin = Literal["initial", "auto_refine", "feedback", "revert"]
 
 
 class Version(_Model):
+    """One snapshot of every track's field code. ``code`` is the first track's (as before tracks:
+    single-track animations use nothing else); ``track_code`` holds each further track's by track id.
+    An empty code means that track's Gaussians stay at rest in this version."""
+
     number: int = Field(ge=1)
     parent: int | None = None
     code: str
+    track_code: dict[str, str] = Field(default_factory=dict)
+    track_functions: dict[str, list[str]] = Field(default_factory=dict)
     plan_revision: int = Field(0, ge=0, description="1-based plan revision the code was written for; 0 = no plan")
     origin: Origin
     feedback: str | None = None
@@ -388,11 +394,82 @@ def defined_functions(code: str) -> list[str]:
     return [f for f in FIELD_NAMES if f in names]
 
 
+TrackKind = Literal["selection", "emitter", "generated"]
+TRACK_KINDS = ("selection", "emitter", "generated")
+MAX_TRACKS = 8
+FIRST_TRACK = "main"  # the id of the one track an animation made before tracks (or without a name) has
+
+
+class Track(_Model):
+    """One part of the timeline. ``selection``: existing Gaussians moved by field code (they are driven:
+    no other track may drive them). ``emitter``: new Gaussians from field code (its selection, if any, is
+    the source the code reads, not driven). ``generated``: new Gaussians the server makes (``params`` say
+    how). Timing on the shared clock: the track runs from ``start`` seconds (after track ``after`` ends,
+    when given) for ``duration`` seconds (default: until the clip ends); before it holds its t = 0 state,
+    after it its last one. Its field code sees t from 0 and ``ctx.duration`` = its own length."""
+
+    id: str
+    kind: TrackKind = "selection"
+    selection_id: str | None = None
+    selection_count: int = Field(0, ge=0)
+    start: float = Field(0.0, ge=0, le=MAX_DURATION_S, description="seconds (after `after` ends, when given)")
+    after: str | None = Field(None, description="another track's id: this one starts when it ends")
+    duration: float | None = Field(None, gt=0, le=MAX_DURATION_S, description="seconds; default: to the end")
+    params: dict = Field(default_factory=dict, description="kind-specific settings (JSON)")
+
+    @field_validator("id")
+    @classmethod
+    def _id_ok(cls, v: str) -> str:
+        if not HYPOTHESIS_NAME.match(v):
+            raise ValueError(f"track id {v!r} must be 1-32 characters of letters, digits, '_' or '-', "
+                             "starting with a letter or digit (e.g. 'ball', 'mug')")
+        return v
+
+    @model_validator(mode="after")
+    def _kind_ok(self) -> "Track":
+        if self.kind == "selection" and not self.selection_id:
+            raise ValueError(f"track {self.id!r} is a selection track: give its selection_id")
+        if self.after == self.id:
+            raise ValueError(f"track {self.id!r} cannot start after itself")
+        return self
+
+
+def track_windows(tracks: list[Track], duration: float) -> dict[str, tuple[float, float]]:
+    """Each track's (start, end) seconds on the shared clock, resolving ``after`` chains; raises
+    InvalidArgument for an unknown track, a cycle, or a track that would start after the clip ends."""
+    by_id = {t.id: t for t in tracks}
+    out: dict[str, tuple[float, float]] = {}
+
+    def resolve(t: Track, chain: tuple[str, ...]) -> tuple[float, float]:
+        if t.id in out:
+            return out[t.id]
+        if t.id in chain:
+            raise InvalidArgument(f"tracks {' -> '.join(chain + (t.id,))} start after each other in a cycle; "
+                                  "remove one `after`")
+        base = 0.0
+        if t.after is not None:
+            if t.after not in by_id:
+                raise InvalidArgument(f"track {t.id!r} starts after {t.after!r}, which is not a track of this "
+                                      f"animation (tracks: {', '.join(by_id)})")
+            base = resolve(by_id[t.after], chain + (t.id,))[1]
+        start = base + t.start
+        if start >= duration - _TIME_EPS:
+            raise InvalidArgument(f"track {t.id!r} would start at {_fmt_s(start)} s, at or after the clip's end "
+                                  f"({_fmt_s(duration)} s): give the track it follows a duration, lower its "
+                                  "start, or lengthen the clip")
+        end = duration if t.duration is None else min(duration, start + t.duration)
+        out[t.id] = (start, end)
+        return out[t.id]
+
+    for t in tracks:
+        resolve(t, ())
+    return out
+
+
 class Animation(_Model):
     id: str
     scene_id: str
-    selection_id: str
-    selection_count: int = Field(ge=0)
+    tracks: list[Track] = Field(min_length=1, max_length=MAX_TRACKS)
     description: str
     duration: float
     seed: int = 0
@@ -406,6 +483,76 @@ class Animation(_Model):
         if not (0 < v <= MAX_DURATION_S):
             raise ValueError(f"duration must be in (0, {MAX_DURATION_S:g}] s (got {v:g})")
         return v
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_track_before_tracks(cls, data):
+        """Records written before tracks (and callers that still pass them) name one selection:
+        it becomes the one track, ``main``."""
+        if isinstance(data, dict) and "tracks" not in data and "selection_id" in data:
+            data = dict(data)
+            data["tracks"] = [{"id": FIRST_TRACK, "kind": "selection", "selection_id": data.pop("selection_id"),
+                               "selection_count": data.pop("selection_count", 0)}]
+        return data
+
+    @model_validator(mode="after")
+    def _tracks_ok(self) -> "Animation":
+        ids = [t.id for t in self.tracks]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"track ids must be unique (repeated: {', '.join(dup)})")
+        for t in self.tracks:
+            if t.after is not None and t.after not in ids:
+                raise ValueError(f"track {t.id!r} starts after {t.after!r}, which is not a track "
+                                 f"(tracks: {', '.join(ids)})")
+        return self
+
+    # ---- tracks
+    @property
+    def first_track(self) -> Track:
+        return self.tracks[0]
+
+    @property
+    def selection_id(self) -> str | None:
+        """The first selection track's selection (what single-object animations animate)."""
+        return next((t.selection_id for t in self.tracks if t.kind == "selection"), None)
+
+    @property
+    def selection_count(self) -> int:
+        return next((t.selection_count for t in self.tracks if t.kind == "selection"), 0)
+
+    def track(self, track_id: str | None) -> Track:
+        """A track by id; None = the first."""
+        if track_id is None:
+            return self.tracks[0]
+        for t in self.tracks:
+            if t.id == track_id:
+                return t
+        raise NotFoundError(f"animation {self.id!r} has no track {track_id!r} (tracks: "
+                            f"{', '.join(t.id for t in self.tracks)})")
+
+    def windows(self) -> dict[str, tuple[float, float]]:
+        """Each track's (start, end) on the shared clock."""
+        return track_windows(self.tracks, self.duration)
+
+    def add_track(self, track: Track) -> Track:
+        """Append a track (or replace the one with the same id, keeping its place); checks the timing."""
+        if any(t.id == track.id for t in self.tracks):
+            tracks = [track if t.id == track.id else t for t in self.tracks]
+        else:
+            if len(self.tracks) >= MAX_TRACKS:
+                raise InvalidArgument(f"at most {MAX_TRACKS} tracks per animation")
+            tracks = [*self.tracks, track]
+        if tracks[0].id == track.id and self.tracks[0].kind != track.kind:
+            raise InvalidArgument(f"track {track.id!r} is the first track: its kind stays {self.tracks[0].kind}")
+        track_windows(tracks, self.duration)  # raises on unknown ids, cycles, late starts
+        self.tracks = tracks
+        return track
+
+    def code_of(self, version: "Version", track_id: str | None = None) -> str:
+        """The field code ``version`` holds for a track ('' = at rest)."""
+        tid = self.track(track_id).id
+        return version.code if tid == self.tracks[0].id else version.track_code.get(tid, "")
 
     # ---- plans
     @property
@@ -438,11 +585,14 @@ class Animation(_Model):
         parent: int | None = None,
         feedback: str | None = None,
         functions: list[str] | None = None,
+        track: str | None = None,
     ) -> Version:
         """Add a version to ``hypothesis`` (created if new) and make it current.
 
+        ``code`` is ``track``'s (default: the first track); the other tracks keep the parent version's code.
         ``parent`` defaults to the hypothesis's current version (None for its first).
         """
+        tid = self.track(track).id
         hyp = self.hypotheses.get(hypothesis)
         if hyp is None:
             if not HYPOTHESIS_NAME.match(str(hypothesis)):
@@ -456,14 +606,24 @@ class Animation(_Model):
         if parent is not None:
             hyp.version(parent)  # raises NotFoundError with the list of versions
         number = max((v.number for v in hyp.versions), default=0) + 1
+        base = hyp.version(parent) if parent is not None else None
+        fns = list(functions) if functions is not None else defined_functions(code)
+        first = self.tracks[0].id
+        main_code = code if tid == first else (base.code if base else "")
+        track_code = {t.id: base.track_code[t.id] for t in self.tracks[1:] if base and t.id in base.track_code}
+        track_fns = {k: list(base.track_functions.get(k, [])) for k in track_code} if base else {}
+        if tid != first:
+            track_code[tid], track_fns[tid] = code, fns
         version = Version(
             number=number,
             parent=parent,
-            code=code,
+            code=main_code,
+            track_code=track_code,
+            track_functions=track_fns,
             plan_revision=self.plan_revision,
             origin=origin,
             feedback=feedback,
-            functions=list(functions) if functions is not None else defined_functions(code),
+            functions=fns if tid == first else (list(base.functions) if base else []),
         )
         hyp.versions.append(version)
         hyp.current = number
@@ -472,7 +632,10 @@ class Animation(_Model):
     def revert(self, hypothesis: str, number: int) -> Version:
         """A new current version copying version ``number``'s code (history is never rewritten)."""
         old = self.hypothesis(hypothesis).version(number)
-        return self.add_version(hypothesis, old.code, "revert", parent=number, functions=old.functions)
+        new = self.add_version(hypothesis, old.code, "revert", parent=number, functions=old.functions)
+        new.track_code = dict(old.track_code)
+        new.track_functions = {k: list(v) for k, v in old.track_functions.items()}
+        return new
 
     def set_diagnostics(self, hypothesis: str, number: int, diagnostics: dict) -> None:
         self.hypothesis(hypothesis).version(number).diagnostics = diagnostics

@@ -131,7 +131,7 @@ class Motion:
     """The fields of one program at ``times`` on a ``RestPose``; covariance maps on demand."""
 
     def __init__(self, rest: RestPose, program, executor, times: Sequence[float], duration: float, seed: int,
-                 faithful: bool = True):
+                 faithful: bool = True, ctx_extra: dict | None = None):
         self.rest = rest
         self.program = program
         self.executor = executor
@@ -139,8 +139,10 @@ class Motion:
         self.duration = float(duration)
         self.seed = int(seed)
         self.faithful = faithful
+        self.ctx_extra = ctx_extra or None  # the track's own ctx fields (other tracks' paths), on top of the scope's
         self.frames: list[dict] = executor.evaluate(program, rest.xyz, rest.rgb, rest.alpha, self.times,
-                                                    self.duration, self.seed) if self.times else []
+                                                    self.duration, self.seed,
+                                                    ctx_extra=self.ctx_extra) if self.times else []
         self._maps: list | None = None
         self.kinds: list[str] = []  # per frame: "rest", "affine" or "per-gaussian"
         self.fits: list[AffineFit | None] = [None] * len(self.frames)  # per frame, where "affine"
@@ -150,7 +152,8 @@ class Motion:
         ts = [self.times[i] for i in frames]
         shifted = self.rest.displaced(direction)
         out = self.executor.evaluate(self.program, shifted, self.rest.rgb, self.rest.alpha, ts, self.duration,
-                                     self.seed, functions=["centers"], ctx_xyz=self.rest.xyz)
+                                     self.seed, functions=["centers"], ctx_xyz=self.rest.xyz,
+                                     ctx_extra=self.ctx_extra)
         res = []
         for i, f in zip(frames, out):
             base = np.asarray(self.frames[i]["centers"], np.float64)

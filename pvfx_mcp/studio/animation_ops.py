@@ -64,7 +64,24 @@ class AnimationOps:
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
                        selection_id: str | None = None, animation_id: str | None = None,
-                       seed: int = 7, owner: str = LOCAL_OWNER) -> dict:
+                       seed: int = 7, track: str | None = None, track_kind: str = "selection",
+                       start: float | None = None, after: str | None = None, track_duration: float | None = None,
+                       owner: str = LOCAL_OWNER) -> dict:
+        """Start an animation (scene_id) or revise one (animation_id). ``track`` names a track: on a new
+        animation its first (default ``main``); on an existing one it adds or edits that track (selection,
+        kind, timing: ``start`` seconds, ``after`` another track, ``track_duration``) before the plan."""
+        if animation_id is not None and track is not None:
+            self.put_track(animation_id, track, selection_id=selection_id, kind=track_kind, start=start,
+                           after=after, duration=track_duration, owner=owner)
+            anim = self.animation(animation_id, owner)
+            t = anim.track(track)
+            if not phases:
+                out = self.design_instructions(anim.scene_id, t.selection_id, description, owner)
+                out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
+                            "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
+                                    "or call propose_phases again with `phases` for the whole timeline"})
+                return out
+            selection_id = anim.selection_id
         if animation_id is not None:
             anim = self.animation(animation_id, owner)
             scene_id, selection_id = anim.scene_id, anim.selection_id
@@ -88,9 +105,9 @@ class AnimationOps:
                 else self._selection_by_name(scene_id, selection_id, owner).id
         if animation_id is None:
             anim = self.registry.add_animation(
-                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, selection_id=selection_id,
-                                     selection_count=int(mask.sum()), description=plan.description,
-                                     duration=plan.duration, seed=seed), plan), owner)
+                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id,
+                                     tracks=[_first_track(track, selection_id, int(mask.sum()))],
+                                     description=plan.description, duration=plan.duration, seed=seed), plan), owner)
         else:
             anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
@@ -104,23 +121,38 @@ class AnimationOps:
         mask = self.resolve_selection(anim.scene_id, anim.selection_id, owner)
         return scene, mask
 
-    def _diagnose(self, anim: Animation, program, owner: str) -> dict:
+    def _diagnose(self, anim: Animation, program, owner: str, track: str | None = None) -> dict:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
         then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field.
         All of it runs as ``owner`` within one field-time budget; when that runs out the diagnostics are
-        partial and ``field_time`` says which times were evaluated."""
-        scene, mask = self._evaluation_inputs(anim, owner)
+        partial and ``field_time`` says which times were evaluated.
+
+        ``track``: a track other than the first is diagnosed on its own selection over its own window
+        (its clock: t from 0, duration = its length); the plan's phases and constraints are the first
+        track's (on the shared clock), so that track's numbers are its own motion."""
+        t = anim.track(track)
+        scene = self.scene(anim.scene_id, owner)
+        if t.kind != "selection":
+            return {"ok": None, "track": t.id, "kind": t.kind, "constraints": [], "flicker": {},
+                    "summary": f"track {t.id!r} ({t.kind}): no diagnostics for this kind here yet",
+                    "field_time": {}}
+        mask = self.resolve_selection(anim.scene_id, t.selection_id, owner)
+        first = t.id == anim.tracks[0].id
+        start, end = anim.windows()[t.id]
+        duration = anim.duration if first else max(end - start, 1e-3)
+        plan = anim.current_plan if first else None
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        dry_times = self.default_times(anim)
+        dry_times = self.default_times(anim) if first else \
+            [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
         with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
-                self.executor.evaluate(program, xyz, rgb, alpha, dry_times, anim.duration, anim.seed)
+                self.executor.evaluate(program, xyz, rgb, alpha, dry_times, duration, anim.seed)
                 dry_missing = []
             except FieldBudgetExceeded as e:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
-                                                                  anim.current_plan, anim.seed,
+                                                                  plan, anim.seed, duration=duration,
                                                                   context=self.constraint_context(anim, mask, owner))
         budget = scope.budget.report()
         if report is not None:
@@ -134,34 +166,52 @@ class AnimationOps:
                                f"times evaluated" + (f", about {per:.2g} s per time sample" if per else "") +
                                "); no diagnostics. Make the field faster (vectorise loops with numpy)")}
         out["field_time"] = {**budget, "dry_run_times": dry_times, "dry_run_skipped": dry_missing}
+        if not first or len(anim.tracks) > 1:
+            out["track"] = t.id
+            out["window"] = [round(start, 3), round(end, 3)]
+            if not first:
+                out["summary"] = (f"track {t.id!r} ({start:g}-{end:g} s on the shared clock, its own t "
+                                  f"0-{duration:g} s): " + out["summary"])
         note = self.executor.protections_note()
         if note:
             out["protections"] = note
         return out
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
-                  feedback: str | None = None, owner: str = LOCAL_OWNER) -> dict:
+                  feedback: str | None = None, track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
+        """A new version of ``hypothesis`` whose ``track`` (default: the first) runs ``code``; the other
+        tracks keep the parent version's code."""
         anim = self.animation(animation_id, owner)
         hyp_name = _hypothesis_name(hypothesis)
         _check_room_for(anim, hyp_name)
+        tid = anim.track(track).id  # a clear error before any work
+        first = tid == anim.tracks[0].id
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
         program = compile_field(code)
-        diagnostics = self._diagnose(anim, program, owner)  # slow: outside the registry's lock
+        diagnostics = self._diagnose(anim, program, owner, track=tid)  # slow: outside the registry's lock
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
 
         def store(current: Animation):
             _check_room_for(current, hyp_name)  # another call may have added hypotheses meanwhile
             version = current.add_version(hyp_name, program.source, origin=origin, parent=parent_version,
-                                          feedback=feedback, functions=sorted(program.functions))
+                                          feedback=feedback, functions=sorted(program.functions), track=tid)
             # Diagnostics hold for the plan they were computed against; after a concurrent plan change
-            # diagnose() recomputes them.
+            # diagnose() recomputes them. The first track's are the version's; others' go under "tracks".
             if current.plan_revision == anim.plan_revision:
-                current.set_diagnostics(hyp_name, version.number, diagnostics)
+                parent = current.hypothesis(hyp_name).version(version.parent) if version.parent else None
+                inherited = dict((parent.diagnostics or {}) if parent else {})
+                others = dict(inherited.pop("tracks", {}) or {})
+                if first:
+                    current.set_diagnostics(hyp_name, version.number, {**diagnostics, "tracks": others}
+                                            if others else diagnostics)
+                else:
+                    others[tid] = diagnostics
+                    current.set_diagnostics(hyp_name, version.number, {**inherited, "tracks": others})
             return version
 
         version = self.update_animation(anim.id, store, owner)
-        out = {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number,
+        out = {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number, "track": tid,
                "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
                "field_time": _field_time(diagnostics),
@@ -171,12 +221,20 @@ class AnimationOps:
             out["protections"] = diagnostics["protections"]
         return out
 
-    def _program_for(self, anim: Animation, hypothesis: str, version: int | None):
+    def _version_of(self, anim: Animation, hypothesis: str, version: int | None):
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
         ver = hyp.version(version) if version is not None else hyp.current_version()
         if ver is None:
             raise InvalidArgument(f"hypothesis {hyp.name!r} has no field code yet: call set_field")
-        return hyp, ver, compile_field(ver.code)
+        return hyp, ver
+
+    def _program_for(self, anim: Animation, hypothesis: str, version: int | None, track: str | None = None):
+        hyp, ver = self._version_of(anim, hypothesis, version)
+        code = anim.code_of(ver, track)
+        if not code.strip():
+            raise InvalidArgument(f"hypothesis {hyp.name!r} v{ver.number} has no field code for track "
+                                  f"{anim.track(track).id!r}: set_field(..., track='{anim.track(track).id}')")
+        return hyp, ver, compile_field(code)
 
     @staticmethod
     def _best_or_first(anim: Animation) -> str:
@@ -310,20 +368,39 @@ class AnimationOps:
         new = self.update_animation(animation_id, lambda a: a.revert(name, version), owner)
         return {"animation_id": animation_id, "hypothesis": name, "version": new.number, "reverted_to": version}
 
+    def _track_diagnostics(self, anim: Animation, hyp, ver, track_id: str, owner: str) -> dict:
+        """One track's diagnostics of a version: as set_field stored them for the current plan, else fresh."""
+        stored = dict(ver.diagnostics or {}) if ver.plan_revision == anim.plan_revision else {}
+        if track_id != anim.tracks[0].id:
+            stored = dict((stored.get("tracks") or {}).get(track_id) or {})
+        stored.pop("tracks", None)
+        if stored.get("summary") is not None:
+            return stored
+        _, _, program = self._program_for(anim, hyp.name, ver.number, track_id)
+        return self._diagnose(anim, program, owner, track=track_id)
+
     def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
-                 owner: str = LOCAL_OWNER) -> dict:
+                 track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
+        """A version's diagnostics: of ``track``, or (default) of every track with code, each its own motion."""
         anim = self.animation(animation_id, owner)
-        hyp, ver, program = self._program_for(anim, hypothesis, version)
-        if ver.diagnostics and ver.plan_revision == anim.plan_revision:
-            diagnostics = dict(ver.diagnostics)  # computed by set_field against the current plan
-        else:
-            diagnostics = self._diagnose(anim, program, owner)
-        return {"animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
-                "summary": diagnostics.pop("summary"), "diagnostics": diagnostics}
+        hyp, ver = self._version_of(anim, hypothesis, version)
+        ids = [anim.track(track).id] if track is not None else \
+            [t.id for t in anim.tracks if anim.code_of(ver, t.id).strip()]
+        if not ids:
+            raise InvalidArgument(f"hypothesis {hyp.name!r} v{ver.number} has no field code: call set_field")
+        per = {tid: self._track_diagnostics(anim, hyp, ver, tid, owner) for tid in ids}
+        out = {"animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number}
+        if len(anim.tracks) == 1:
+            diagnostics = per[ids[0]]
+            return {**out, "summary": diagnostics.pop("summary"), "diagnostics": diagnostics}
+        summaries = {tid: d.pop("summary") for tid, d in per.items()}
+        return {**out, "summary": "\n".join(f"[{tid}] {text}" for tid, text in summaries.items()),
+                "tracks": {tid: {"summary": summaries[tid], "diagnostics": d} for tid, d in per.items()}}
 
     def describe_animation(self, animation_id: str, owner: str = LOCAL_OWNER) -> dict:
         anim = self.animation(animation_id, owner)
         out = {"animation_id": anim.id, "scene_id": anim.scene_id, "selection_id": anim.selection_id,
+               "tracks": [self.track_info(anim, t.id) for t in anim.tracks],
                "description": anim.description, "duration": anim.duration, "seed": anim.seed,
                "plan_revision": len(anim.plans), "plan": anim.current_plan.model_dump(mode="json"),
                "hypotheses": {name: {"current": h.current, "versions": len(h.versions),
@@ -339,8 +416,18 @@ class AnimationOps:
 
 
 
+def _first_track(track: str | None, selection_id: str, count: int):
+    from pvfx_mcp.animation.model import FIRST_TRACK, Track
+
+    try:
+        return Track(id=track or FIRST_TRACK, kind="selection", selection_id=selection_id, selection_count=count)
+    except ValueError as e:
+        raise InvalidArgument(f"invalid track: {e}") from None
+
+
 def _with_plan(anim: Animation, plan) -> Animation:
     anim.add_plan(plan)
+    anim.windows()  # a shorter clip must still hold every track's start (raises: nothing changes)
     return anim
 
 

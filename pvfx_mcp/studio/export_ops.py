@@ -81,6 +81,7 @@ class ExportOps:
         sel = self.add_selection(scene_id, mask, "imported from bundle", owner=owner)
         anim = anim.model_copy(deep=True)
         anim.id = self.workspace.new_id("anim")
-        anim.scene_id, anim.selection_id, anim.selection_count = scene_id, sel.id, int(mask.sum())
+        anim.scene_id = scene_id
+        anim.tracks[0] = anim.tracks[0].model_copy(update={"selection_id": sel.id, "selection_count": int(mask.sum())})
         self.registry.add_animation(anim, owner)
         return self.describe_animation(anim.id, owner)

@@ -25,13 +25,14 @@ from pvfx_mcp.studio.layout_ops import LayoutOps
 from pvfx_mcp.studio.registry import Registry
 from pvfx_mcp.studio.scene_ops import SceneOps
 from pvfx_mcp.studio.selection_ops import SelectionOps
+from pvfx_mcp.studio.track_ops import TrackOps
 from pvfx_mcp.workspace import AllowedRoots, Workspace
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 
-class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
+class Studio(SceneOps, SelectionOps, AnimationOps, TrackOps, ExportOps, LayoutOps):
     """Lookups over the registry; the operations live in the *Ops mixins (one module each).
 
     Every change goes through ``self.registry`` (``update_animation(id, fn)`` and friends): a

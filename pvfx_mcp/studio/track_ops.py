@@ -1,0 +1,108 @@
+"""Studio operations on an animation's tracks: adding/editing one (overlap refused), and the Timeline
+every render and export composes its frames from."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvfx_mcp.animation import Animation
+from pvfx_mcp.animation.model import Track, Version
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source
+from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.studio.entries import LOCAL_OWNER
+
+
+class TrackOps:
+    """Mixed into Studio: uses its registry (changes through ``update_animation``), executor and lookups."""
+
+    def track_index(self, anim: Animation, track: Track, owner: str = LOCAL_OWNER) -> np.ndarray | None:
+        """int64 scene indices of a track's selection (None for a track without one)."""
+        if track.selection_id is None:
+            return None
+        return np.flatnonzero(self.resolve_selection(anim.scene_id, track.selection_id, owner)).astype(np.int64)
+
+    def driven_indices(self, anim: Animation, owner: str = LOCAL_OWNER) -> dict[str, np.ndarray]:
+        """The Gaussians each selection track drives."""
+        return {t.id: self.track_index(anim, t, owner) for t in anim.tracks if t.kind == "selection"}
+
+    def check_track_overlap(self, anim: Animation, track: Track, index: np.ndarray, owner: str) -> None:
+        """Refuse a selection track that would drive Gaussians another selection track drives."""
+        if track.kind != "selection":
+            return
+        for other_id, other in self.driven_indices(anim, owner).items():
+            if other_id == track.id:
+                continue
+            shared = int(np.intersect1d(index, other, assume_unique=True).size)
+            if shared:
+                raise InvalidArgument(
+                    f"track {track.id!r}'s selection shares {shared} of its {index.size} Gaussians with track "
+                    f"{other_id!r}; no Gaussian may be driven twice. Subtract one from the other first "
+                    f"(select_gaussians op='subtract', base=<this selection>, then the other's id) and give the "
+                    f"result")
+
+    def put_track(self, animation_id: str, track_id: str, selection_id: str | None = None,
+                  kind: str = "selection", start: float | None = None, after: str | None = None,
+                  duration: float | None = None, params: dict | None = None, owner: str = LOCAL_OWNER) -> Track:
+        """Add a track, or edit one (selection, timing); refused (nothing changed) on an overlap, unknown
+        selection, bad timing."""
+        anim = self.animation(animation_id, owner)
+        existing = next((t for t in anim.tracks if t.id == track_id), None)
+        if kind not in ("selection", "emitter", "generated"):
+            raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+        if existing is not None and existing.kind != kind:
+            raise InvalidArgument(f"track {track_id!r} is a {existing.kind} track; give a new id for a {kind} track")
+        sel_id = selection_id if selection_id is not None else (existing.selection_id if existing else None)
+        count, index = 0, None
+        if sel_id is not None:
+            sel = self.selection_ref(sel_id, owner, scene_id=anim.scene_id)
+            if sel.scene_id != anim.scene_id:
+                raise InvalidArgument(f"selection {sel.id} belongs to scene {sel.scene_id}, not the animation's "
+                                      f"scene {anim.scene_id}")
+            sel_id, index = sel.id, np.asarray(sel.indices, np.int64)
+            count = int(index.size)
+            if kind == "selection" and count == 0:
+                raise InvalidArgument(f"selection {sel.id} is empty: a selection track needs Gaussians to move")
+        fields = dict(id=track_id, kind=kind, selection_id=sel_id, selection_count=count,
+                      start=existing.start if existing and start is None else (start or 0.0),
+                      after=after if after is not None else (existing.after if existing else None),
+                      duration=duration if duration is not None else (existing.duration if existing else None),
+                      params=params if params is not None else (existing.params if existing else {}))
+        if fields["after"] == "":
+            fields["after"] = None
+        try:
+            track = Track(**fields)
+        except ValueError as e:  # pydantic's ValidationError is a ValueError
+            raise InvalidArgument(f"invalid track: {e}") from None
+        if index is not None:
+            self.check_track_overlap(anim, track, index, owner)
+
+        def store(current: Animation) -> Track:
+            if index is not None:  # another call may have added an overlapping track meanwhile
+                self.check_track_overlap(current, track, index, owner)
+            return current.add_track(track)
+
+        return self.update_animation(animation_id, store, owner)
+
+    def track_info(self, anim: Animation, track_id: str) -> dict:
+        """A track as results show it: kind, selection, timing on the shared clock."""
+        t = anim.track(track_id)
+        start, end = anim.windows()[t.id]
+        out = {"track": t.id, "kind": t.kind, "selection_id": t.selection_id, "count": t.selection_count,
+               "window": [round(start, 3), round(end, 3)]}
+        if t.after:
+            out["after"] = t.after
+        return out
+
+    def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
+                 faithful: bool = True) -> Timeline:
+        """The tracks of ``version`` (None: every track at rest) as frame sources over the scene."""
+        scene = self.scene(anim.scene_id, owner)
+        windows = anim.windows()
+        sources = []
+        for t in anim.tracks:
+            code = anim.code_of(version, t.id) if version is not None else ""
+            env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
+                           executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
+                           extras={"studio": self, "owner": owner, "scene_id": anim.scene_id})
+            sources.append(build_source(env))
+        return Timeline(scene.cloud, sources)

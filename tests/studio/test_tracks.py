@@ -1,0 +1,207 @@
+"""The timeline of tracks: one-track default, migration of old records, overlap refusal, timing, and
+frame composition with a varying Gaussian count (a generated stand-in track that appends Gaussians)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvfx_mcp.animation import iter_frames
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, TrackFrame, register_track_kind
+from pvfx_mcp.errors import InvalidArgument, NotFoundError
+from pvfx_mcp.executor import compile_field
+from pvfx_mcp.scene.model import GaussianCloud
+from tests.server.common import PHASES, RISE_AND_FADE, SPIN
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+# The mug tips about the x axis through its base, starting at its own t = 0.
+TIP = """\
+def centers(t, xyz, ctx):
+    a = 1.2 * smoothstep(0.0, ctx.duration, t)
+    p = xyz - ctx.center
+    p[:, 2] += 0.5 * ctx.extent[2]
+    out = xyz.copy()
+    out[:, 1] = ctx.center[1] + np.cos(a) * p[:, 1] - np.sin(a) * p[:, 2]
+    out[:, 2] = ctx.center[2] - 0.5 * ctx.extent[2] + np.sin(a) * p[:, 1] + np.cos(a) * p[:, 2]
+    return out
+"""
+
+
+class GrowingRing:
+    """A generated stand-in: k(t) = 1 + round(40 t / duration) new Gaussians on a ring (count varies)."""
+
+    kind = "generated"
+
+    def __init__(self, track_id: str, like: GaussianCloud, window):
+        self.track_id, self.like, self.window = track_id, like, window
+        self.driven = np.zeros(0, np.int64)
+
+    def frames(self, times):
+        out = []
+        for t in times:
+            k = 1 + int(round(40 * np.clip(t - self.window[0], 0, None) / (self.window[1] - self.window[0])))
+            a = np.linspace(0, 2 * np.pi, k, endpoint=False)
+            means = np.stack([0.3 * np.cos(a), 0.3 * np.sin(a), np.full(k, 0.9)], 1).astype(np.float32)
+            sh = np.zeros((k, 1, 3), np.float32)
+            sh[:, 0, 0] = 1.5  # red, degree 0 (the composition pads to the scene's SH layout)
+            added = GaussianCloud(means=means, quats=np.tile(np.float32([1, 0, 0, 0]), (k, 1)),
+                                  scales=np.full((k, 3), 0.01, np.float32), opacities=np.full(k, 0.9, np.float32),
+                                  sh=sh)
+            out.append(TrackFrame(added=added))
+        return out
+
+
+def _build_ring(env: TrackEnv):
+    return GrowingRing(env.track.id, env.cloud, env.window)
+
+
+@pytest.fixture
+def two_tracks(studio):
+    """Tabletop: the ball rises (main track, 0-4 s), the mug tips after the ball's track ends (2 s)."""
+    scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
+    mug = studio.select(scene, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene, "ball then mug", phases=PHASES, selection_id=ball, track="ball",
+                                 duration=4.0)["animation_id"]
+    studio.propose_phases(None, "", animation_id=anim, track="ball", track_duration=2.0)
+    studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=mug, after="ball")
+    studio.set_field(anim, RISE_AND_FADE, track="ball")
+    studio.set_field(anim, TIP, track="mug")
+    return scene, ball, mug, anim
+
+
+def _restore_workspace(tmp_path) -> Path:
+    root = tmp_path / "old_ws"
+    shutil.copytree(FIXTURES / "workspace_v0", root)
+    return root
+
+
+def test_old_workspace_loads_as_one_track(make_studio, tmp_path):
+    """A workspace written before tracks (stored by that code, tests/animation/fixtures/workspace_v0)."""
+    studio = make_studio(_restore_workspace(tmp_path))
+    (anim,) = [a for a, _ in studio.registry.animation_list()]
+    assert [t.id for t in anim.tracks] == ["main"] and anim.tracks[0].kind == "selection"
+    assert anim.selection_id == anim.tracks[0].selection_id and anim.selection_count == 4848
+    mask = studio.resolve_selection(anim.scene_id, anim.selection_id)
+    assert mask.sum() == 4848
+    d = studio.describe_animation(anim.id)
+    assert d["tracks"] == [{"track": "main", "kind": "selection", "selection_id": anim.selection_id,
+                            "count": 4848, "window": [0.0, 4.0]}]
+    # Its version still renders through the timeline, equal to the pre-tracks frame path.
+    ver = anim.hypothesis("A").current_version()
+    scene = studio.scene(anim.scene_id)
+    tl = studio.timeline(anim, ver)
+    got = tl.frames([1.0])[0]
+    want = next(iter_frames(scene.cloud, mask, compile_field(ver.code), studio.executor, [1.0], anim.duration,
+                            anim.seed))
+    assert got.n == scene.cloud.n
+    np.testing.assert_array_equal(got.means, want.means)
+    np.testing.assert_array_equal(got.opacities, want.opacities)
+
+
+def test_old_bundle_imports(studio, tmp_path):
+    """A bundle exported before tracks (by that code) imports as a one-track animation."""
+    shutil.copy(FIXTURES / "bundle_v0.pvfx.zip", tmp_path / "old.pvfx.zip")
+    out = studio.import_bundle(str(tmp_path / "old.pvfx.zip"))
+    assert [t["track"] for t in out["tracks"]] == ["main"] and out["tracks"][0]["count"] == 4848
+    anim = studio.animation(out["animation_id"])
+    assert studio.resolve_selection(anim.scene_id, anim.selection_id).sum() == 4848
+
+
+def test_overlap_is_refused_with_the_count(studio):
+    scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
+    mug = studio.select(scene, label="mug", preview=False)[0]["selection_id"]
+    ball_and_mug = studio.select(scene, op="union", base=ball, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene, "ball", phases=PHASES, selection_id=ball)["animation_id"]
+    before = studio.animation(anim).model_dump()
+    with pytest.raises(InvalidArgument, match=r"shares 4848 of its \d+ Gaussians with track 'main'.*[Ss]ubtract"):
+        studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=ball_and_mug)
+    assert studio.animation(anim).model_dump() == before  # nothing changed
+    studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=mug)
+    assert [t.id for t in studio.animation(anim).tracks] == ["main", "mug"]
+
+
+def test_timing_errors_are_clear(studio):
+    scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
+    mug = studio.select(scene, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene, "ball", phases=PHASES, selection_id=ball)["animation_id"]
+    with pytest.raises(InvalidArgument, match="not a track"):
+        studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=mug, after="cup")
+    with pytest.raises(InvalidArgument, match="at or after the clip's end"):  # main runs to the end
+        studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=mug, after="main")
+    with pytest.raises(NotFoundError, match=r"no track .cup. \(tracks: main\)"):
+        studio.set_field(anim, SPIN, track="cup")
+    assert len(studio.animation(anim).tracks) == 1
+
+
+def test_set_field_per_track_keeps_the_other_tracks_code(studio, two_tracks):
+    _, _, _, anim_id = two_tracks
+    anim = studio.animation(anim_id)
+    hyp = anim.hypothesis("A")
+    v1, v2 = hyp.versions
+    assert v1.code == RISE_AND_FADE and v1.track_code == {}
+    assert v2.code == RISE_AND_FADE and v2.track_code == {"mug": TIP} and v2.parent == 1
+    assert anim.windows() == {"ball": (0.0, 2.0), "mug": (2.0, 4.0)}
+    d = studio.diagnose(anim_id)
+    assert set(d["tracks"]) == {"ball", "mug"}
+    assert "track 'mug' (2-4 s on the shared clock" in d["tracks"]["mug"]["summary"]
+    # each track's own motion: the ball rises, the mug's centre does not rise by the ball's amount
+    assert d["tracks"]["ball"]["diagnostics"]["track"] == "ball"
+
+
+def test_composition_of_tracks_with_a_varying_count(studio, two_tracks):
+    """Selection tracks replace their own Gaussians (each equal to its own frames on its own clock), the
+    generated stand-in appends a count that grows with t; the rest of the scene is untouched."""
+    register_track_kind("generated", _build_ring)
+    _, ball, mug, anim_id = two_tracks
+    studio.put_track(anim_id, "ring", kind="generated")
+    anim = studio.animation(anim_id)
+    ver = anim.hypothesis("A").current_version()
+    scene = studio.scene(anim.scene_id)
+    n = scene.cloud.n
+    ball_m = studio.resolve_selection(anim.scene_id, ball)
+    mug_m = studio.resolve_selection(anim.scene_id, mug)
+    times = [0.0, 1.0, 3.0, 4.0]
+    tl = studio.timeline(anim, ver)
+    frames = tl.frames(times)
+    assert [f.n - n for f in frames] == [1, 11, 31, 41]  # the ring's count, appended after the scene
+    ball_frames = list(iter_frames(scene.cloud, ball_m, compile_field(RISE_AND_FADE), studio.executor,
+                                   [0.0, 1.0, 2.0, 2.0], 2.0, anim.seed))
+    mug_frames = list(iter_frames(scene.cloud, mug_m, compile_field(TIP), studio.executor,
+                                  [0.0, 0.0, 1.0, 2.0], 2.0, anim.seed))
+    still = ~(ball_m | mug_m)
+    for f, fb, fm in zip(frames, ball_frames, mug_frames):
+        np.testing.assert_array_equal(f.means[:n][ball_m], fb.means[ball_m])
+        np.testing.assert_array_equal(f.opacities[:n][ball_m], fb.opacities[ball_m])
+        np.testing.assert_array_equal(f.means[:n][mug_m], fm.means[mug_m])
+        np.testing.assert_allclose(f.quats[:n][mug_m], fm.quats[mug_m], atol=1e-6)
+        np.testing.assert_array_equal(f.means[:n][still], scene.cloud.means[still])
+        assert f.sh.shape[1:] == scene.cloud.sh.shape[1:]
+        assert np.allclose(f.means[n:, 2], 0.9)
+    # the mug waits in its t = 0 pose (rest, to rounding) until the ball's track ends, then tips
+    np.testing.assert_allclose(frames[1].means[:n][mug_m], scene.cloud.means[mug_m], atol=1e-6)
+    assert np.abs(frames[3].means[:n][mug_m] - scene.cloud.means[mug_m]).max() > 0.01
+    # the dynamic part: driven Gaussians (sorted scene order) then the added ones
+    dyn = list(tl.iter_frames(times, dynamic_only=True))
+    assert np.array_equal(tl.driven, np.flatnonzero(ball_m | mug_m))
+    for f, d in zip(frames, dyn):
+        assert d.n == tl.driven.size + (f.n - n)
+        np.testing.assert_array_equal(d.means[:tl.driven.size], f.means[tl.driven])
+        np.testing.assert_array_equal(d.means[tl.driven.size:], f.means[n:])
+    assert np.array_equal(tl.static_mask, still)
+
+
+def test_timeline_refuses_sources_driving_the_same_gaussians(studio, two_tracks):
+    _, _, _, anim_id = two_tracks
+    anim = studio.animation(anim_id)
+    tl = studio.timeline(anim, anim.hypothesis("A").current_version())
+    a, b = tl.sources
+    b.driven = np.concatenate([b.driven, a.driven[:3]])
+    with pytest.raises(InvalidArgument, match="both drive 3 Gaussians"):
+        Timeline(tl.cloud, [a, b])
