@@ -415,6 +415,8 @@ class Track(_Model):
     start: float = Field(0.0, ge=0, le=MAX_DURATION_S, description="seconds (after `after` ends, when given)")
     after: str | None = Field(None, description="another track's id: this one starts when it ends")
     duration: float | None = Field(None, gt=0, le=MAX_DURATION_S, description="seconds; default: to the end")
+    reads: list[str] = Field(default_factory=list, max_length=4,
+                             description="other selection tracks its field code reads (ctx.track_*), in order")
     params: dict = Field(default_factory=dict, description="kind-specific settings (JSON)")
 
     @field_validator("id")
@@ -431,7 +433,33 @@ class Track(_Model):
             raise ValueError(f"track {self.id!r} is a selection track: give its selection_id")
         if self.after == self.id:
             raise ValueError(f"track {self.id!r} cannot start after itself")
+        if self.id in self.reads or len(set(self.reads)) != len(self.reads):
+            raise ValueError(f"track {self.id!r}: `reads` names other tracks, each once")
         return self
+
+
+def evaluation_order(tracks: list[Track]) -> list[Track]:
+    """Tracks so that every track comes after the tracks it reads; raises InvalidArgument on an unknown
+    track or a cycle of reads."""
+    by_id = {t.id: t for t in tracks}
+    done: dict[str, Track] = {}
+
+    def visit(t: Track, chain: tuple[str, ...]) -> None:
+        if t.id in done:
+            return
+        if t.id in chain:
+            raise InvalidArgument(f"tracks {' -> '.join(chain + (t.id,))} read each other in a cycle; "
+                                  "a track can only read tracks that do not read it")
+        for r in t.reads:
+            if r not in by_id:
+                raise InvalidArgument(f"track {t.id!r} reads {r!r}, which is not a track of this animation "
+                                      f"(tracks: {', '.join(by_id)})")
+            visit(by_id[r], chain + (t.id,))
+        done[t.id] = t
+
+    for t in tracks:
+        visit(t, ())
+    return list(done.values())
 
 
 def track_windows(tracks: list[Track], duration: float) -> dict[str, tuple[float, float]]:
@@ -505,6 +533,9 @@ class Animation(_Model):
             if t.after is not None and t.after not in ids:
                 raise ValueError(f"track {t.id!r} starts after {t.after!r}, which is not a track "
                                  f"(tracks: {', '.join(ids)})")
+            missing = [r for r in t.reads if r not in ids]
+            if missing:
+                raise ValueError(f"track {t.id!r} reads {', '.join(missing)}, not tracks (tracks: {', '.join(ids)})")
         return self
 
     # ---- tracks
@@ -546,6 +577,7 @@ class Animation(_Model):
         if tracks[0].id == track.id and self.tracks[0].kind != track.kind:
             raise InvalidArgument(f"track {track.id!r} is the first track: its kind stays {self.tracks[0].kind}")
         track_windows(tracks, self.duration)  # raises on unknown ids, cycles, late starts
+        evaluation_order(tracks)  # and on reads of unknown tracks or in a cycle
         self.tracks = tracks
         return track
 

@@ -28,6 +28,8 @@ from .apply import DEFAULT_BATCH, frame_cloud
 from .model import Track
 
 ATTRIBUTES = ("means", "quats", "scales", "opacities", "sh")
+PATH_POINTS = 20_000  # Gaussians of a read track evaluated for its centroid path
+PATH_SAMPLES = 65  # samples of a read track's centroid path over the clip
 
 
 @dataclass
@@ -114,11 +116,12 @@ class SelectionTrack:
     kind = "selection"
 
     def __init__(self, track_id: str, cloud: GaussianCloud, index: np.ndarray, program, executor,
-                 window: tuple[float, float], seed: int, faithful: bool = True, ctx_extra: dict | None = None):
+                 window: tuple[float, float], seed: int, faithful: bool = True, ctx_extra: dict | None = None,
+                 rest=None):
         from pvfx_mcp.animation.motion import RestPose
 
         self.track_id = track_id
-        self.rest = RestPose(cloud, index)
+        self.rest = rest if rest is not None else RestPose(cloud, index)  # shared by hypotheses when given
         self.driven = self.rest.idx
         self.program = program  # None: at rest throughout
         self.executor = executor
@@ -133,9 +136,18 @@ class SelectionTrack:
 
         if env.source is None:
             raise InvalidArgument(f"selection track {env.track.id!r} has no selection")
+        from pvfx_mcp.animation.motion import RestPose
+
         program = compile_field(env.code) if env.code.strip() else None
+        rests = env.extras.get("rests")  # shared between the versions one call draws
+        key = (env.track.id, env.source.size)
+        rest = rests.get(key) if rests is not None else None
+        if rest is None or not np.array_equal(rest.idx, env.source):
+            rest = RestPose(env.cloud, env.source)
+            if rests is not None:
+                rests[key] = rest
         return cls(env.track.id, env.cloud, env.source, program, env.executor, env.window, env.seed,
-                   faithful=env.faithful, ctx_extra=env.ctx_extra)
+                   faithful=env.faithful, ctx_extra=env.ctx_extra, rest=rest)
 
     @property
     def duration(self) -> float:
@@ -153,6 +165,27 @@ class SelectionTrack:
                         faithful=self.faithful, ctx_extra=self.ctx_extra)
         where = {t: i for i, t in enumerate(distinct)}
         return motion, [where[t] for t in local.tolist()]
+
+    def centroid_path(self, times: Sequence[float]) -> np.ndarray:
+        """(S, 3) float64: the centroid of the moved selection at shared-clock ``times`` (at most
+        ``PATH_POINTS`` Gaussians, a fixed subsample, are evaluated: the path other tracks read)."""
+        from pvfx_mcp.animation.sampling import subsample_index
+
+        xyz = self.rest.xyz
+        if self.program is None or "centers" not in self.program.functions:
+            return np.tile(xyz.astype(np.float64).mean(axis=0), (len(times), 1))
+        local = np.round(local_times(times, self.window), 6)
+        distinct = sorted(set(local.tolist()))
+        sub = subsample_index(len(xyz), PATH_POINTS)
+        part = self.rest.rest.subset(sub) if len(sub) < len(xyz) else self.rest.rest
+        from .apply import frozen_inputs
+
+        pxyz, prgb, palpha = frozen_inputs(part) if part is not self.rest.rest else \
+            (self.rest.xyz, self.rest.rgb, self.rest.alpha)
+        frames = self.executor.evaluate(self.program, pxyz, prgb, palpha, distinct, self.duration, self.seed,
+                                        functions=["centers"], ctx_xyz=None, ctx_extra=self.ctx_extra or None)
+        at = {t: np.asarray(f["centers"], np.float64).mean(axis=0) for t, f in zip(distinct, frames)}
+        return np.stack([at[t] for t in local.tolist()])
 
     def frames(self, times: Sequence[float]) -> list[TrackFrame]:
         motion, which = self.motions(times)
@@ -174,6 +207,25 @@ class SelectionTrack:
             moved = frame_cloud(self.rest.rest, own, fields, J, rest_rgb=self.rest.rgb) if changed else None
             done[i] = TrackFrame(moved=moved, changed=frozenset(changed))
         return [done[i] for i in which]
+
+
+def cross_track_ctx(read: Sequence[TrackSource], duration: float, start: float) -> dict:
+    """The ``ctx.track_*`` fields for a track starting at ``start`` that reads ``read`` (in order): rest
+    centroids and sizes, and each one's centroid path at ``PATH_SAMPLES`` times over the clip, on the
+    reading track's clock."""
+    times = np.linspace(0.0, duration, PATH_SAMPLES)
+    rest, size, path = [], [], []
+    for src in read:
+        if not hasattr(src, "centroid_path"):
+            raise InvalidArgument(f"track {src.track_id!r} is an {src.kind} track: field code can read "
+                                  "selection tracks only")
+        xyz = src.rest.xyz.astype(np.float64)
+        rest.append(xyz.mean(axis=0))
+        size.append(xyz.max(axis=0) - xyz.min(axis=0) if len(xyz) else np.zeros(3))
+        path.append(src.centroid_path(times))
+    return {"track_rest": np.asarray(rest, np.float32), "track_size": np.asarray(size, np.float32),
+            "track_times": (times - start).astype(np.float32),
+            "track_path": np.concatenate(path).astype(np.float32)}
 
 
 # ------------------------------------------------------------------ composition

@@ -42,6 +42,8 @@ SIZE_CHECKED = ("zeros", "ones", "full", "arange", "linspace")
 ALLOWED_DTYPES = ("float32", "float64", "int32", "int64")
 
 HELPERS = ("smoothstep", "lerp", "ease_in_out", "clamp01", "seeded_rng")
+TRACK_HELPERS = ("track_at", "track_reaches")  # other tracks' motion (executor/track_ctx.py)
+HELPERS = HELPERS + TRACK_HELPERS
 BUILTINS = ("range", "len", "abs", "min", "max", "float", "int", "round")
 PREBOUND = ("np",) + HELPERS + BUILTINS
 
@@ -73,6 +75,9 @@ class CtxField:
     missing: str = "write the field without it"  # what to do when an extra field is not supplied
 
 
+_TRACKS_MISSING = ("name the tracks this one reads first: propose_phases(animation_id=..., track=<this>, "
+                   "reads=[<other track>])")
+
 # THE registry of ctx names: the validator's attribute allowlist, the contract text below, the worker's
 # ctx object and evaluate()'s ctx_extra checks all read it. A later field is one entry here (with
 # extra=True); a name must not be an attribute of arrays, numbers, functions or the rng (a test checks).
@@ -90,6 +95,17 @@ CTX_REGISTRY: tuple[CtxField, ...] = (
              "known: rise 10 cm = `0.10 / ctx.unit_m` scene units", extra=True,
              missing="state the scene's real size first (load_scene with height_m= or unit_m=), or write the "
                      "field in scene units"),
+    # Other tracks, read-only, for a track whose `reads` names them (in that order: track 0, 1, ...).
+    CtxField("track_rest", "array", "rest centroid of each track this track reads (row i: track i of its "
+             "`reads`)", extra=True, dtype="float32", shape=("M", 3), missing=_TRACKS_MISSING),
+    CtxField("track_size", "array", "rest extent (bounding box size) of each read track", extra=True,
+             dtype="float32", shape=("M", 3), missing=_TRACKS_MISSING),
+    CtxField("track_times", "array", "the sample times of `track_path` on this track's own clock (negative "
+             "before it starts)", extra=True, dtype="float32", shape=("M",), missing=_TRACKS_MISSING),
+    CtxField("track_path", "array", "each read track's centroid at `track_times` (rows i*S to i*S+S-1 for "
+             "track i, S = len(track_times)); read it with `track_at(ctx, i, t)` and "
+             "`track_reaches(ctx, i, point, radius)`", extra=True, dtype="float32", shape=("M", 3),
+             missing=_TRACKS_MISSING),
 )
 CTX_EXTRA_KINDS = ("float", "int", "array")
 CTX_ARRAY_DTYPES = ("float32", "int32")
@@ -216,6 +232,10 @@ Pre-bound names (everything else is unknown):
 - `np` (a curated namespace, not the numpy module): {_names(NP_FUNCTIONS)}, {_names(NP_CONSTANTS)}, `np.linalg.norm`.
 - helpers: `smoothstep(e0, e1, x)`, `lerp(a, b, w)` (b may be a 3-item colour list), `ease_in_out(x)`,
   `clamp01(x)`, `seeded_rng(key)` (a Generator deterministic in the int key; `ctx.seed * K + frame` for new noise per frame).
+- other tracks (a track that `reads` them): `track_at(ctx, i, t)` (read track i's centroid at this track's time t),
+  `track_reaches(ctx, i, point, radius)` (the first t its centroid is within radius of point, `inf` if never), e.g. the
+  mug tips when the ball arrives: `t0 = track_reaches(ctx, 0, ctx.center, 0.6 * ctx.extent.max())`, then
+  `a = 1.2 * smoothstep(t0, t0 + 0.5, t)`.
 - builtins: {_names(BUILTINS)} (`range` at most {MAX_RANGE_ITEMS} items).
 
 Allowed attributes on values: {_names(ARRAY_ATTRS)}; on ctx: {_names(ctx_names())}.

@@ -15,6 +15,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from pvfx_mcp.executor.track_ctx import TRACK_HELPER_FUNCTIONS
 from pvfx_mcp.executor import contract as C
 
 _NUMERIC_KINDS = frozenset("biuf")
@@ -382,6 +383,7 @@ def ease_in_out(x):
 
 HELPER_FUNCTIONS = {"smoothstep": smoothstep, "lerp": lerp, "ease_in_out": ease_in_out,
                     "clamp01": clamp01, "seeded_rng": seeded_rng}
+HELPER_FUNCTIONS.update(TRACK_HELPER_FUNCTIONS)  # reading other tracks (ctx.track_*)
 
 
 # ---- builtins ------------------------------------------------------------

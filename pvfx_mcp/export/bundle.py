@@ -4,7 +4,9 @@
 ``Animation`` model dump (plan revisions, every version's code, scores,
 diagnostics), "scene": the scene reference (source path or builtin name, up
 axis, centring), "selection": {"count", "n_total", "meta"}, "extras": {...}};
-``selection.npy``: the selected Gaussian indices (int64). Loading checks the
+``selection.npy``: the selected Gaussian indices (int64) of the first selection track; version 2 adds
+``tracks/<track id>.npy`` for every other track with a selection, listed in ``"track_selections": {id:
+{"count"}}`` (version 1 bundles, written before tracks, load as one track). Loading checks the
 file type, sizes, compression ratio, JSON depth and types before it trusts
 anything, then validates the animation back into the pydantic model.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import struct
 import zipfile
 import zlib
@@ -29,7 +32,7 @@ from pvfx_mcp.workspace.atomic import atomic_write_bytes
 from pvfx_mcp.workspace.paths import open_regular_file
 
 FORMAT = "pvfx-bundle"
-VERSION = 1
+VERSION = 2  # 2: per-track selections
 
 
 @dataclass
@@ -39,6 +42,15 @@ class Bundle:
     selection: np.ndarray | None  # int64 indices
     selection_meta: dict[str, Any] = field(default_factory=dict)
     extras: dict[str, Any] = field(default_factory=dict)
+    track_selections: dict[str, np.ndarray] = field(default_factory=dict)  # track id -> int64 indices
+
+
+def _npy(idx) -> tuple[np.ndarray, bytes]:
+    idx = np.asarray(idx)
+    idx = np.flatnonzero(idx) if idx.dtype == bool else idx.astype(np.int64).ravel()
+    npy = io.BytesIO()
+    np.save(npy, idx, allow_pickle=False)
+    return idx, npy.getvalue()
 
 
 def bundle_bytes(
@@ -47,6 +59,7 @@ def bundle_bytes(
     selection: np.ndarray | None = None,
     selection_meta: dict[str, Any] | None = None,
     extras: dict[str, Any] | None = None,
+    track_selections: dict[str, np.ndarray] | None = None,
 ) -> bytes:
     anim = animation.model_dump(mode="json") if hasattr(animation, "model_dump") else dict(animation)
     doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "animation": anim, "scene": dict(scene),
@@ -54,20 +67,27 @@ def bundle_bytes(
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         if selection is not None:
-            idx = np.asarray(selection)
-            idx = np.flatnonzero(idx) if idx.dtype == bool else idx.astype(np.int64).ravel()
+            idx, raw = _npy(selection)
             doc["selection"] = {"count": int(idx.size), "meta": dict(selection_meta or {})}
-            npy = io.BytesIO()
-            np.save(npy, idx, allow_pickle=False)
-            zf.writestr("selection.npy", npy.getvalue())
+            zf.writestr("selection.npy", raw)
+        if track_selections:
+            doc["track_selections"] = {}
+            for tid, sel in track_selections.items():
+                if not _TRACK_ID.match(str(tid)):
+                    raise InvalidArgument(f"track id {tid!r} cannot name a bundle member")
+                idx, raw = _npy(sel)
+                doc["track_selections"][tid] = {"count": int(idx.size)}
+                zf.writestr(f"tracks/{tid}.npy", raw)
         zf.writestr("bundle.json", json.dumps(doc, indent=1, sort_keys=True))
     return buf.getvalue()
 
 
 def write_bundle(path: str | os.PathLike, animation, scene: dict[str, Any], selection: np.ndarray | None = None,
-                 selection_meta: dict[str, Any] | None = None, extras: dict[str, Any] | None = None) -> Path:
+                 selection_meta: dict[str, Any] | None = None, extras: dict[str, Any] | None = None,
+                 track_selections: dict[str, np.ndarray] | None = None) -> Path:
     """Write the bundle zip atomically; returns the path."""
-    return atomic_write_bytes(path, bundle_bytes(animation, scene, selection, selection_meta, extras))
+    return atomic_write_bytes(path, bundle_bytes(animation, scene, selection, selection_meta, extras,
+                                                 track_selections))
 
 
 # What a bundle may hold. Checked before anything is inflated, and again while inflating (the sizes
@@ -77,6 +97,8 @@ MAX_DIRECTORY_BYTES = 2**20  # its central directory (a few entries; a million t
 MAX_ENTRIES = 64
 MAX_JSON_BYTES = 32 * 2**20  # bundle.json, inflated
 MAX_SELECTION = 64 * 2**20  # indices in selection.npy (int64: 512 MiB inflated)
+MAX_TRACK_SELECTIONS = 8  # tracks/<id>.npy members (an animation has at most 8 tracks)
+_TRACK_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
 MAX_RATIO = 200  # inflated / compressed, for members over 1 MiB (real bundles compress ~5x)
 MAX_DEPTH = 64  # JSON nesting (the animation model is about 8 deep)
 _CHUNK = 2**20
@@ -110,6 +132,7 @@ class _Document(BaseModel):
     animation: dict[str, Any]
     scene: _SceneRef
     selection: _SelectionInfo | None = None
+    track_selections: dict[str, _SelectionInfo] = Field(default_factory=dict, max_length=MAX_TRACK_SELECTIONS)
     extras: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -136,6 +159,16 @@ def load_bundle(path: str | os.PathLike, model=None) -> Bundle:
                 if sel.size != doc.selection.count:
                     raise BundleError(f"{p}: selection.npy holds {sel.size} indices, bundle.json says "
                                       f"{doc.selection.count}")
+            tracks = {}
+            for tid, info in doc.track_selections.items():
+                name = f"tracks/{tid}.npy"
+                if not _TRACK_ID.match(tid):
+                    raise BundleError(f"{p}: track_selections names {tid[:40]!r}, not a track id")
+                if name not in zf.NameToInfo:
+                    raise BundleError(f"{p}: bundle.json lists a selection for track {tid!r} but {name} is missing")
+                tracks[tid] = _parse_indices(p, _read_member(p, zf, name, 8 * MAX_SELECTION + 4096), name)
+                if tracks[tid].size != info.count:
+                    raise BundleError(f"{p}: {name} holds {tracks[tid].size} indices, bundle.json says {info.count}")
     try:
         anim = model.model_validate(doc.animation)
     except ValidationError as exc:
@@ -143,7 +176,7 @@ def load_bundle(path: str | os.PathLike, model=None) -> Bundle:
     except RecursionError:
         raise BundleError(f"{p}: the animation in the bundle is nested too deeply") from None
     meta = doc.selection.meta if doc.selection is not None else {}
-    return Bundle(anim, doc.scene.model_dump(exclude_unset=True), sel, meta, doc.extras)
+    return Bundle(anim, doc.scene.model_dump(exclude_unset=True), sel, meta, doc.extras, tracks)
 
 
 def _check_directory(p: Path, fh) -> None:
@@ -226,22 +259,23 @@ def _depth(data: Any) -> int:
     return deepest
 
 
-def _parse_indices(p: Path, raw: bytes) -> np.ndarray:
-    """selection.npy: a 1-D integer array, checked against its own header before any array is made."""
+def _parse_indices(p: Path, raw: bytes, name: str = "selection.npy") -> np.ndarray:
+    """A 1-D integer array (selection.npy, tracks/<id>.npy), checked against its own header before any
+    array is made."""
     buf = io.BytesIO(raw)
     try:
         major, _ = np.lib.format.read_magic(buf)
         reader = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
         shape, fortran, dtype = reader(buf)
     except (ValueError, TypeError, SyntaxError, struct.error) as exc:
-        raise BundleError(f"{p}: selection.npy is not a numpy array file ({exc})") from None
+        raise BundleError(f"{p}: {name} is not a numpy array file ({exc})") from None
     if dtype.kind not in "iu" or len(shape) != 1:
-        raise BundleError(f"{p}: selection.npy must hold a 1-D integer array (got {dtype} {shape})")
+        raise BundleError(f"{p}: {name} must hold a 1-D integer array (got {dtype} {shape})")
     count = int(shape[0])
     if count > MAX_SELECTION:
-        raise BundleError(f"{p}: selection.npy holds {count:,} indices, more than {MAX_SELECTION:,}")
+        raise BundleError(f"{p}: {name} holds {count:,} indices, more than {MAX_SELECTION:,}")
     if len(raw) - buf.tell() != count * dtype.itemsize:
-        raise BundleError(f"{p}: selection.npy is truncated or padded ({len(raw) - buf.tell()} data bytes "
+        raise BundleError(f"{p}: {name} is truncated or padded ({len(raw) - buf.tell()} data bytes "
                           f"for {count} indices)")
     return np.frombuffer(raw, dtype=dtype, count=count, offset=buf.tell()).astype(np.int64)
 

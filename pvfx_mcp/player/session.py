@@ -76,34 +76,42 @@ def hypotheses_info(anim) -> list[dict]:
 def open_animation(studio, animation_id: str, hypothesis: str | None = None, version: int | None = None,
                    owner: str = LOCAL_OWNER, fps: int = DEFAULT_FPS, max_gaussians: int = DEFAULT_MAX_GAUSSIANS,
                    view: str = "front", start: bool = True) -> PlayerStream:
-    from pvfx_mcp.animation import iter_frames
     from pvfx_mcp.studio.exports import _motion_bounds
 
     if not 1 <= fps <= 30:
         raise InvalidArgument(f"fps must be from 1 to 30, got {fps}")
     anim = studio.animation(animation_id, owner)
     hypothesis = hypothesis or studio._best_or_first(anim)
-    hyp, ver, program = studio._program_for(anim, hypothesis, version)
-    scene, mask = studio._evaluation_inputs(anim, owner)
-    mask = np.asarray(mask, bool)
-    if not mask.any():
+    hyp, ver = studio._version_of(anim, hypothesis, version)
+    timeline = studio.timeline(anim, ver, owner)  # every track's code compiled: a bad one fails here
+    scene = studio.scene(anim.scene_id, owner)
+    # Dynamic: every Gaussian some track drives (the static part, sent once, excludes them all) and
+    # whatever tracks add per frame.
+    mask = ~timeline.static_mask
+    adds = any(src.kind != "selection" for src in timeline.sources)
+    if not mask.any() and not adds:
         raise InvalidArgument(f"animation {anim.id}'s selection {anim.selection_id} is empty: nothing to play. "
                               "Select the object again (select_gaussians) and start a new animation with it")
     times = frame_times(anim.duration, fps)
     detail = choose_detail(scene.cloud, mask, max_gaussians)
-    dyn_all = np.flatnonzero(mask)
+    dyn_all = timeline.driven
     dyn_keep = dyn_all[detail.dynamic_index]
     static = scene.cloud.subset(detail.static_index)
-    lo, hi = _motion_bounds(scene, mask, program, studio.executor, anim.duration, anim.seed)
+    lo, hi = _motion_bounds(timeline, anim.duration)
     all_lo = np.minimum(scene.cloud.means.min(axis=0), lo)
     all_hi = np.maximum(scene.cloud.means.max(axis=0), hi)
     grid = enc.Grid.around(all_lo, all_hi)
     frame_grid = enc.Grid.around(all_lo, all_hi, levels=FRAME_GRID_LEVELS)
-    # The fields run on the whole selection (ctx is the selection's), but only the selection is assembled per
-    # frame: the static scene is sent once, so copying it into every frame would be wasted work.
-    selected = scene.cloud.subset(dyn_all)
-    frames = (f.subset(detail.dynamic_index) for f in iter_frames(
-        selected, np.ones(selected.n, bool), program, studio.executor, times, anim.duration, anim.seed))
+    # Only the dynamic part is assembled per frame (driven Gaussians in scene order, then the added ones):
+    # the static scene is sent once, so copying it into every frame would be wasted work.
+    kept = detail.dynamic_index
+
+    def frames():
+        for f in timeline.iter_frames(times, dynamic_only=True):
+            added = np.arange(dyn_all.size, f.n)
+            yield f.subset(np.concatenate([kept, added]) if added.size else kept)
+
+    frames = frames()
     stream = FrameStream(static, frames, len(times), grid, frame_grid, start=start)
     stream_id = "str_" + secrets.token_hex(6)
     manifest = {
@@ -112,7 +120,8 @@ def open_animation(studio, animation_id: str, hypothesis: str | None = None, ver
         "duration": anim.duration, "fps": fps, "times": times, "frames": len(times), "max_gaussians": max_gaussians,
         "scene": {"id": anim.scene_id, "name": scene.name, "count": scene.cloud.n,
                   "sh_degree": scene.cloud.sh_degree},
-        "selection": {"id": anim.selection_id, "count": int(mask.sum())},
+        "selection": {"id": anim.selection_id, "count": int(anim.selection_count)},
+        "tracks": [studio.track_info(anim, t.id) for t in anim.tracks],
         "detail": detail.to_dict(), "camera": orbit_framing(lo, hi, view), "background": list(BACKGROUND),
         "static_count": int(static.n), "dynamic_count": int(len(dyn_keep)),
         "notes": [] if scene.cloud.sh_degree == 0 else

@@ -66,13 +66,13 @@ class AnimationOps:
                        selection_id: str | None = None, animation_id: str | None = None,
                        seed: int = 7, track: str | None = None, track_kind: str = "selection",
                        start: float | None = None, after: str | None = None, track_duration: float | None = None,
-                       owner: str = LOCAL_OWNER) -> dict:
+                       reads: list[str] | None = None, owner: str = LOCAL_OWNER) -> dict:
         """Start an animation (scene_id) or revise one (animation_id). ``track`` names a track: on a new
         animation its first (default ``main``); on an existing one it adds or edits that track (selection,
         kind, timing: ``start`` seconds, ``after`` another track, ``track_duration``) before the plan."""
         if animation_id is not None and track is not None:
             self.put_track(animation_id, track, selection_id=selection_id, kind=track_kind, start=start,
-                           after=after, duration=track_duration, owner=owner)
+                           after=after, duration=track_duration, reads=reads, owner=owner)
             anim = self.animation(animation_id, owner)
             t = anim.track(track)
             if not phases:
@@ -117,11 +117,13 @@ class AnimationOps:
         return out
 
     def _evaluation_inputs(self, anim: Animation, owner: str):
+        """The scene and the first selection track's mask (what single-track callers animate)."""
         scene = self.scene(anim.scene_id, owner)
         mask = self.resolve_selection(anim.scene_id, anim.selection_id, owner)
         return scene, mask
 
-    def _diagnose(self, anim: Animation, program, owner: str, track: str | None = None) -> dict:
+    def _diagnose(self, anim: Animation, program, owner: str, track: str | None = None,
+                  ctx_extra: dict | None = None) -> dict:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
         then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field.
         All of it runs as ``owner`` within one field-time budget; when that runs out the diagnostics are
@@ -144,7 +146,8 @@ class AnimationOps:
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.default_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
-        with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
+        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
                 self.executor.evaluate(program, xyz, rgb, alpha, dry_times, duration, anim.seed)
@@ -189,7 +192,13 @@ class AnimationOps:
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
         program = compile_field(code)
-        diagnostics = self._diagnose(anim, program, owner, track=tid)  # slow: outside the registry's lock
+        ctx_extra = None
+        if anim.track(tid).reads:  # what it reads, as this version will hold it
+            trial = anim.model_copy(deep=True)
+            candidate = trial.add_version(hyp_name, program.source, origin="initial", parent=parent_version,
+                                          track=tid)
+            ctx_extra = self.track_ctx_extra(trial, candidate, tid, owner)
+        diagnostics = self._diagnose(anim, program, owner, track=tid, ctx_extra=ctx_extra)  # slow: outside the lock
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
 
         def store(current: Animation):
@@ -202,6 +211,8 @@ class AnimationOps:
                 parent = current.hypothesis(hyp_name).version(version.parent) if version.parent else None
                 inherited = dict((parent.diagnostics or {}) if parent else {})
                 others = dict(inherited.pop("tracks", {}) or {})
+                for stale in _readers_of(current, tid):  # their ctx changed with this track: recomputed later
+                    others.pop(stale, None)
                 if first:
                     current.set_diagnostics(hyp_name, version.number, {**diagnostics, "tracks": others}
                                             if others else diagnostics)
@@ -281,10 +292,10 @@ class AnimationOps:
             raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
         if version is not None and len(names) != 1:
             raise InvalidArgument("`version` needs exactly one hypothesis")
-        programs = []
+        programs = []  # (label, the version's tracks)
         for name in names:
-            hyp, ver, program = self._program_for(anim, name, version)
-            programs.append((f"{hyp.name} v{ver.number}", program))
+            hyp, ver = self._version_of(anim, name, version)
+            programs.append((f"{hyp.name} v{ver.number}", ver))
         t_list = [float(t) for t in (times if times else self.default_times(anim))]
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
@@ -292,10 +303,11 @@ class AnimationOps:
         if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
-        scene, mask = self._evaluation_inputs(anim, owner)
-        image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
-                                                duration=anim.duration, seed=anim.seed, progress=progress,
-                                                title=anim.description, should_stop=should_stop)
+        scene = self.scene(anim.scene_id, owner)
+        rests: dict = {}  # hypotheses share each track's rest pose
+        timelines = [(label, self.timeline(anim, ver, owner, rests=rests)) for label, ver in programs]
+        image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
+                                               title=anim.description, should_stop=should_stop)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
@@ -328,13 +340,14 @@ class AnimationOps:
                progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
-        hyp, ver, _ = self._program_for(anim, hypothesis, None)
+        hyp, ver = self._version_of(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
                                              size=size, owner=owner, progress=progress, should_stop=should_stop)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),
+               **(_per_track(anim, ver) if len(anim.tracks) > 1 else {}),
                "feedback": feedback, "instructions": prompts.load(stage),
                "scores": [s.model_dump(mode="json") for s in hyp.scores if s.version == ver.number],
                "next": (f"set_field(animation_id='{animation_id}', hypothesis='{hyp.name}', "
@@ -377,7 +390,8 @@ class AnimationOps:
         if stored.get("summary") is not None:
             return stored
         _, _, program = self._program_for(anim, hyp.name, ver.number, track_id)
-        return self._diagnose(anim, program, owner, track=track_id)
+        ctx = self.track_ctx_extra(anim, ver, track_id, owner) if anim.track(track_id).reads else None
+        return self._diagnose(anim, program, owner, track=track_id, ctx_extra=ctx)
 
     def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
                  track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -414,6 +428,30 @@ class AnimationOps:
                  "hypotheses": list(a.hypotheses)}
                 for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _per_track(anim: Animation, ver) -> dict:
+    """What refine shows of a multi-track version: each track's timing, code and own diagnostics."""
+    stored = (ver.diagnostics or {}).get("tracks") or {}
+    first = anim.tracks[0].id
+    windows = anim.windows()
+    return {"tracks": [{"track": t.id, "kind": t.kind, "window": [round(x, 3) for x in windows[t.id]],
+                        "reads": list(t.reads), "code": anim.code_of(ver, t.id),
+                        "diagnostics": ((ver.diagnostics or {}) if t.id == first else stored.get(t.id, {}))
+                        .get("summary", "")} for t in anim.tracks],
+            "code_note": "`code` is the first track's; set_field(..., track=<id>) rewrites one track"}
+
+
+def _readers_of(anim: Animation, track_id: str) -> set[str]:
+    """Tracks whose field code reads ``track_id``, directly or through others."""
+    out, todo = set(), [track_id]
+    while todo:
+        tid = todo.pop()
+        for t in anim.tracks:
+            if tid in t.reads and t.id not in out:
+                out.add(t.id)
+                todo.append(t.id)
+    return out
 
 
 def _first_track(track: str | None, selection_id: str, count: int):

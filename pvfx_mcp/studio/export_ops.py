@@ -22,11 +22,14 @@ class ExportOps:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
         snapshots.check_view(view)
-        hyp, ver, program = self._program_for(anim, hypothesis, None)
-        scene, mask = self._evaluation_inputs(anim, owner)
+        hyp, ver = self._version_of(anim, hypothesis, None)
+        timeline = self.timeline(anim, ver, owner)  # compiles every track's code: a bad one fails here
+        scene = self.scene(anim.scene_id, owner)
+        selections = {t.id: idx for t in anim.tracks if (idx := self.track_index(anim, t, owner)) is not None}
         out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
-        job = exports.make_job(self, anim, hyp.name, ver.number, program, scene, mask, format=format, fps=fps,
-                               width=width, height=height, camera=camera, view=view, out_dir=out_dir)
+        job = exports.make_job(self, anim, hyp.name, ver.number, timeline, scene, format=format, fps=fps,
+                               width=width, height=height, camera=camera, view=view, out_dir=out_dir,
+                               selections=selections)
         output = exports.output_path(out_dir, animation_id, hyp.name, ver.number, format)
         job_id = self.jobs.submit(f"export {format}", job, meta={"owner": owner, "output": str(output),
                                                                  "animation_id": animation_id, "format": format})
@@ -70,18 +73,35 @@ class ExportOps:
         up, center = scene_ref.get("up"), bool(scene_ref.get("center"))
         source, scene = self.open_scene(scene_ref["source"], up, center)
         n = scene.cloud.n
-        idx = bundle.selection if bundle.selection is not None else np.arange(n, dtype=np.int64)
-        if len(idx) and (idx.min() < 0 or idx.max() >= n):
-            raise InvalidArgument(f"{path}: the bundle's selection does not fit scene {scene_ref['source']} "
-                                  f"({n} Gaussians; indices {int(idx.min())}..{int(idx.max())})")
-        mask = np.zeros(n, dtype=bool)
-        mask[idx] = True
+        # Each track's selection: its own file (bundles with tracks), else the one selection (older bundles:
+        # the first track's), else the whole scene.
+        per_track = dict(bundle.track_selections)
+        first = next((t for t in anim.tracks if t.kind == "selection"), None)
+        if first is not None and first.id not in per_track:
+            per_track[first.id] = bundle.selection if bundle.selection is not None else np.arange(n, dtype=np.int64)
+        for t in anim.tracks:
+            if t.selection_id is not None and t.id not in per_track:
+                raise InvalidArgument(f"{path}: the bundle has no selection for track {t.id!r}; export it again")
+        masks = {}
+        for tid, idx in per_track.items():
+            if len(idx) and (idx.min() < 0 or idx.max() >= n):
+                raise InvalidArgument(f"{path}: track {tid!r}'s selection does not fit scene {scene_ref['source']} "
+                                      f"({n} Gaussians; indices {int(idx.min())}..{int(idx.max())})")
+            masks[tid] = np.zeros(n, dtype=bool)
+            masks[tid][idx] = True
+        driven = [masks[t.id] for t in anim.tracks if t.kind == "selection" and t.id in masks]
+        if driven and int(np.sum(driven, axis=0).max()) > 1:
+            raise InvalidArgument(f"{path}: two of the bundle's selection tracks drive the same Gaussians")
         # Everything is checked: only now does anything become state.
         scene_id = self.register_scene(source, scene, up, center, scene_ref.get("name"), owner).id
-        sel = self.add_selection(scene_id, mask, "imported from bundle", owner=owner)
         anim = anim.model_copy(deep=True)
         anim.id = self.workspace.new_id("anim")
         anim.scene_id = scene_id
-        anim.tracks[0] = anim.tracks[0].model_copy(update={"selection_id": sel.id, "selection_count": int(mask.sum())})
+        for i, t in enumerate(anim.tracks):
+            if t.id in masks and t.selection_id is not None:
+                sel = self.add_selection(scene_id, masks[t.id], "imported from bundle",
+                                         name=None if len(anim.tracks) == 1 else t.id, owner=owner)
+                anim.tracks[i] = t.model_copy(update={"selection_id": sel.id,
+                                                      "selection_count": int(masks[t.id].sum())})
         self.registry.add_animation(anim, owner)
         return self.describe_animation(anim.id, owner)

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pvfx_mcp.animation import iter_frames
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
 from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera, view_for
@@ -36,32 +35,36 @@ def _cameras(frames_bounds, camera: str, view: str, width: int, height: int, n: 
     return orbit_path(centre, distance, el, n, start_azimuth_deg=az0, width=width, height=height)
 
 
-def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
-    """Where the selection goes over the clip (a few samples), so the camera keeps it in frame."""
-    probe = np.linspace(0.0, duration, 9).tolist()
-    pts = [f.means[mask] for f in iter_frames(scene.cloud, mask, program, executor, probe, duration, seed,
-                                             faithful=False)]
-    return motion_bounds(scene.cloud.means[mask], pts)
+def _motion_bounds(timeline, duration: float):
+    """Where the tracks go over the clip (a few samples), so the camera keeps them in frame."""
+    from pvfx_mcp.view.track_layers import timeline_layers
+
+    probe = timeline_layers(timeline, np.linspace(0.0, duration, 9).tolist())  # centres only: no covariances
+    rest = probe.rest_xyz if len(probe.rest_xyz) else timeline.cloud.means
+    return motion_bounds(rest, probe.moved_points)
 
 
-def _video_frames(scene, mask, program, executor, times, duration: float, seed: int, cams):
-    """Full-quality frames (no level of detail): the moved selection drawn over the scene. With a fixed
-    camera the static scene is prepared once for the whole clip."""
+def _video_frames(scene, timeline, times, cams):
+    """Full-quality frames (no level of detail): every track's layers drawn over the scene. With a fixed
+    camera the static scene (less every driven Gaussian) is prepared once for the whole clip."""
     from pvfx_mcp.animation.apply import DEFAULT_BATCH
-    from pvfx_mcp.animation.motion import Motion, RestPose
-    from pvfx_mcp.view import moved_layer
+    from pvfx_mcp.view.track_layers import timeline_layers
 
-    rest = RestPose(scene.cloud, mask)
     sv = view_for(scene)
     fixed = all(c is cams[0] for c in cams)
-    static = sv.static_pass(cams[0], rest.idx, cache=False) if fixed else None
+    static = None
     for b in range(0, len(times), DEFAULT_BATCH):
-        motion = Motion(rest, program, executor, times[b:b + DEFAULT_BATCH], duration, seed)
-        for j, (fields, J) in enumerate(zip(motion.frames, motion.covariance_maps())):
-            yield sv.image(cams[b + j], [moved_layer(rest, fields, J, motion.fits[j])], static=static, cache=False)
+        batch = timeline_layers(timeline, times[b:b + DEFAULT_BATCH])
+        for j in range(len(batch.times)):
+            layers = batch.layers(j)
+            if fixed and static is None:  # every frame hides the same Gaussians (each track's, always)
+                static = sv.static_pass(cams[0], sv.hidden(layers), cache=False)
+            yield sv.image(cams[b + j], layers, static=static if fixed else None, cache=False)
 
 
-OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip", "html": ".html"}
+OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "spz_frames": "_spz", "splat_frames": "_splat",
+                 "bundle": ".pvfx.zip", "html": ".html"}
+FRAME_FORMATS = {"ply_frames": "ply", "spz_frames": "spz", "splat_frames": "splat"}
 
 
 def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, format: str) -> Path:
@@ -69,17 +72,18 @@ def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, form
     return out_dir / f"{anim_id}_{hypothesis}_v{version}{OUTPUT_SUFFIX[format]}"
 
 
-def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
-             width: int, height: int, camera: str, view: str, out_dir: Path):
-    duration, seed = anim.duration, anim.seed
+def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, format: str, fps: int,
+             width: int, height: int, camera: str, view: str, out_dir: Path, selections: dict | None = None):
+    """``timeline``: the version's tracks (``animation.timeline.Timeline``); ``selections``: each
+    track's selection indices (what a bundle carries)."""
+    duration = anim.duration
     if format not in OUTPUT_SUFFIX:
         raise InvalidArgument(f"unknown format {format!r}: {', '.join(OUTPUT_SUFFIX)}")
     if camera not in ("fixed", "orbit"):
         raise InvalidArgument("camera must be 'fixed' or 'orbit'")
     times = frame_times(duration, fps)
-    if format == "ply_frames" and len(times) > MAX_PLY_FRAMES:
+    if format in FRAME_FORMATS and len(times) > MAX_PLY_FRAMES:
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
-    executor = studio.executor
     snapshot = anim.model_copy(deep=True)
     owner = studio.registry.animation_owner(anim.id) or "local"
     scene_ref = studio.scene_entry(anim.scene_id, owner).record()
@@ -95,8 +99,11 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
         out_dir.mkdir(parents=True, exist_ok=True)
         out = output_path(out_dir, anim.id, hypothesis, version, format)
         if format == "bundle":
-            path = write_bundle(out, snapshot, scene_ref, selection=mask,
-                                extras={"hypothesis": hypothesis, "version": version})
+            first = next((t.id for t in snapshot.tracks if t.kind == "selection"), None)
+            others = {k: v for k, v in (selections or {}).items() if k != first}  # selection.npy holds first's
+            path = write_bundle(out, snapshot, scene_ref, selection=(selections or {}).get(first),
+                                extras={"hypothesis": hypothesis, "version": version},
+                                track_selections=others or None)
             ctx.progress(1, 1, "bundle written")
             return {"files": [str(path)]}
         if format == "html":  # the player with its data inlined (pvfx_mcp.player)
@@ -107,14 +114,21 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
                                          should_cancel=ctx.cancelled)
             return {"files": [str(path)], "frames": int(round(duration * min(fps, 30))) + 1,
                     "opens": "in any current browser, from disk"}
-        if format == "ply_frames":
-            frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
-            paths = write_ply_frames(frames, out, to_file=scene.frame.to_file,
+        if format in FRAME_FORMATS:  # whole-scene frames; the count varies where tracks add Gaussians
+            counts: list[int] = []
+
+            def frames():
+                for f in timeline.iter_frames(times):
+                    counts.append(f.n)
+                    yield f
+
+            paths = write_ply_frames(frames(), out, to_file=scene.frame.to_file, format=FRAME_FORMATS[format],
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
-            return {"files": [str(paths[0].parent)], "frames": len(paths)}
-        bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
+            return {"files": [str(paths[0].parent)], "frames": len(paths),
+                    "gaussians_per_frame": {"min": min(counts), "max": max(counts)}}
+        bounds = _motion_bounds(timeline, duration)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        images = _video_frames(scene, mask, program, executor, times, duration, seed, cams)
+        images = _video_frames(scene, timeline, times, cams)
         if format == "mp4":
             path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)

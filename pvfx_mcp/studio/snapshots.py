@@ -52,3 +52,11 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs, executor, times, v
     img, meta = _views.animation_sheet(scene, mask, programs, executor, times, views, size, duration, seed,
                                        progress=progress, title=title, should_stop=should_stop, lod=lod)
     return image_out(img), meta
+
+
+def timeline_sheet(scene: Scene, timelines, times, views, size: int, progress=lambda *a: None, title: str = "",
+                   should_stop=lambda: False, lod: bool = True) -> tuple[ImageOut, dict]:
+    """(label, Timeline) per hypothesis: every track of each drawn over the scene."""
+    img, meta = _views.timeline_sheet(scene, timelines, times, views, size, progress=progress, title=title,
+                                      should_stop=should_stop, lod=lod)
+    return image_out(img), meta

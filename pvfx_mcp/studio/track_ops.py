@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from pvfx_mcp.animation import Animation
-from pvfx_mcp.animation.model import Track, Version
-from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source
+from pvfx_mcp.animation.model import Track, Version, evaluation_order
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.studio.entries import LOCAL_OWNER
 
@@ -42,7 +42,8 @@ class TrackOps:
 
     def put_track(self, animation_id: str, track_id: str, selection_id: str | None = None,
                   kind: str = "selection", start: float | None = None, after: str | None = None,
-                  duration: float | None = None, params: dict | None = None, owner: str = LOCAL_OWNER) -> Track:
+                  duration: float | None = None, params: dict | None = None, reads: list[str] | None = None,
+                  owner: str = LOCAL_OWNER) -> Track:
         """Add a track, or edit one (selection, timing); refused (nothing changed) on an overlap, unknown
         selection, bad timing."""
         anim = self.animation(animation_id, owner)
@@ -66,6 +67,7 @@ class TrackOps:
                       start=existing.start if existing and start is None else (start or 0.0),
                       after=after if after is not None else (existing.after if existing else None),
                       duration=duration if duration is not None else (existing.duration if existing else None),
+                      reads=list(reads) if reads is not None else (list(existing.reads) if existing else []),
                       params=params if params is not None else (existing.params if existing else {}))
         if fields["after"] == "":
             fields["after"] = None
@@ -91,18 +93,48 @@ class TrackOps:
                "window": [round(start, 3), round(end, 3)]}
         if t.after:
             out["after"] = t.after
+        if t.reads:
+            out["reads"] = list(t.reads)
         return out
 
-    def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
-                 faithful: bool = True) -> Timeline:
-        """The tracks of ``version`` (None: every track at rest) as frame sources over the scene."""
+    def track_sources(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
+                      faithful: bool = True, only: str | None = None, rests: dict | None = None) -> dict:
+        """``{track_id: TrackSource}`` of ``version`` (None: at rest), built so that each track's ctx
+        holds the tracks it reads (``ctx.track_*``: evaluated first); ``only``: that track and what it reads."""
         scene = self.scene(anim.scene_id, owner)
         windows = anim.windows()
-        sources = []
-        for t in anim.tracks:
+        order = evaluation_order(anim.tracks)
+        if only is not None:
+            need, todo = set(), [anim.track(only).id]
+            while todo:
+                tid = todo.pop()
+                if tid not in need:
+                    need.add(tid)
+                    todo += anim.track(tid).reads
+            order = [t for t in order if t.id in need]
+        units = self.field_ctx_extra(anim.scene_id, owner)
+        built: dict = {}
+        for t in order:
+            ctx = dict(units)
+            if t.reads:
+                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             code = anim.code_of(version, t.id) if version is not None else ""
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
-                           extras={"studio": self, "owner": owner, "scene_id": anim.scene_id})
-            sources.append(build_source(env))
-        return Timeline(scene.cloud, sources)
+                           ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
+                                                  "rests": rests if rests is not None else {}})
+            built[t.id] = build_source(env)
+        return built
+
+    def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
+                 faithful: bool = True, rests: dict | None = None) -> Timeline:
+        """The tracks of ``version`` (None: every track at rest) as frame sources over the scene.
+        ``rests``: a dict the caller keeps to share each track's rest pose between versions."""
+        built = self.track_sources(anim, version, owner, faithful, rests=rests)
+        return Timeline(self.scene(anim.scene_id, owner).cloud, [built[t.id] for t in anim.tracks])
+
+    def track_ctx_extra(self, anim: Animation, version: Version, track_id: str, owner: str = LOCAL_OWNER) -> dict:
+        """The ctx extra fields one track's field code sees in ``version`` (scale, the tracks it reads)."""
+        if not anim.track(track_id).reads:
+            return self.field_ctx_extra(anim.scene_id, owner)
+        return dict(self.track_sources(anim, version, owner, only=track_id)[track_id].ctx_extra)

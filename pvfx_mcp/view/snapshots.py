@@ -108,13 +108,21 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                     progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
                     lod: bool = True):
+    """One selection moved by each program (a one-track timeline per hypothesis): see ``timeline_sheet``."""
+    return timeline_sheet(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
+                          views, size, progress=progress, title=title, should_stop=should_stop, lod=lod)
+
+
+def timeline_sheet(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
+                   views: Sequence[str], size: int, progress: Progress = _no_progress, title: str = "",
+                   should_stop: ShouldStop = _never, lod: bool = True):
     """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
 
-    ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
-    result says what was simplified and the error measured); exports never do.
+    ``timelines``: (label, ``animation.timeline.Timeline``) per hypothesis. ``lod``: simplify large scenes
+    to this preview's resolution (``view.lod``; the result says what was simplified and the error
+    measured); exports never do.
     """
-    frames = animation_frames(scene, mask, programs, executor, times, views, size, duration, seed, progress,
-                              should_stop, lod)
+    frames = timeline_frames(scene, timelines, times, views, size, progress, should_stop, lod)
     times = [float(t) for t in times]
     images, labels, cams = [], [], []
     for label in frames.labels:
@@ -136,48 +144,73 @@ class AnimationFrames:
     facts: dict
 
 
+def one_track_timelines(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
+                        duration: float, seed: int) -> list[tuple[str, object]]:
+    """Each program moving ``mask`` over the whole clip, sharing one rest pose."""
+    from pvfx_mcp.animation.motion import RestPose
+    from pvfx_mcp.animation.timeline import SelectionTrack, Timeline
+
+    rest = RestPose(scene.cloud, mask)
+    return [(label, Timeline(scene.cloud, [SelectionTrack("main", scene.cloud, rest.idx, program, executor,
+                                                          (0.0, duration), seed, rest=rest)]))
+            for label, program in programs]
+
+
 def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                      times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                      progress: Progress = _no_progress, should_stop: ShouldStop = _never,
                      lod: bool = True) -> AnimationFrames:
-    """Every cell of an animation sheet, each hypothesis's fields evaluated once for all times and views."""
-    from pvfx_mcp.animation.motion import Motion, RestPose
+    return timeline_frames(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
+                           views, size, progress, should_stop, lod)
+
+
+def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
+                    views: Sequence[str], size: int, progress: Progress = _no_progress,
+                    should_stop: ShouldStop = _never, lod: bool = True) -> AnimationFrames:
+    """Every cell of an animation sheet: each hypothesis's tracks evaluated once for all times and views,
+    drawn as layers over one cached static pass per view (the scene less every driven Gaussian)."""
+    from .track_layers import timeline_layers
 
     times = [float(t) for t in times]
-    total = len(programs) * len(views) * len(times)
+    total = len(timelines) * len(views) * len(times)
     progress(0, total, "evaluating the fields")
-    rest = RestPose(scene.cloud, mask)
-    motions = []
-    for label, program in programs:
+    evaluated = []
+    for label, tl in timelines:
         if should_stop():
             raise RenderCancelled("cancelled while evaluating the fields")
         with stage("field evaluation"):
-            motions.append((label, Motion(rest, program, executor, times, duration, seed)))
+            evaluated.append((label, timeline_layers(tl, times)))
     with stage("framing"):
-        moved = [f["centers"] for _, m in motions for f in m.frames if "centers" in f]
-        lo, hi = motion_bounds(rest.xyz, moved)
+        rest_xyz = [ev.rest_xyz for _, ev in evaluated if len(ev.rest_xyz)]
+        rest_xyz = np.concatenate(rest_xyz) if rest_xyz else scene.cloud.means
+        moved = [m for _, ev in evaluated for m in ev.moved_points]
+        lo, hi = motion_bounds(rest_xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size) for v in views}
     sv = view_for(scene)
     plan = None
     cells: dict = {}
     done = 0
-    for label, motion in motions:
-        with stage("jacobian"):
-            maps = motion.covariance_maps()
-        for j, (fields, J) in enumerate(zip(motion.frames, maps)):
+    for label, ev in evaluated:
+        for j in range(len(times)):
             with stage("covariance"):
-                layer = moved_layer(rest, fields, J, motion.fits[j])
-            if lod and not done:  # checked on the first cell: full and simplified
-                plan = lod_mod.plan_for(sv, rest, list(cameras.values()), size, probe=layer)
+                layers = ev.layers(j)
+            # Level of detail simplifies one moving selection over the static scene (one track).
+            single = ev.single_rest is not None and len(layers) == 1
+            if lod and single and plan is None and not done:  # checked on the first cell: full and simplified
+                plan = lod_mod.plan_for(sv, ev.single_rest, list(cameras.values()), size, probe=layers[0])
             for v in views:
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
-                simplified = isinstance(plan, lod_mod.LodPlan)
-                cells[(label, v, j)] = plan.image(cam, layer) if simplified else sv.image(cam, [layer])
+                simplified = isinstance(plan, lod_mod.LodPlan) and single and \
+                    np.array_equal(ev.single_rest.idx, plan.rest.idx)
+                cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
                 done += 1
-    facts = {"shape_maps": sorted({k for _, m in motions for k in m.kinds})}
+    facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:
         facts["simplified"] = plan.report()
-    return AnimationFrames([label for label, _ in motions], cameras, cells, facts)
+    counts = sorted({ev.count(j) for _, ev in evaluated for j in range(len(times))})
+    if counts and (len(counts) > 1 or counts[0] != scene.cloud.n):
+        facts["gaussians_per_frame"] = {"min": counts[0], "max": counts[-1]}
+    return AnimationFrames([label for label, _ in evaluated], cameras, cells, facts)
