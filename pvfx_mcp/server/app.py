@@ -254,18 +254,32 @@ def build_server(studio_factory) -> MCPServer:
             "hidden_at_end, and for placements ends_at (position), stays_on (support name), no_overlap (others "
             "names, default everything); place_object suggests the last three")] = None,
         animation_id: Annotated[str | None, Field(description="update this animation's plan")] = None,
+        track: Annotated[str | None, Field(max_length=32, description="a track name ('ball'): names the first "
+                                           "track of a new animation; with animation_id adds or edits that track "
+                                           "(with selection_id and the timing below)")] = None,
+        track_kind: Literal["selection", "emitter", "generated"] = "selection",
+        start: Annotated[float | None, Field(ge=0, le=60, description="track start, seconds (after `after` "
+                                                                       "ends, when given)")] = None,
+        after: Annotated[str | None, Field(max_length=32, description="the track starts when this track "
+                                                                      "ends")] = None,
+        track_duration: Annotated[float | None, Field(gt=0, le=60, description="track length, seconds "
+                                                                               "(default: to the end)")] = None,
+        reads: Annotated[list[str] | None, Field(max_length=4, description="tracks this track's code reads "
+                                                 "(ctx.track_*, track_at, track_reaches)")] = None,
     ) -> dict[str, Any]:
-        """Start or update an animation with a timed phase plan.
+        """Start or update an animation with a timed phase plan; add or edit its tracks (several objects on one clock).
 
         Without `phases`: returns the design-stage instructions and the object's facts (size, bounds, floor, up
         axis, views) so you can write the phases. With `phases` (ordered, non-overlapping, inside [0, duration]):
         validates and stores the plan and returns the animation_id plus how to write the field code (the
-        contract, this selection's ctx values, the helpers)."""
+        contract, this selection's ctx values, the helpers). With animation_id + track: adds/edits that track;
+        a selection overlapping another track's is refused with the overlap count."""
         out = await run_blocking(
             ctx, studio_of(ctx).propose_phases, scene_id, description, duration=duration,
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,
             constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
-            selection_id=selection_id, animation_id=animation_id, owner=owner_of(ctx))
+            selection_id=selection_id, animation_id=animation_id, track=track, track_kind=track_kind,
+            start=start, after=after, track_duration=track_duration, reads=reads, owner=owner_of(ctx))
         return out
 
     @tool("Set field code", WRITE)
@@ -276,14 +290,18 @@ def build_server(studio_factory) -> MCPServer:
         hypothesis: Annotated[str, Field(max_length=32, description="variant name, e.g. 'A', 'B'")] = "A",
         parent_version: Annotated[int | None, Field(ge=1, description="the version this refines")] = None,
         feedback: Annotated[str | None, Field(max_length=4000, description="the user's feedback it answers")] = None,
+        track: Annotated[str | None, Field(max_length=32, description="the track this code drives (default: "
+                                           "the first); other tracks keep their code")] = None,
     ) -> dict[str, Any]:
         """Validate field code, dry-run it at the phase boundaries, and store it as a new version of a hypothesis.
 
         Returns what each function does in numbers per phase (centroid path and speed, bounding box, how far points
         moved, mean colour and opacity, share still visible, points below the floor), the plan's constraint checks
-        and a flicker check — or an error naming the rule and line to fix."""
+        and a flicker check — or an error naming the rule and line to fix. A track's code runs on its own clock
+        (t from 0 when the track starts); its diagnostics are its own motion."""
         out = await run_blocking(ctx, studio_of(ctx).set_field, animation_id, code, hypothesis=hypothesis,
-                                 parent_version=parent_version, feedback=feedback, owner=owner_of(ctx))
+                                 parent_version=parent_version, feedback=feedback, track=track,
+                                 owner=owner_of(ctx))
         return out
 
     @tool("Render snapshots", READ)
@@ -337,10 +355,13 @@ def build_server(studio_factory) -> MCPServer:
 
     @tool("Diagnose a version", READ)
     async def diagnose(ctx: Context, animation_id: str, hypothesis: str = "A",
-                       version: Annotated[int | None, Field(ge=1)] = None) -> dict[str, Any]:
-        """The diagnostics of a version: per phase numbers, constraint checks, flicker."""
+                       version: Annotated[int | None, Field(ge=1)] = None,
+                       track: Annotated[str | None, Field(max_length=32, description="one track (default: "
+                                                                                   "each with code)")] = None,
+                       ) -> dict[str, Any]:
+        """The diagnostics of a version: per phase numbers, constraint checks, flicker; per track with several."""
         return await run_blocking(ctx, studio_of(ctx).diagnose, animation_id, hypothesis,
-                                               version=version, owner=owner_of(ctx))
+                                               version=version, track=track, owner=owner_of(ctx))
 
     @tool("List animations", READ)
     async def list_animations(ctx: Context) -> dict[str, Any]:
@@ -349,7 +370,7 @@ def build_server(studio_factory) -> MCPServer:
 
     @tool("Describe an animation", READ)
     async def describe_animation(ctx: Context, animation_id: str) -> dict[str, Any]:
-        """An animation's plan, hypotheses (versions, latest scores) and ranking."""
+        """An animation's tracks (kind, selection, timing), plan, hypotheses (versions, latest scores) and ranking."""
         return studio_of(ctx).describe_animation(animation_id, owner_of(ctx))
 
     @tool("List versions", READ)
@@ -373,7 +394,7 @@ def build_server(studio_factory) -> MCPServer:
     @tool("Export an animation", WRITE)
     async def export_animation(
         ctx: Context, animation_id: str,
-        format: Literal["mp4", "gif", "ply_frames", "bundle", "html"] = "mp4",
+        format: Literal["mp4", "gif", "ply_frames", "spz_frames", "splat_frames", "bundle", "html"] = "mp4",
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
         fps: Annotated[int, Field(ge=1, le=60)] = 24,
         width: Annotated[int, Field(ge=64, le=1920)] = 512,
@@ -381,7 +402,7 @@ def build_server(studio_factory) -> MCPServer:
         camera: Annotated[Literal["fixed", "orbit"], Field(description="fixed view or one orbit")] = "fixed",
         view: ViewName = "front",
     ) -> dict[str, Any]:
-        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame),
+        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY/.spz/.splat per frame (file's own frame),
         a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle), or html (the interactive
         3D player as one self-contained file that opens from disk; fps up to 30). Runs as a background job:
         returns a job_id at once; poll job_status."""

@@ -142,7 +142,7 @@ class AnimationOps:
         first = t.id == anim.tracks[0].id
         start, end = anim.windows()[t.id]
         duration = anim.duration if first else max(end - start, 1e-3)
-        plan = anim.current_plan if first else None
+        plan = anim.current_plan if first else _track_plan(anim.current_plan, start, end)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.default_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
@@ -172,6 +172,8 @@ class AnimationOps:
         if not first or len(anim.tracks) > 1:
             out["track"] = t.id
             out["window"] = [round(start, 3), round(end, 3)]
+            if report is not None:
+                out["centroid_path"] = self._centroid_path(anim, t, mask, program, (start, end), ctx, owner)
             if not first:
                 out["summary"] = (f"track {t.id!r} ({start:g}-{end:g} s on the shared clock, its own t "
                                   f"0-{duration:g} s): " + out["summary"])
@@ -179,6 +181,17 @@ class AnimationOps:
         if note:
             out["protections"] = note
         return out
+
+    def _centroid_path(self, anim: Animation, track, mask, program, window, ctx: dict, owner: str) -> dict:
+        """A track's centroid at 9 times of the shared clock (what it does on the timeline, in numbers)."""
+        from pvfx_mcp.animation.timeline import SelectionTrack
+
+        times = np.linspace(0.0, anim.duration, 9)
+        src = SelectionTrack(track.id, self.scene(anim.scene_id, owner).cloud, np.flatnonzero(mask), program,
+                             self.executor, window, anim.seed, ctx_extra=ctx)
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S):
+            path = src.centroid_path(times)
+        return {"times": [round(float(x), 3) for x in times], "centroid": [r(p) for p in path]}
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
                   feedback: str | None = None, track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -428,6 +441,23 @@ class AnimationOps:
                  "hypotheses": list(a.hypotheses)}
                 for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _track_plan(plan, start: float, end: float):
+    """The plan's phases on a track's own clock (shifted by its start, cut to its window; the constraints
+    stay the first track's), or None when no phase falls in the window."""
+    if plan is None:
+        return None
+    from pvfx_mcp.animation.model import Plan
+
+    phases = []
+    for p in plan.phases:
+        a, b = max(p.start, start) - start, min(p.end, end) - start
+        if b - a > 1e-6:
+            phases.append(p.model_copy(update={"start": round(a, 6), "end": round(b, 6)}))
+    if not phases:
+        return None
+    return Plan(description=plan.description, duration=round(end - start, 6), phases=phases)
 
 
 def _per_track(anim: Animation, ver) -> dict:
