@@ -13,6 +13,10 @@ For each scene:
      moving, each call at times never rendered before): median of the warm calls, for a rigid sway
      (one affine map) and a bend (per-Gaussian Jacobians), and for a one-object selection;
   3. in process, the same sheet stage by stage, and load_scene stage by stage;
+then (on plant, ``--skip-concurrency`` leaves it out) two sessions against one `pvfx-mcp serve --http` process
+(one field-worker pool, the fair scheduler between sessions): a 16-cell sheet of session A alone against A
+and B at once (target <= 1.3x), and session A's calls (a sheet + a set_field) alone against the same calls
+while a third session renders a field that takes ~1 s a sample (target <= 1.2x);
 then the renderer against the peer (benchmarks/bench_render.py) in the same run.
 The machines are shared: the load average is printed beside the numbers.
 """
@@ -214,8 +218,178 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
                 times.append(dt)
             res["sheet_one_s"] = statistics.median(times[1:])
             res["one_count"] = one["count"]
+            if scene["count"] < 1_000_000:  # cold start: the session's first render (load_scene's overview) again
+                _, res["load_again_s"] = await call("load_scene", {"path": str(scene_path)}, "load_scene again")
         res["peak_gb"] = mem.peak_kb / 1024**2
         res["count"] = scene["count"]
+    return res
+
+
+# ---- concurrency: several sessions against one HTTP server ------------------------------------------------------
+
+SLOW_FIELD = """
+def centers(t, xyz, ctx):
+    # about 1 s a sample: a loop of whole-array numpy calls (calibrated on this machine)
+    k = 0.0
+    for i in range({loops}):
+        for j in range(8):
+            k = k + np.sin(xyz[:, 0] + i + j).mean()
+    return xyz + 0.0 * k
+"""
+_fresh = iter(range(10_000))
+
+
+def fresh_times() -> list[float]:
+    """Four times never rendered before in this run (no result cache can serve them)."""
+    k = next(_fresh)
+    off = 0.05 + (0.0137 * k) % 0.9
+    return [round(off + i, 4) for i in range(4)]
+
+
+def calibrate_slow(scene_path: Path) -> tuple[int, float]:
+    """Loops of SLOW_FIELD that take ~1 s a sample on this scene's points, in a worker like the server's."""
+    from pvfx_mcp.executor import FieldExecutor, compile_field
+    from pvfx_mcp.scene import load_ply
+
+    xyz = np.ascontiguousarray(load_ply(scene_path).means, np.float32)
+    rgb, alpha = np.full_like(xyz, 0.5), np.ones(len(xyz), np.float32)
+    with FieldExecutor(timeout_s=30.0) as ex:
+        loops, per = 20, 0.0
+        for _ in range(2):
+            t0 = time.perf_counter()
+            ex.evaluate(compile_field(SLOW_FIELD.format(loops=loops)), xyz, rgb, alpha, [0.0], 4.0, 7,
+                        owner="calibrate")
+            per = time.perf_counter() - t0
+            loops = max(2, int(loops / max(per, 1e-3)))
+    return loops, per
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def concurrency(scene_path: Path, workspace: Path, rounds: int) -> dict:
+    import contextlib
+    import socket
+
+    import httpx2 as httpx
+    from mcp import Client
+    from mcp.client.streamable_http import streamable_http_client
+
+    loops, per = calibrate_slow(scene_path)
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "pvfx_mcp", "serve", "--http", "--port", str(port),
+                             "--workspace", str(workspace), "--allow-root", str(scene_path.parent)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ})
+    res: dict = {"slow_loops": loops, "slow_sample_s": per}
+    try:
+        deadline = time.time() + 120
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                    break
+            except OSError:
+                if proc.poll() is not None or time.time() > deadline:
+                    raise RuntimeError("pvfx-mcp serve --http did not start")
+                time.sleep(0.3)
+        url = f"http://127.0.0.1:{port}/mcp"
+        async with contextlib.AsyncExitStack() as stack:
+            async def open_session():
+                http = httpx.AsyncClient(timeout=600)
+                await stack.enter_async_context(http)
+                return await stack.enter_async_context(Client(streamable_http_client(url, http_client=http)))
+
+            async def call(c, name, args):
+                t0 = time.perf_counter()
+                r = await c.call_tool(name, args)
+                if r.is_error:
+                    raise RuntimeError(f"{name}: {r.content[0].text}")
+                return json.loads(r.content[0].text), time.perf_counter() - t0
+
+            async def animated(c, codes):
+                scene, _ = await call(c, "load_scene", {"path": str(scene_path)})
+                sel, _ = await call(c, "select_gaussians", {"scene_id": scene["scene_id"], "all": True,
+                                                             "preview": False})
+                anim, _ = await call(c, "propose_phases", {"scene_id": scene["scene_id"],
+                                                           "selection_id": sel["selection_id"],
+                                                           "description": "the whole capture sways", "phases": PHASES})
+                for hyp, code in codes.items():
+                    await call(c, "set_field", {"animation_id": anim["animation_id"], "hypothesis": hyp, "code": code})
+                return anim["animation_id"]
+
+            async def sheet(c, aid):
+                _, dt = await call(c, "render_snapshots", {"animation_id": aid, "views": ["front", "left"],
+                                                           "size": 256, "times": fresh_times()})
+                return dt
+
+            two_hyp = {"A": SWAY.format(amp=0.2, tint="[1.0, 0.8, 0.2]"), "B": SWAY.format(amp=0.35, tint="[0.2, 0.5, 1.0]")}
+            a, b = await open_session(), await open_session()
+            aid_a, aid_b = await animated(a, two_hyp), await animated(b, two_hyp)
+            await sheet(a, aid_a), await sheet(b, aid_b)  # warm both
+
+            async def both() -> float:
+                ends: list[float] = []
+
+                async def one(c, aid):
+                    ends.append(await sheet(c, aid))
+
+                t0 = time.perf_counter()
+                async with anyio.create_task_group() as tg:
+                    tg.start_soon(one, a, aid_a)
+                    tg.start_soon(one, b, aid_b)
+                return time.perf_counter() - t0
+
+            alone, together = [], []
+            for _ in range(rounds):  # interleaved: both see the same machine load
+                alone.append(await sheet(a, aid_a))
+                together.append(await both())
+            res["sheet_alone_s"], res["sheet_two_s"] = statistics.median(alone), statistics.median(together)
+
+            # a session whose field takes ~1 s a sample, rendering over and over
+            s = await open_session()
+            aid_s = await animated(s, {"A": SLOW_FIELD.format(loops=loops)})
+
+            async def calls_of_a() -> float:
+                t0 = time.perf_counter()
+                await sheet(a, aid_a)
+                await call(a, "set_field", {"animation_id": aid_a, "hypothesis": "A",
+                                            "code": SWAY.format(amp=0.25, tint="[1.0, 0.7, 0.2]")})
+                return time.perf_counter() - t0
+
+            stop = anyio.Event()
+            slow_calls: list[float] = []
+
+            async def hog():
+                while not stop.is_set():
+                    t0 = time.perf_counter()
+                    try:
+                        await call(s, "render_snapshots", {"animation_id": aid_s, "views": ["front"], "size": 256,
+                                                           "times": fresh_times()})
+                    except RuntimeError:
+                        pass  # its budget ran out: it is only there to keep the workers busy
+                    slow_calls.append(time.perf_counter() - t0)
+
+            quiet, beside = [], []
+            for _ in range(rounds):
+                quiet.append(await calls_of_a())
+                stop = anyio.Event()
+                async with anyio.create_task_group() as tg:
+                    tg.start_soon(hog)
+                    await anyio.sleep(1.0)  # its field is running
+                    beside.append(await calls_of_a())
+                    stop.set()
+            res["calls_alone_s"], res["calls_beside_slow_s"] = statistics.median(quiet), statistics.median(beside)
+            res["slow_call_s"] = statistics.median(slow_calls) if slow_calls else float("nan")
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
     return res
 
 
@@ -278,6 +452,8 @@ def main() -> int:
     ap.add_argument("--skip-peer", action="store_true")
     ap.add_argument("--skip-session", action="store_true")
     ap.add_argument("--skip-stages", action="store_true")
+    ap.add_argument("--skip-concurrency", action="store_true")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of the concurrency measurements")
     args = ap.parse_args()
     if not SCENES.exists():
         print(f"{SCENES} absent: the benchmark needs ../shared beside the project")
@@ -301,6 +477,11 @@ def main() -> int:
                 with tempfile.TemporaryDirectory() as ws:
                     results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
                 print(f"[{name}] session done ({load_average()})", flush=True)
+        conc = None
+        if not args.skip_concurrency:
+            with tempfile.TemporaryDirectory() as ws:
+                conc = anyio.run(concurrency, paths.get("plant", SCENES / "plant.ply"), Path(ws) / "ws", args.rounds)
+            print(f"[concurrency] done ({load_average()})", flush=True)
     finally:
         executor.close()
 
@@ -331,10 +512,24 @@ def main() -> int:
             print(f"        slowest call: {worst[0]} {worst[1]:.1f} s; cold start: first sheet "
                   f"{r['sheet_sway_first_s']:.2f} s = {r['sheet_sway_first_s'] / r['sheet_sway_s']:.2f}x a warm one "
                   f"(target <= 2x); simplified: {json.dumps(r.get('simplified'))}")
+            if "load_again_s" in r:
+                print(f"        cold start: the session's first render (load_scene, overview included) {r['load_s']:.2f} s, "
+                      f"the same call warm {r['load_again_s']:.2f} s = {r['load_s'] / r['load_again_s']:.2f}x "
+                      f"(target <= 2x)")
         if "3m" in results:
             r = results["3m"]
             print(f"  3M: load_scene {r['load_s']:.1f} s (target <= {LOAD_TARGET_3M:g}), peak {r['peak_gb']:.2f} GB "
                   f"(target <= {MEMORY_TARGET_GB:g})")
+    if conc:
+        print(f"\nConcurrency, plant, one `serve --http` process, sessions through the official client "
+              f"({load_average()}):")
+        r2 = conc["sheet_two_s"] / conc["sheet_alone_s"]
+        print(f"  16-cell sheet: one session {conc['sheet_alone_s']:.2f} s, two sessions at once "
+              f"{conc['sheet_two_s']:.2f} s = {r2:.2f}x (target <= 1.3x)  {'ok' if r2 <= 1.3 else 'MISSED'}")
+        r3 = conc["calls_beside_slow_s"] / conc["calls_alone_s"]
+        print(f"  a sheet + a set_field: alone {conc['calls_alone_s']:.2f} s, while another session renders a field of "
+              f"{conc['slow_sample_s']:.2f} s a sample {conc['calls_beside_slow_s']:.2f} s = {r3:.2f}x "
+              f"(target <= 1.2x)  {'ok' if r3 <= 1.2 else 'MISSED'}; its calls took {conc['slow_call_s']:.1f} s")
     if not args.skip_peer:
         sys.path.insert(0, str(ROOT / "benchmarks"))
         import bench_render
