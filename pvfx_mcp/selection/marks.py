@@ -115,8 +115,13 @@ def draw_number(img: Image.Image, xy: tuple[int, int], text: str, size: int, fil
 
 
 def set_of_marks(cloud: GaussianCloud, cands: CandidateSet, views=MARK_VIEWS, size: int = 512,
-                 background=(0.0, 0.0, 0.0), font_size: int | None = None) -> list[MarkedView]:
-    """The scene from each view with candidate k tinted in mark colour k and numbered k."""
+                 background=(0.0, 0.0, 0.0), font_size: int | None = None, progress=None,
+                 should_stop=None) -> list[MarkedView]:
+    """The scene from each view with candidate k tinted in mark colour k and numbered k.
+
+    ``progress(i, view)`` before each view; ``should_stop()`` true before a view: ``RenderCancelled``."""
+    from pvfx_mcp.view.snapshots import RenderCancelled
+
     size = _size(size)
     colors = mark_colors(len(cands.candidates))
     groups = [c.mask for c in cands.candidates]
@@ -128,7 +133,11 @@ def set_of_marks(cloud: GaussianCloud, cands: CandidateSet, views=MARK_VIEWS, si
     lo, hi = lo - pad, hi + pad
     fs = font_size or max(14, size // 14)
     out = []
-    for view in views:
+    for i, view in enumerate(views):
+        if should_stop is not None and should_stop():
+            raise RenderCancelled(f"cancelled after {i} of {len(views)} views")
+        if progress is not None:
+            progress(i, f"rendering {view}")
         cam = _camera(view, lo, hi, size)
         img_arr, top = _render(cloud, sh, cloud.opacities, cam, background, need_top=True)
         img = Image.fromarray(img_arr)

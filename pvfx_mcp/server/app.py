@@ -137,7 +137,7 @@ def build_server(studio_factory) -> MCPServer:
         scene from several views with every candidate tinted and numbered. Pick one with
         select_gaussians(scene_id, candidate=N)."""
         info, images = await run_blocking(ctx, studio_of(ctx).find_objects, scene_id, size=size,
-                                          owner=owner_of(ctx))
+                                          owner=owner_of(ctx), progress=None)
         return content_blocks(info, images)
 
     @tool("Select Gaussians", WRITE)

@@ -135,12 +135,22 @@ class SelectionOps:
         sel = self.add_selection(scene_id, mask, recipe, name=name, owner=owner, forward=forward)
         return self.selection_result(sel, owner, size=size, preview=preview)
 
-    def find_objects(self, scene_id: str, size: int = 320, owner: str = LOCAL_OWNER) -> tuple[dict, list[ImageOut]]:
+    def find_objects(self, scene_id: str, size: int = 320, owner: str = LOCAL_OWNER, progress=None,
+                     should_stop=None) -> tuple[dict, list[ImageOut]]:
+        """Candidates and their set of marks; ``should_stop()`` (the MCP layer's cancellation) is checked
+        between the clustering and each view, ``progress`` told before each."""
         from pvfx_mcp import selection as S
 
+        progress = progress or (lambda *a: None)
+        should_stop = should_stop or (lambda: False)
         scene = self.scene(scene_id, owner)
+        from pvfx_mcp.selection.marks import MARK_VIEWS
+
+        steps = 1 + len(MARK_VIEWS)
+        progress(0, steps, "finding candidate objects")
         found = S.find_candidates(scene.cloud)
-        views = S.set_of_marks(scene.cloud, found, size=size)
+        views = S.set_of_marks(scene.cloud, found, size=size, progress=lambda i, v: progress(1 + i, steps, v),
+                               should_stop=should_stop)
         from pvfx_mcp.imaging import contact_sheet
 
         sheet = contact_sheet([(mv.image, mv.view) for mv in views], columns=len(views),

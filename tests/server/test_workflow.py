@@ -12,6 +12,8 @@ from mcp import Client
 from PIL import Image
 from plyfile import PlyData
 
+from pvfx_mcp.studio import Studio
+from pvfx_mcp.workspace import Workspace
 from tests.server.common import PHASES, RISE_AND_FADE, SPIN, error_text, result_json, start_animation
 
 
@@ -208,6 +210,42 @@ async def test_renders_report_progress(make_server, mode):
         assert not r.is_error, r.content[0].text
     assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0] and all(t == 3.0 for _, t, _ in seen)
     assert "left" in seen[1][2]
+
+
+@pytest.mark.anyio
+async def test_find_objects_reports_progress_and_stops_when_cancelled(make_server, mode):
+    """Through the client: progress for the clustering and each marked view; cancelled mid-call, the work
+    stops before the next view (checked on the studio's side) and nothing is stored."""
+    seen = []
+
+    async def on_progress(progress, total, message):
+        seen.append((progress, total, message))
+
+    async with Client(make_server(), mode=mode) as c:
+        scene_id = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        r = await c.call_tool("find_objects", {"scene_id": scene_id, "size": 128}, progress_callback=on_progress)
+        assert not r.is_error, r.content[0].text
+    assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0, 3.0] and all(t == 4.0 for _, t, _ in seen)
+    assert "candidate" in seen[0][2] and "top" in seen[3][2]
+
+
+def test_find_objects_cancelled_between_views_changes_nothing(workspace_dir):
+    from pvfx_mcp.view.snapshots import RenderCancelled
+
+    studio = Studio(Workspace(workspace_dir))
+    try:
+        scene_id = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+        asked = []
+
+        def stop_after_first_view():
+            asked.append(1)
+            return len(asked) > 1
+
+        with pytest.raises(RenderCancelled, match="cancelled after 1 of 3 views"):
+            studio.find_objects(scene_id, size=128, should_stop=stop_after_first_view)
+        assert not studio.registry.scenes[scene_id].candidates
+    finally:
+        studio.close()
 
 
 @pytest.mark.anyio
