@@ -204,7 +204,9 @@ class Workspace:
         else:
             if arr.size and not np.issubdtype(arr.dtype, np.integer):
                 raise InvalidArgument("selection indices must be integers or a boolean mask")
-            idx = np.unique(arr.astype(np.int64).ravel())
+            idx = arr.astype(np.int64).ravel()
+            if idx.size > 1 and not bool(np.all(idx[1:] > idx[:-1])):  # selections come sorted: O(n), not a sort
+                idx = np.unique(idx)
             if idx.size and idx[0] < 0:
                 raise InvalidArgument("selection indices must be >= 0")
             if n_total is not None and idx.size and idx[-1] >= n_total:
