@@ -15,6 +15,7 @@ imports on first use (or by ``register_track_kind``), so a new kind needs no cha
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -84,6 +85,13 @@ _BUILDERS: dict[str, TrackBuilder] = {}
 def register_track_kind(kind: str, build: TrackBuilder) -> None:
     """Make ``kind`` buildable (kinds also load themselves from ``track_kinds.<kind>``)."""
     _BUILDERS[kind] = build
+
+
+def kind_available(kind: str) -> bool:
+    """Whether tracks of ``kind`` can be played here (built in, registered, or a module in track_kinds)."""
+    if kind == "selection" or kind in _BUILDERS:
+        return True
+    return importlib.util.find_spec(f"pvfx_mcp.animation.track_kinds.{kind}") is not None
 
 
 def build_source(env: TrackEnv) -> TrackSource:

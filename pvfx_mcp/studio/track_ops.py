@@ -7,7 +7,7 @@ import numpy as np
 
 from pvfx_mcp.animation import Animation
 from pvfx_mcp.animation.model import Track, Version, evaluation_order
-from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx, kind_available
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.studio.entries import LOCAL_OWNER
 
@@ -50,6 +50,8 @@ class TrackOps:
         existing = next((t for t in anim.tracks if t.id == track_id), None)
         if kind not in ("selection", "emitter", "generated"):
             raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+        if not kind_available(kind):
+            raise InvalidArgument(f"{kind} tracks are not available in this pvfx yet; use a selection track")
         if existing is not None and existing.kind != kind:
             raise InvalidArgument(f"track {track_id!r} is a {existing.kind} track; give a new id for a {kind} track")
         sel_id = selection_id if selection_id is not None else (existing.selection_id if existing else None)

@@ -210,6 +210,9 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:
         facts["simplified"] = plan.report()
+    elif lod and scene.cloud.n >= lod_mod.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
+        facts["simplified"] = {"what": "nothing simplified: level of detail covers one moving track",
+                               "gaussians": int(scene.cloud.n)}
     counts = sorted({ev.count(j) for _, ev in evaluated for j in range(len(times))})
     if counts and (len(counts) > 1 or counts[0] != scene.cloud.n):
         facts["gaussians_per_frame"] = {"min": counts[0], "max": counts[-1]}

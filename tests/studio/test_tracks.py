@@ -205,3 +205,17 @@ def test_timeline_refuses_sources_driving_the_same_gaussians(studio, two_tracks)
     b.driven = np.concatenate([b.driven, a.driven[:3]])
     with pytest.raises(InvalidArgument, match="both drive 3 Gaussians"):
         Timeline(tl.cloud, [a, b])
+
+
+def test_a_kind_not_installed_is_refused_and_changes_nothing(studio, monkeypatch):
+    from pvfx_mcp.animation import timeline as timeline_mod
+
+    monkeypatch.delitem(timeline_mod._BUILDERS, "emitter", raising=False)
+    if timeline_mod.kind_available("emitter"):
+        pytest.skip("an emitter track kind is installed here")
+    scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene, "ball", phases=PHASES, selection_id=ball)["animation_id"]
+    with pytest.raises(InvalidArgument, match="emitter tracks are not available"):
+        studio.put_track(anim, "sparks", kind="emitter")
+    assert len(studio.animation(anim).tracks) == 1
