@@ -241,6 +241,8 @@ class AnimationOps:
                "field_time": _field_time(diagnostics),
                "next": "render_snapshots(animation_id) to look at it, then score(...); "
                        "diagnose(...) has every number"}
+        if len(anim.tracks) > 1:
+            out["window"] = diagnostics.get("window")  # the track's start and end on the shared clock
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out

@@ -93,6 +93,7 @@ async def test_ball_rolls_into_the_mug_and_the_mug_tips(make_server, workspace_d
         r = await c.call_tool("set_field", {"animation_id": anim, "code": TIP_WHEN_HIT, "track": "mug"})
         assert not r.is_error, r.content[0].text
         assert result_json(r)["version"] == 2 and result_json(r)["track"] == "mug"
+        assert result_json(r)["window"] == [0.0, 4.0]
 
         desc = result_json(await c.call_tool("describe_animation", {"animation_id": anim}))
         assert [t["track"] for t in desc["tracks"]] == ["ball", "mug"]
