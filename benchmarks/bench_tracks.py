@@ -58,21 +58,26 @@ def main() -> None:
             studio.set_field(both, ROLL)
             studio.put_track(both, "mug", selection_id="mug", reads=["ball"])
             studio.set_field(both, TIP_WHEN_HIT, track="mug")
-            rows = []
+            cases = []
             for label, anim in (("ball alone (1 track)", one), ("ball + mug at rest", rest),
                                 ("ball + mug tipping (reads ball)", both)):
-                def sheet():
-                    studio.render_snapshots(anim, times=TIMES, views=["front", "left"], size=256)
-
                 a = studio.animation(anim)
                 ver = a.hypothesis("A").current_version()
 
-                def frames():
+                def sheet(anim=anim):
+                    studio.render_snapshots(anim, times=TIMES, views=["front", "left"], size=256)
+
+                def frames(a=a, ver=ver):
                     for _ in studio.timeline(a, ver).iter_frames(TIMES):
                         pass
 
                 sheet()  # warm: workers, static passes
-                rows.append((label, median_s(sheet, args.repeat), median_s(frames, args.repeat)))
+                cases.append((label, sheet, frames, [], []))
+            for _ in range(args.repeat):  # interleaved, so the shared machine's drift hits every row alike
+                for _, sheet, frames, ts, tf in cases:
+                    ts.append(median_s(sheet, 1))
+                    tf.append(median_s(frames, 1))
+            rows = [(label, statistics.median(ts), statistics.median(tf)) for label, _, _, ts, tf in cases]
             base_sheet, base_frames = rows[0][1], rows[0][2]
             print(f"tabletop ({studio.scene(scene).cloud.n:,} Gaussians), 2 views x {len(TIMES)} times at 256 px, "
                   f"median of {args.repeat}; machine shared")

@@ -118,9 +118,9 @@ class TrackOps:
         built: dict = {}
         for t in order:
             ctx = dict(units)
-            if t.reads:
-                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             code = anim.code_of(version, t.id) if version is not None else ""
+            if t.reads and code.strip():  # the paths it reads cost field time: only for code that runs
+                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
                            ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
