@@ -386,8 +386,13 @@ class AnimationOps:
         anim = self.animation(animation_id, owner)
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
         va, vb = hyp.version(a), hyp.version(b)
+        if len(anim.tracks) == 1:
+            diff = version_diff(va.code, vb.code, f"v{a}", f"v{b}")
+        else:  # one diff per track, labelled with it
+            diff = "".join(version_diff(anim.code_of(va, t.id), anim.code_of(vb, t.id), f"v{a} track {t.id}",
+                                        f"v{b} track {t.id}") for t in anim.tracks)
         return {"animation_id": animation_id, "hypothesis": hyp.name, "a": a, "b": b,
-                "diff": version_diff(va.code, vb.code, f"v{a}", f"v{b}") or "(identical code)",
+                "diff": diff or "(identical code)",
                 "diagnostics": {f"v{a}": (va.diagnostics or {}).get("summary", ""),
                                 f"v{b}": (vb.diagnostics or {}).get("summary", "")}}
 

@@ -12,7 +12,7 @@ import pytest
 from pvfx_mcp.animation import iter_frames
 from pvfx_mcp.animation.timeline import Timeline, TrackEnv, TrackFrame, register_track_kind
 from pvfx_mcp.errors import InvalidArgument, NotFoundError
-from pvfx_mcp.executor import compile_field
+from pvfx_mcp.executor import FieldFailure, compile_field
 from pvfx_mcp.scene.model import GaussianCloud
 from tests.server.common import PHASES, RISE_AND_FADE, SPIN
 
@@ -148,11 +148,16 @@ def test_set_field_per_track_keeps_the_other_tracks_code(studio, two_tracks):
     assert v1.code == RISE_AND_FADE and v1.track_code == {}
     assert v2.code == RISE_AND_FADE and v2.track_code == {"mug": TIP} and v2.parent == 1
     assert anim.windows() == {"ball": (0.0, 2.0), "mug": (2.0, 4.0)}
+    diff = studio.compare_versions(anim_id, "A", 1, 2)["diff"]
+    assert "+++ v2 track mug" in diff and "track ball" not in diff  # only the mug's code changed
     d = studio.diagnose(anim_id)
     assert set(d["tracks"]) == {"ball", "mug"}
     assert "track 'mug' (2-4 s on the shared clock" in d["tracks"]["mug"]["summary"]
     # each track's own motion: the ball rises, the mug's centre does not rise by the ball's amount
     assert d["tracks"]["ball"]["diagnostics"]["track"] == "ball"
+    studio.revert(anim_id, "A", 1)
+    v3 = studio.animation(anim_id).hypothesis("A").current_version()
+    assert v3.code == RISE_AND_FADE and v3.track_code == {}  # the mug is back at rest
 
 
 def test_composition_of_tracks_with_a_varying_count(studio, two_tracks):
@@ -219,3 +224,20 @@ def test_a_kind_not_installed_is_refused_and_changes_nothing(studio, monkeypatch
     with pytest.raises(InvalidArgument, match="emitter tracks are not available"):
         studio.put_track(anim, "sparks", kind="emitter")
     assert len(studio.animation(anim).tracks) == 1
+
+
+def test_reads_are_checked(studio, two_tracks):
+    """A track reads existing tracks, without cycles; field code reading tracks it did not name is told how."""
+    _, _, _, anim_id = two_tracks
+    with pytest.raises(InvalidArgument, match="reads 'cup', which is not a track"):
+        studio.put_track(anim_id, "mug", reads=["cup"])
+    studio.put_track(anim_id, "mug", reads=["ball"])
+    with pytest.raises(InvalidArgument, match="read each other in a cycle"):
+        studio.put_track(anim_id, "ball", reads=["mug"])
+    assert studio.animation(anim_id).track("ball").reads == []
+    reader = "def centers(t, xyz, ctx):\n    out = xyz.copy()\n    out[:, 2] += 0.0 * track_at(ctx, 0, t)[2]\n" \
+             "    return out\n"
+    with pytest.raises(FieldFailure, match="name the tracks this one reads first"):
+        studio.set_field(anim_id, reader, track="ball")  # the ball reads nothing
+    out = studio.set_field(anim_id, reader, track="mug")
+    assert out["track"] == "mug" and out["window"] == [2.0, 4.0]
