@@ -10,9 +10,11 @@ are. The moving selection is grouped at rest and merged again every frame from
 its moved values (a rigidly moved one: merged once, then placed by its pose,
 which commutes with moment matching).
 
-Every plan is checked before use: one cell is rendered in full and simplified,
-the coarsest level whose PSNR is at least ``MIN_PSNR_DB`` is kept, and the
-result says what was simplified and the error measured. No level passes: no
+Every plan is checked before use: the first frame is rendered in full and
+simplified through every view of the sheet (the full renders are the sheet's
+first cells), the coarsest level whose worst-view PSNR is at least
+``MIN_PSNR_DB`` is kept, and the result says what was simplified and the error
+measured. No level passes: no
 simplification. Exports and final renders never come here.
 """
 
@@ -265,30 +267,36 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
 
 
-def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None):
-    """A checked ``LodPlan`` for this sheet; ``Unsimplified`` (with what was tried) when no level keeps
-    ``MIN_PSNR_DB`` or simplifies enough; None for a small scene.
+def _directions(cameras) -> tuple:
+    """The views' directions (rounded): a plan checked on front + left is not reused for top."""
+    return tuple(float(v) for c in cameras for v in np.round(np.asarray(c.viewmat)[:3, :3], 2).ravel())
 
-    ``probe``: the first frame's moved layer, the cell the error is measured on (default: the rest pose).
+
+def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None):
+    """-> (plan, fulls). ``plan``: a checked ``LodPlan`` for this sheet; ``Unsimplified`` (with what was
+    tried) when no level keeps ``MIN_PSNR_DB`` in every view or simplifies enough; None for a small scene.
+
+    ``probe``: the first frame's moved layer, drawn in full and simplified through every camera (the
+    error is the worst view's). ``fulls``: those full renders when the check ran (None on a reused plan):
+    they are the sheet's first cells, so the check costs only the simplified renders.
     """
     cloud = sv.cloud
     if cloud.n < MIN_GAUSSIANS or not cameras:
-        return None
+        return None, None
     fp = _footprint(cloud, cameras)
     if not np.isfinite(fp):
-        return None
+        return None, None
     q = float(2.0 ** (np.round(np.log2(fp) * 4) / 4))  # quantised to 2^(1/4): nearby framings share a plan
-    key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q)
+    key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q,
+           _directions(cameras))
     with _PLANS_LOCK:
         if key in _PLANS:
             _PLANS.move_to_end(key)
-            return _PLANS[key]
+            return _PLANS[key], None
     from .layer import moved_layer
 
-    cam = cameras[0]
     layer = probe if probe is not None else moved_layer(rest, {}, None)
-    with stage("lod"):
-        full = sv.image(cam, [layer], cache=False)
+    fulls = [sv.image(cam, [layer]) for cam in cameras]
     chosen, tried = None, []
     for level in LEVELS:
         plan = LodPlan(sv, rest, level * q, level)
@@ -296,10 +304,13 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
             tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
             break  # finer levels keep even more
         with stage("lod"):
-            db = _psnr(plan.image(cam, layer), full)
+            db = min(_psnr(plan.image(cam, layer), full) for cam, full in zip(cameras, fulls))
         tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
         if db >= MIN_PSNR_DB:
-            plan.psnr_db, plan.measured_on = db, f"{cam.width}x{cam.height} px, the sheet's first cell"
+            cam = cameras[0]
+            plan.psnr_db = db
+            plan.measured_on = (f"{cam.width}x{cam.height} px, the sheet's first time in each of its "
+                                f"{len(cameras)} views (the worst view's)")
             chosen = plan
             break
     result = chosen or Unsimplified(int(cloud.n), tried)
@@ -307,7 +318,7 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
         _PLANS[key] = result
         while len(_PLANS) > _PLANS_KEPT:
             _PLANS.popitem(last=False)
-    return result
+    return result, fulls
 
 
 @dataclass

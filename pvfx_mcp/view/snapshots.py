@@ -158,7 +158,7 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
         lo, hi = motion_bounds(rest.xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size) for v in views}
     sv = view_for(scene)
-    plan = None
+    plan, first = None, None
     cells: dict = {}
     done = 0
     for label, motion in motions:
@@ -167,15 +167,18 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
         for j, (fields, J) in enumerate(zip(motion.frames, maps)):
             with stage("covariance"):
                 layer = moved_layer(rest, fields, J, motion.fits[j])
-            if lod and not done:  # checked on the first cell: full and simplified
-                plan = lod_mod.plan_for(sv, rest, list(cameras.values()), size, probe=layer)
-            for v in views:
+            if lod and not done:  # checked on the first frame in every view: full and simplified
+                plan, first = lod_mod.plan_for(sv, rest, [cameras[v] for v in views], size, probe=layer)
+            for k, v in enumerate(views):
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
                 simplified = isinstance(plan, lod_mod.LodPlan)
-                cells[(label, v, j)] = plan.image(cam, layer) if simplified else sv.image(cam, [layer])
+                if first is not None and done < len(views):
+                    cells[(label, v, j)] = first[k]  # the check's full render of this very cell
+                else:
+                    cells[(label, v, j)] = plan.image(cam, layer) if simplified else sv.image(cam, [layer])
                 done += 1
     facts = {"shape_maps": sorted({k for _, m in motions for k in m.kinds})}
     if plan is not None:

@@ -38,11 +38,14 @@ def test_simplified_cells_hold_the_bound_against_the_full_render(playbot, execut
     full = animation_frames(*args, lod=False)
     rep = simple.facts["simplified"]
     assert rep["drawn"] < 0.8 * rep["gaussians"], (kind, rep)  # it did simplify (else this test means nothing)
-    first = psnr(simple.cells[("A v1", "front", 0)] / 255.0, full.cells[("A v1", "front", 0)] / 255.0)
-    assert abs(first - rep["psnr_db"]) < 0.15, (kind, first, rep)  # the reported error is the real one
+    assert rep["psnr_db"] >= lod.MIN_PSNR_DB and "each of its 2 views" in rep["measured_on"], rep
     for key, img in simple.cells.items():
+        if key[2] == 0:  # the check's own full renders are the first cells
+            assert np.array_equal(img, full.cells[key]), key
+            continue
         db = psnr(img / 255.0, full.cells[key] / 255.0)
-        assert db >= lod.MIN_PSNR_DB - 2.0, (kind, key, db)  # the bound is checked on one cell: the rest stay near
+        # checked on the first frame of every view; later frames of the same views stay near the bound
+        assert db >= lod.MIN_PSNR_DB - 2.0, (kind, key, db)
     assert "merged" in rep["what"] and rep["threshold_db"] == lod.MIN_PSNR_DB
 
 
@@ -50,3 +53,4 @@ def test_small_scenes_are_never_simplified(playbot, executor):
     mask = np.ones(playbot.cloud.n, bool)
     frames = animation_frames(playbot, mask, [("A v1", compile_field(BEND))], executor, [0.5], ["front"], 96, 2.0, 7)
     assert "simplified" not in frames.facts  # below MIN_GAUSSIANS: every Gaussian drawn, nothing reported
+
