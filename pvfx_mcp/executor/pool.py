@@ -29,6 +29,11 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
 READY_TIMEOUT_S = 60.0
 MAX_POOL = 8
 BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
+# Field workers run this many nice steps below the server: what a user waits on (rendering, encoding,
+# I/O) comes first, so a session whose field takes seconds a sample slows another session's renders
+# little (CFS: a nice-5 worker gets about 1/4 of a core's share against a nice-0 render thread).
+# ``PVFX_FIELD_NICE`` overrides it (0: same priority as the server).
+WORKER_NICE = 5
 # Tests set this to simulate a machine without some protections (names from contract.PROTECTIONS):
 # workers started afterwards skip them, and the probes report them missing.
 SIMULATE_MISSING: frozenset = frozenset()
@@ -55,7 +60,12 @@ def default_pool_size() -> int:
 def worker_options() -> dict:
     extra = [{"name": f.name, "kind": f.kind, "doc": f.doc, "dtype": f.dtype, "shape": list(f.shape)}
              for f in C.ctx_registry() if f.extra]
-    return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING)}
+    return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING), "nice": worker_nice()}
+
+
+def worker_nice() -> int:
+    env = os.environ.get("PVFX_FIELD_NICE", "").strip()
+    return max(0, min(19, int(env))) if env.isdigit() else WORKER_NICE
 
 
 class WorkerGone(Exception):
