@@ -472,11 +472,17 @@ def main() -> int:
             path = paths[name]
             if not args.skip_stages:
                 stages[name] = stage_breakdown(path, executor)
-                print(f"[{name}] stages done ({load_average()})", flush=True)
+                print(f"[{name}] stages done ({load_average()}): " + json.dumps(stages[name], default=float),
+                      flush=True)
             if not args.skip_session:
                 with tempfile.TemporaryDirectory() as ws:
                     results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
-                print(f"[{name}] session done ({load_average()})", flush=True)
+                r = results[name]
+                print(f"[{name}] session done ({load_average()}): load {r['load_s']:.1f}, select all "
+                      f"{r['select_all_s']:.1f}, find_objects {r['find_objects_s']:.1f}, scene sheet "
+                      f"{r['scene_sheet_s']:.1f}, sheet sway {r['sheet_sway_s']:.2f} (first {r['sheet_sway_first_s']:.2f})"
+                      f", bend {r['sheet_bend_s']:.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
+                      f"calls: " + ", ".join(f"{k} {v:.1f}" for k, v in r["calls"]), flush=True)
         conc = None
         if not args.skip_concurrency:
             with tempfile.TemporaryDirectory() as ws:
