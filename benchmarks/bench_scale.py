@@ -254,14 +254,17 @@ def calibrate_slow(scene_path: Path) -> tuple[int, float]:
     xyz = np.ascontiguousarray(load_ply(scene_path).means, np.float32)
     rgb, alpha = np.full_like(xyz, 0.5), np.ones(len(xyz), np.float32)
     with FieldExecutor(timeout_s=30.0) as ex:
-        loops, per = 20, 0.0
-        for _ in range(2):
+        def once(loops: int) -> float:
             t0 = time.perf_counter()
             ex.evaluate(compile_field(SLOW_FIELD.format(loops=loops)), xyz, rgb, alpha, [0.0], 4.0, 7,
                         owner="calibrate")
-            per = time.perf_counter() - t0
-            loops = max(2, int(loops / max(per, 1e-3)))
-    return loops, per
+            return time.perf_counter() - t0
+
+        once(2)  # the worker's first call
+        loops = 10
+        for _ in range(2):
+            loops = max(2, int(loops / max(once(loops), 1e-3)))
+        return loops, once(loops)
 
 
 def _free_port() -> int:
