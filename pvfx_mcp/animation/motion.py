@@ -93,6 +93,10 @@ class RestPose:
         return nbr
 
     @cached_property
+    def centred(self) -> "CentredRest":
+        return CentredRest.of(self.xyz)
+
+    @cached_property
     def neighbour_offsets(self) -> list[np.ndarray] | None:
         nbr = self.neighbours
         return None if nbr is None else _offsets(self.xyz, nbr)
@@ -111,19 +115,40 @@ class AffineFit:
     fits: bool  # every centre within AFFINE_ULPS of A x + b
 
 
-def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray) -> AffineFit:
-    """Least-squares x -> A x + b from the rest centres to ``moved``, and whether it is exact (to rounding)."""
-    x = rest_xyz.astype(np.float64)
-    y = np.asarray(moved, np.float64)
-    cx, cy = x.mean(axis=0), y.mean(axis=0)
-    xc, yc = x - cx, y - cy
-    cov = xc.T @ xc
-    if len(x) < 4 or np.linalg.cond(cov) > 1e10:  # flat or tiny selection: no reliable fit
+@dataclass
+class CentredRest:
+    """What every affine fit from one rest pose shares (computed once, not once per frame)."""
+
+    cx: np.ndarray  # (3,) mean
+    xc: np.ndarray  # (M, 3) float64 centred
+    cov: np.ndarray  # (3, 3)
+    xmax: float
+    usable: bool  # enough points, not flat
+
+    @staticmethod
+    def of(rest_xyz: np.ndarray) -> "CentredRest":
+        x = rest_xyz.astype(np.float64)
+        cx = x.mean(axis=0) if len(x) else np.zeros(3)
+        xc = x - cx
+        cov = xc.T @ xc
+        usable = len(x) >= 4 and np.linalg.cond(cov) <= 1e10
+        return CentredRest(cx, xc, cov, float(np.abs(x).max()) if len(x) else 0.0, bool(usable))
+
+
+def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | None = None) -> AffineFit:
+    """Least-squares x -> A x + b from the rest centres to ``moved``, and whether it is exact (to rounding).
+    ``centred``: ``CentredRest.of(rest_xyz)``, shared by every frame of a motion."""
+    c = centred or CentredRest.of(rest_xyz)
+    if not c.usable:  # flat or tiny selection: no reliable fit
         return AffineFit(np.eye(3), np.zeros(3), False)
-    A = np.linalg.solve(cov, xc.T @ yc).T
-    b = cy - A @ cx
-    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(np.abs(y).max()), float(np.abs(x).max()), 1e-30)
-    err = np.abs(yc - xc @ A.T).max()
+    y = np.asarray(moved, np.float64)
+    cy = y.mean(axis=0)
+    yc = y - cy
+    A = np.linalg.solve(c.cov, c.xc.T @ yc).T
+    b = cy - A @ c.cx
+    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(np.abs(y).max()), c.xmax, 1e-30)
+    yc -= c.xc @ A.T
+    err = np.abs(yc).max()
     return AffineFit(A, b, bool(err <= tol))
 
 
@@ -169,7 +194,8 @@ class Motion:
         if not self.faithful or self.rest.n == 0 or not moving:
             self._maps, self.kinds = maps, kinds
             return maps
-        fits = {i: fit_affine(self.rest.xyz, self.frames[i]["centers"]) for i in moving}
+        centred = self.rest.centred
+        fits = {i: fit_affine(self.rest.xyz, self.frames[i]["centers"], centred) for i in moving}
         du = dict(zip(moving, self._derivatives(_BASIS[:, 0], moving)))
         general = []
         for i in moving:
