@@ -187,7 +187,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         lo, hi = motion_bounds(rest_xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size) for v in views}
     sv = view_for(scene)
-    plan = None
+    plan, first = None, None
     cells: dict = {}
     done = 0
     for label, ev in evaluated:
@@ -196,16 +196,20 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                 layers = ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
             single = ev.single_rest is not None and len(layers) == 1
-            if lod and single and plan is None and not done:  # checked on the first cell: full and simplified
-                plan = lod_mod.plan_for(sv, ev.single_rest, list(cameras.values()), size, probe=layers[0])
-            for v in views:
+            if lod and single and plan is None and not done:  # checked on the first frame in every view
+                plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
+                                               probe=layers[0])
+            for k, v in enumerate(views):
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
                 simplified = isinstance(plan, lod_mod.LodPlan) and single and \
                     np.array_equal(ev.single_rest.idx, plan.rest.idx)
-                cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
+                if first is not None and done < len(views):
+                    cells[(label, v, j)] = first[k]  # the check's full render of this very cell
+                else:
+                    cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
                 done += 1
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:
