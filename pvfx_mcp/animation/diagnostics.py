@@ -28,6 +28,7 @@ from pvfx_mcp.scene.units import format_metres
 
 from .constraints import FLOOR_TOL_REL, ConstraintResult, centroid_speeds, check_constraints, constraint_times
 from .flicker import AttributeFlicker, measure_flicker
+from .key_times import key_times as pick_key_times
 from .sampling import MAX_POINTS, VISIBLE_ALPHA, FieldSamples, evaluate_samples, sample_times, subsample_index
 
 
@@ -46,6 +47,8 @@ def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: floa
     cen = s.centers[idx].mean(axis=1)  # (k, 3)
     speeds, _ = centroid_speeds(s, idx)
     disp = np.linalg.norm(s.centers[idx] - s.rest_xyz[None], axis=2)  # (k, M)
+    disp_mean = disp.mean(axis=1)  # (k,): a loop ends at rest, so the end alone says nothing moved
+    peak = int(np.argmax(disp_mean))
     below = (s.centers[idx, :, 2] < floor - floor_tol).sum(axis=1)
     col_dev = np.abs(s.colors[idx] - s.rest_rgb[None]).mean(axis=2).mean(axis=1)
     op_mean = s.opacities[idx].mean(axis=1)
@@ -63,6 +66,8 @@ def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: floa
             "bbox_end_min": _r(end_pts.min(axis=0)),
             "bbox_end_max": _r(end_pts.max(axis=0)),
             "moved_from_rest_mean_end": _r(disp[-1].mean()),
+            "moved_from_rest_mean_peak": _r(disp_mean[peak]),
+            "moved_from_rest_peak_time": _r(s.times[idx[peak]]),
             "moved_from_rest_max_end": _r(disp[-1].max()),
             "moved_from_rest_max": _r(disp.max()),
             "below_floor_max": int(below.max()),
@@ -73,6 +78,7 @@ def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: floa
             "mean_end": _r(s.colors[i1].mean(axis=0)),
             "change_from_rest_end": _r(col_dev[-1]),
             "change_from_rest_max": _r(col_dev.max()),
+            "change_from_rest_peak_time": _r(s.times[idx[int(np.argmax(col_dev))]]),
         },
         "opacities": {
             "mean_start": _r(op_mean[0]),
@@ -99,6 +105,7 @@ class Diagnostics:
     skipped_times: tuple[float, ...] = ()  # the call's field-time budget ran out before these (see sampling)
     flicker_skipped: bool = False  # ... or before the flicker check
     evaluated_times: tuple[float, ...] = ()
+    key_times: tuple[float, ...] = ()  # where it changes most, most informative first (``key_times``)
 
     @property
     def ok(self) -> bool:
@@ -117,6 +124,7 @@ class Diagnostics:
             "constraints": [c.to_dict() for c in self.constraints],
             "flicker": {k: v.to_dict() for k, v in self.flicker.items()},
             "ok": self.ok,
+            "key_times": list(self.key_times),
             "partial": bool(self.skipped_times) or self.flicker_skipped,
             "skipped_times": [round(t, 3) for t in self.skipped_times],
             **({"evaluated_times": [round(t, 3) for t in self.evaluated_times], "flicker_checked": False}
@@ -147,14 +155,16 @@ class Diagnostics:
                 lines.append(
                     f"  centres: centroid {fmt(c['centroid_start'])} -> {fmt(c['centroid_end'])}, path {length(c['centroid_path_length'])},"
                     f" {speeds(c['centroid_speed_mean'], c['centroid_speed_max'])};"
-                    f" points moved mean {length(c['moved_from_rest_mean_end'])} max {length(c['moved_from_rest_max'])};"
+                    f" points moved mean {length(c['moved_from_rest_mean_end'])} at the end,"
+                    f" peak mean {length(c['moved_from_rest_mean_peak'])} at t={c['moved_from_rest_peak_time']:g} s,"
+                    f" max {length(c['moved_from_rest_max'])};"
                     f" bbox end {fmt(c['bbox_end_min'])}..{fmt(c['bbox_end_max'])}"
                 )
                 if c["below_floor_max"]:
                     lines.append(f"  BELOW FLOOR: up to {c['below_floor_max']} points (from t={c['below_floor_first_time']} s)")
             if "colors" in self.changed:
                 lines.append(
-                    f"  colours: mean {fmt(col['mean_start'])} -> {fmt(col['mean_end'])}, change from rest end {col['change_from_rest_end']:.3f} max {col['change_from_rest_max']:.3f}"
+                    f"  colours: mean {fmt(col['mean_start'])} -> {fmt(col['mean_end'])}, change from rest end {col['change_from_rest_end']:.3f} max {col['change_from_rest_max']:.3f} (t={col['change_from_rest_peak_time']:g} s)"
                 )
             if "opacities" in self.changed:
                 lines.append(
@@ -176,6 +186,9 @@ class Diagnostics:
         for p in self.phases:
             out += block(f"phase {p['index']} {p['start']:g}-{p['end']:g} s '{p['title']}'", p)
         out += block("overall", self.overall)
+        if self.key_times:
+            out.append("key times (most unlike rest and each other; render_snapshots' default): "
+                       + ", ".join(f"{t:g}" for t in sorted(self.key_times)) + " s")
         for c in self.constraints:
             out.append(f"constraint {c.kind} [{c.description}]: {c.message}")
         for f in self.flicker.values():
@@ -205,6 +218,7 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
         duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
         floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},
         skipped_times=s.skipped_times, evaluated_times=tuple(float(t) for t in s.times),
+        key_times=tuple(pick_key_times(s, plan.phases if plan is not None else ())),
     )
 
 

@@ -24,6 +24,7 @@ from pvfx_mcp.executor.budget import FieldBudgetExceeded
 
 SAMPLES_PER_PHASE = 12
 SAMPLES_WITHOUT_PLAN = 24
+EVEN_GRID = 24  # steps of the even grid every clip gets (duration / 24: 1/6 s on a 4 s clip)
 MAX_POINTS = 20_000
 SUBSAMPLE_SEED = 0
 VISIBLE_ALPHA = 0.05  # a Gaussian with opacity below this counts as invisible
@@ -68,8 +69,11 @@ class FieldSamples:
 
 
 def sample_times(duration: float, phases=None, extra: Sequence[float] = (), per_phase: int = SAMPLES_PER_PHASE) -> np.ndarray:
-    """Sorted unique times: ``per_phase`` evenly spaced in each phase (boundaries included), 0, the end, ``extra``."""
+    """Sorted unique times: ``per_phase`` evenly spaced in each phase (boundaries included), an even grid over
+    the clip, 0, the end, ``extra``."""
     ts = [0.0, float(duration), *map(float, extra)]
+    # an even grid over the clip too: a long phase's 12 samples alone miss the extremes of a fast sway
+    ts.extend(np.linspace(0.0, duration, EVEN_GRID + 1).tolist())
     if phases:
         for p in phases:
             ts.extend(np.linspace(p.start, p.end, per_phase).tolist())

@@ -50,3 +50,28 @@ def tint(
         edge = outline(weight[..., 0] > 0.5, outline_width)
         out[edge] = col
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+DIFFERENCE_LEVEL = 12.0  # mean channel change (0-255) below which a pixel counts as unchanged (JPEG noise)
+
+
+def difference_from_rest(frame: np.ndarray, rest: np.ndarray, colour: tuple[int, int, int] = (255, 0, 200),
+                         rest_colour: tuple[int, int, int] = (0, 170, 255)) -> np.ndarray:
+    """``frame`` with what changed from ``rest`` tinted (strength grows with the change) and the changed
+    region outlined: small motions a 224 px cell hides become visible."""
+    f, r = np.asarray(frame), np.asarray(rest)
+    if f.shape != r.shape:
+        raise ValueError(f"frame {f.shape} and rest {r.shape} differ in shape")
+    change = np.abs(f.astype(np.float32) - r.astype(np.float32)).mean(axis=2)
+    weight = np.clip((change - DIFFERENCE_LEVEL) / 48.0, 0.0, 1.0)
+    out = tint(f, weight, colour, strength=0.7, outline_width=0)
+    edge = outline(change > DIFFERENCE_LEVEL, 1)
+    out[edge] = rest_colour
+    return out
+
+
+def onion_skin(frames: list[np.ndarray]) -> np.ndarray:
+    """All ``frames`` of one view ghosted into one image (their mean): the path of a motion at a glance."""
+    if not frames:
+        raise ValueError("onion_skin needs at least one frame")
+    return np.clip(np.mean([np.asarray(f, np.float32) for f in frames], axis=0) + 0.5, 0, 255).astype(np.uint8)

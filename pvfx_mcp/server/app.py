@@ -292,19 +292,23 @@ def build_server(studio_factory) -> MCPServer:
         animation_id: str | None = None,
         scene_id: Annotated[str | None, Field(description="render a scene (no animation)")] = None,
         hypotheses: Annotated[list[str] | None, Field(max_length=8, description="default: all (up to 4)")] = None,
-        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: phase bounds")] = None,
+        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: where it moves "
+                                                   "most (the diagnostics' key times, one inside every phase)")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
         size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
         version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,
         selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection (id or "
                                                                 "name)")] = None,
+        overlay: Annotated[Literal["difference", "onion"] | None, Field(
+            description="difference: tint what changed from the rest pose (small motions); onion: add a cell per "
+                        "row with all times ghosted")] = None,
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
         sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
-            owner=owner_of(ctx), progress=None)
+            owner=owner_of(ctx), progress=None, overlay=overlay)
         return content_blocks(info, images)
 
     @tool("Score a hypothesis", WRITE)

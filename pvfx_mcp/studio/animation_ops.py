@@ -8,6 +8,7 @@ import numpy as np
 
 from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
@@ -111,7 +112,7 @@ class AnimationOps:
         partial and ``field_time`` says which times were evaluated."""
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        dry_times = self.default_times(anim)
+        dry_times = self.dry_run_times(anim)
         with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
@@ -186,7 +187,9 @@ class AnimationOps:
             raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
         return best.name
 
-    def default_times(self, anim: Animation, count: int = 5) -> list[float]:
+    @staticmethod
+    def dry_run_times(anim: Animation, count: int = 5) -> list[float]:
+        """The phase bounds (where shapes and errors change), topped up evenly: set_field's dry run."""
         plan = anim.current_plan
         marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
         if len(marks) < count:
@@ -197,12 +200,29 @@ class AnimationOps:
             marks = [marks[i] for i in idx]
         return [round(float(m), 3) for m in marks]
 
+    def default_times(self, anim: Animation, versions: Sequence | None = None, count: int = 5) -> list[float]:
+        """Where the motion is: the rendered versions' key times from their diagnostics (the states most
+        unlike rest and each other, one inside every phase), else times inside the phases."""
+        plan = anim.current_plan
+        if versions is None:
+            versions = [h.current_version() for h in anim.hypotheses.values() if h.versions]
+        lists = []
+        for ver in versions:
+            d = (ver.diagnostics or {}) if ver is not None and ver.plan_revision == anim.plan_revision else {}
+            if d.get("key_times"):
+                lists.append([float(t) for t in d["key_times"]])
+        if lists:
+            return key_times_mod.merged(lists, count)
+        return sorted(key_times_mod.interior_times(plan.duration, plan.phases, count))
+
     def render_snapshots(self, animation_id: str | None = None, scene_id: str | None = None,
                          hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
-                         progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
-        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells."""
+                         progress: Progress = nop_progress, should_stop=None,
+                         overlay: str | None = None) -> tuple[dict, list[ImageOut]]:
+        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells.
+        ``overlay``: "difference" (changes from rest tinted) or "onion" (a cell per row with all times)."""
         progress = progress or nop_progress
         should_stop = should_stop or (lambda: False)
         views = list(views or ["front"])
@@ -223,21 +243,25 @@ class AnimationOps:
             raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
         if version is not None and len(names) != 1:
             raise InvalidArgument("`version` needs exactly one hypothesis")
-        programs = []
+        programs, rendered = [], []
         for name in names:
             hyp, ver, program = self._program_for(anim, name, version)
             programs.append((f"{hyp.name} v{ver.number}", program))
-        t_list = [float(t) for t in (times if times else self.default_times(anim))]
+            rendered.append(ver)
+        t_list = [float(t) for t in (times if times else self.default_times(anim, rendered))]
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
                 raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
-        if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
+        if overlay not in snapshots.OVERLAYS:
+            raise InvalidArgument(f"unknown overlay {overlay!r}; overlays: difference, onion")
+        if (len(t_list) + (overlay == "onion")) * len(views) * len(programs) > snapshots.MAX_CELLS:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
         scene, mask = self._evaluation_inputs(anim, owner)
         image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
                                                 duration=anim.duration, seed=anim.seed, progress=progress,
-                                                title=anim.description, should_stop=should_stop)
+                                                title=anim.description, should_stop=should_stop,
+                                                overlay=overlay)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,

@@ -18,6 +18,7 @@ import numpy as np
 
 from pvfx_mcp.errors import PvfxError
 from pvfx_mcp.imaging import EncodedImage, encode_for_client
+from pvfx_mcp.imaging.highlight import difference_from_rest, onion_skin
 from pvfx_mcp.renderer.timing import stage
 from pvfx_mcp.scene import Scene
 
@@ -29,6 +30,7 @@ from .sheet import SheetMap, view_sheet
 from .words import view_caption
 
 MAX_CELLS = 36
+OVERLAYS = (None, "difference", "onion")
 # A whole tool result stays under ~1 MB of base64 (Claude Desktop's cap).
 RESULT_IMAGE_BUDGET = 700_000
 
@@ -107,24 +109,39 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
 def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                     progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
-                    lod: bool = True):
+                    lod: bool = True, overlay: str | None = None):
     """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
 
     ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
     result says what was simplified and the error measured); exports never do.
+    ``overlay``: "difference" tints what differs from the rest pose in every cell; "onion" adds a cell per
+    row with all its times ghosted together.
     """
+    if overlay not in OVERLAYS:
+        raise PvfxError(f"unknown overlay {overlay!r}; overlays: {', '.join(o for o in OVERLAYS if o)}")
     frames = animation_frames(scene, mask, programs, executor, times, views, size, duration, seed, progress,
                               should_stop, lod)
     times = [float(t) for t in times]
+    rest = {v: view_for(scene).image(frames.cameras[v]) for v in views} if overlay == "difference" else {}
     images, labels, cams = [], [], []
     for label in frames.labels:
         for v in views:
+            row = [frames.cells[(label, v, j)] for j in range(len(times))]
             for j, t in enumerate(times):
-                images.append(frames.cells[(label, v, j)])
-                labels.append(f"{label} · {v} · t={t:g}s")
+                images.append(difference_from_rest(row[j], rest[v]) if rest else row[j])
+                labels.append(f"{label} · {v} · t={t:g}s" + (" · vs rest" if rest else ""))
                 cams.append(frames.cameras[v])
-    image = _sheet(images, labels, cams, len(times), title[:120], f"{title[:60]}: {len(images)} frames")
-    meta = {"cells": len(images), "layout": "rows = hypothesis x view, columns = time", **frames.facts}
+            if overlay == "onion":
+                images.append(onion_skin(row))
+                labels.append(f"{label} · {v} · all times")
+                cams.append(frames.cameras[v])
+    columns = len(times) + (overlay == "onion")
+    image = _sheet(images, labels, cams, columns, title[:120], f"{title[:60]}: {len(images)} frames")
+    layout = "rows = hypothesis x view, columns = time" + (", last column = all times ghosted" if overlay == "onion"
+                                                           else "")
+    meta = {"cells": len(images), "layout": layout, **frames.facts}
+    if overlay == "difference":
+        meta["overlay"] = "magenta = changed from the rest pose (stronger = more), blue outline = where it changed"
     return image, meta
 
 
