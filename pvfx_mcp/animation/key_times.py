@@ -6,9 +6,9 @@ moving. From the diagnostics' samples (``sampling.FieldSamples``) this picks,
 greedily, the sample time whose state (centres relative to the selection's
 size, colours, opacities) is farthest from every state already chosen,
 starting from t=0; first one inside every phase, then the extremes (local
-maxima of the change from rest), then any sample: a sway gets both extremes
-(and its later swings), a rise its top, a colour cycle its most different
-hues. ``interior_times`` is the fallback without samples (no diagnostics
+maxima of the change from rest) not shown yet, then any sample: a sway gets
+both extremes, a rise its top and the way up, a colour cycle its most
+different hues. ``interior_times`` is the fallback without samples (no diagnostics
 yet): inside the phases, never only their bounds.
 """
 
@@ -21,6 +21,7 @@ from .sampling import FieldSamples, subsample_index
 STATE_POINTS = 2000  # points compared per state (a fixed subsample of the diagnostics' points)
 TIME_TIE = 1e-3  # a little time spacing breaks ties when nothing moves
 DEFAULT_COUNT = 5
+DUPLICATE = 0.05  # an extreme this close (share of the largest change from rest) to a chosen state is not new
 
 
 def _states(s: FieldSamples) -> tuple[np.ndarray, np.ndarray]:
@@ -69,24 +70,25 @@ def key_times(s: FieldSamples, phases=(), count: int = DEFAULT_COUNT) -> list[fl
         if not len(inside) or any(p.start < s.times[c] < p.end for c in chosen):
             continue
         add(int(inside[np.argmax(nearest[inside])]))
-    # then the extremes (local maxima of the change from rest: both ends of a sway, the top of a rise), then
-    # anything, always the candidate farthest from what is chosen
-    for pool in (_extremes(change), np.arange(T)):
+    # then the extremes (where the change from rest peaks: both ends of a sway, the top of a rise) unless one
+    # like it is shown already, then any sample; always the candidate farthest from what is chosen
+    same = DUPLICATE * float(change.max())
+    for pool, floor in ((_extremes(change), same), (np.arange(T), -1.0)):
         while len(chosen) < min(count, T):
             left = np.setdiff1d(pool, chosen)
-            if not len(left):
+            if not len(left) or nearest[left].max() <= floor:
                 break
             add(int(left[np.argmax(nearest[left])]))
     return [round(float(s.times[k]), 3) for k in chosen]
 
 
 def _extremes(change: np.ndarray) -> np.ndarray:
-    """Sample indices where the change from rest peaks (plateaus included), ignoring noise-level peaks."""
+    """Sample indices where the change from rest peaks (a plateau by its first sample), ignoring noise."""
     if not len(change) or change.max() <= 0:
         return np.zeros(0, np.int64)
     prev = np.concatenate([[-np.inf], change[:-1]])
     nxt = np.concatenate([change[1:], [-np.inf]])
-    return np.flatnonzero((change >= prev) & (change >= nxt) & (change > 0.1 * change.max()))
+    return np.flatnonzero((change > prev) & (change >= nxt) & (change > 0.1 * change.max()))
 
 
 def interior_times(duration: float, phases=(), count: int = DEFAULT_COUNT) -> list[float]:

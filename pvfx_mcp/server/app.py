@@ -302,13 +302,17 @@ def build_server(studio_factory) -> MCPServer:
         overlay: Annotated[Literal["difference", "onion"] | None, Field(
             description="difference: tint what changed from the rest pose (small motions); onion: add a cell per "
                         "row with all times ghosted")] = None,
+        margin: Annotated[float | None, Field(ge=0, le=4, description="room around where the object goes over the "
+                                                                      "clip, a fraction of it (default 0.2)")] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
-        sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
+        sheet (JPEG, rows = hypothesis x view, columns = time). Each view frames where the object goes over the
+        whole clip, the same for every cell of a row. Look at it, then score each hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
-            owner=owner_of(ctx), progress=None, overlay=overlay)
+            owner=owner_of(ctx), progress=None, overlay=overlay, margin=margin, zoom=zoom)
         return content_blocks(info, images)
 
     @tool("Score a hypothesis", WRITE)
@@ -331,12 +335,14 @@ def build_server(studio_factory) -> MCPServer:
         feedback: Annotated[str | None, Field(max_length=4000, description="the user's words, for "
                                                                            "conversational refinement")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=4)] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Everything needed to improve a hypothesis: description, plan, current code, diagnostics, fresh frames
         and the refinement instructions (automatic, or following the user's `feedback`). Submit the rewrite with
         set_field(..., parent_version=N) so it becomes a child version."""
         out, images = await run_blocking(ctx, studio_of(ctx).refine, animation_id, hypothesis=hypothesis,
-                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None)
+                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None,
+                                         zoom=zoom)
         return content_blocks(out, images)
 
     @tool("Diagnose a version", READ)

@@ -220,7 +220,8 @@ class AnimationOps:
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
                          progress: Progress = nop_progress, should_stop=None,
-                         overlay: str | None = None) -> tuple[dict, list[ImageOut]]:
+                         overlay: str | None = None, margin: float | None = None,
+                         zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
         """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells.
         ``overlay``: "difference" (changes from rest tinted) or "onion" (a cell per row with all times)."""
         progress = progress or nop_progress
@@ -252,6 +253,7 @@ class AnimationOps:
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
                 raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
+        snapshots.framing_margin(margin, zoom)  # a clear error before any work
         if overlay not in snapshots.OVERLAYS:
             raise InvalidArgument(f"unknown overlay {overlay!r}; overlays: difference, onion")
         if (len(t_list) + (overlay == "onion")) * len(views) * len(programs) > snapshots.MAX_CELLS:
@@ -261,7 +263,7 @@ class AnimationOps:
         image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
                                                 duration=anim.duration, seed=anim.seed, progress=progress,
                                                 title=anim.description, should_stop=should_stop,
-                                                overlay=overlay)
+                                                overlay=overlay, margin=margin, zoom=zoom)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
@@ -291,13 +293,15 @@ class AnimationOps:
 
     def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
-               progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
+               progress: Progress = nop_progress, should_stop=None, overlay: str | None = None,
+               margin: float | None = None, zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
         hyp, ver, _ = self._program_for(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
-                                             size=size, owner=owner, progress=progress, should_stop=should_stop)
+                                             size=size, owner=owner, progress=progress, should_stop=should_stop,
+                                             overlay=overlay, margin=margin, zoom=zoom)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),

@@ -16,7 +16,7 @@ from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio.entries import ImageOut
 from pvfx_mcp.view import snapshots as _views
 from pvfx_mcp.view.canvas import sh_transform  # noqa: F401
-from pvfx_mcp.view.framing import VIEW_NAMES, check_view, motion_bounds, robust_bounds, view_camera  # noqa: F401
+from pvfx_mcp.view.framing import VIEW_NAMES, check_view, framing_margin, motion_bounds, robust_bounds, view_camera  # noqa: F401,E501
 from pvfx_mcp.view.snapshots import MAX_CELLS, OVERLAYS, RESULT_IMAGE_BUDGET, RenderCancelled, SheetImage  # noqa: F401
 from pvfx_mcp.view.sheet import SheetMap
 
@@ -48,8 +48,9 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
 
 def animation_sheet(scene: Scene, mask: np.ndarray, programs, executor, times, views, size: int, duration: float,
                     seed: int, progress=lambda *a: None, title: str = "", should_stop=lambda: False,
-                    lod: bool = True, overlay: str | None = None) -> tuple[ImageOut, dict]:
+                    lod: bool = True, overlay: str | None = None, margin: float | None = None,
+                    zoom: float | None = None) -> tuple[ImageOut, dict]:
     img, meta = _views.animation_sheet(scene, mask, programs, executor, times, views, size, duration, seed,
                                        progress=progress, title=title, should_stop=should_stop, lod=lod,
-                                       overlay=overlay)
+                                       overlay=overlay, margin=framing_margin(margin, zoom))
     return image_out(img), meta

@@ -42,21 +42,38 @@ def robust_bounds(points: np.ndarray, q: float = 0.5, min_points: int = 200) -> 
     return np.percentile(s, q, axis=0), np.percentile(s, 100.0 - q, axis=0)
 
 
-def motion_bounds(rest: np.ndarray, moved: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """What to frame for an animation: the rest pose plus where most of it goes.
+MOTION_Q = 2.0  # per-frame percentiles framed: the 2-98th (a few far pieces of debris do not shrink the rest)
 
-    The 10-90th percentiles of the sampled positions follow an object that
-    travels (its whole path is dense) but not the few far-flung pieces of an
-    explosion, which would shrink the object to a speck.
+
+def motion_bounds(rest: np.ndarray, moved: list[np.ndarray], q: float = MOTION_Q) -> tuple[np.ndarray, np.ndarray]:
+    """What to frame for an animation: the union over the clip of where the animated selection goes.
+
+    Each sampled frame contributes the box between its q-th and (100-q)-th percentiles per axis, so a
+    selection that rises, tips or spreads (smoke) stays in frame at every time, while the few far-flung
+    pieces of an explosion or stray Gaussians of a loose selection do not shrink it to a speck.
     """
     lo, hi = robust_bounds(rest)
     if moved:
-        per = max(1, BOUNDS_SAMPLE // len(moved))
-        pts = np.concatenate([_sample(np.asarray(m), per) for m in moved])
-        if len(pts) >= 200:
-            mlo, mhi = np.percentile(pts, 10, axis=0), np.percentile(pts, 90, axis=0)
-            lo, hi = np.minimum(lo, mlo), np.maximum(hi, mhi)
+        per = max(200, BOUNDS_SAMPLE // len(moved))
+        for m in moved:
+            pts = _sample(np.asarray(m), per)
+            if len(pts) < 20:
+                continue
+            flo, fhi = robust_bounds(pts, q=q, min_points=200)
+            lo, hi = np.minimum(lo, flo), np.maximum(hi, fhi)
     return lo, hi
+
+
+def framing_margin(margin: float | None = None, zoom: float | None = None) -> float:
+    """The camera's margin factor from a user's ``margin`` (room around what is framed, as a fraction of it;
+    default 0.2) and ``zoom`` (> 1 closer, < 1 farther)."""
+    m = FRAME_MARGIN - 1.0 if margin is None else float(margin)
+    z = 1.0 if zoom is None else float(zoom)
+    if not (np.isfinite(m) and 0.0 <= m <= 4.0):
+        raise InvalidArgument(f"margin must be between 0 and 4 (a fraction of what is framed), got {margin}")
+    if not (np.isfinite(z) and 0.1 <= z <= 10.0):
+        raise InvalidArgument(f"zoom must be between 0.1 and 10 (> 1 closer), got {zoom}")
+    return (1.0 + m) / z
 
 
 def view_camera(view: str, lo, hi, width: int, height: int | None = None, margin: float = FRAME_MARGIN,

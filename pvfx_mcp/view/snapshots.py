@@ -24,7 +24,7 @@ from pvfx_mcp.scene import Scene
 
 from . import lod as lod_mod
 from .canvas import BACKGROUND, view_for
-from .framing import motion_bounds, robust_bounds, view_camera
+from .framing import FRAME_MARGIN, motion_bounds, robust_bounds, view_camera
 from .layer import moved_layer
 from .sheet import SheetMap, view_sheet
 from .words import view_caption
@@ -109,7 +109,7 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
 def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                     progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
-                    lod: bool = True, overlay: str | None = None):
+                    lod: bool = True, overlay: str | None = None, margin: float = FRAME_MARGIN):
     """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
 
     ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
@@ -120,7 +120,7 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
     if overlay not in OVERLAYS:
         raise PvfxError(f"unknown overlay {overlay!r}; overlays: {', '.join(o for o in OVERLAYS if o)}")
     frames = animation_frames(scene, mask, programs, executor, times, views, size, duration, seed, progress,
-                              should_stop, lod)
+                              should_stop, lod, margin)
     times = [float(t) for t in times]
     rest = {v: view_for(scene).image(frames.cameras[v]) for v in views} if overlay == "difference" else {}
     images, labels, cams = [], [], []
@@ -153,11 +153,31 @@ class AnimationFrames:
     facts: dict
 
 
+CLIP_PROBES = 9  # times the framing samples over the whole clip
+CLIP_POINTS = 20_000  # of the selection's Gaussians (a fixed subsample)
+
+
+def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.ndarray]:
+    """Where (a subsample of) the selection's centres go at a few times over the whole clip."""
+    from pvfx_mcp.animation.apply import frozen_inputs
+    from pvfx_mcp.animation.sampling import subsample_index
+
+    if "centers" not in getattr(program, "functions", ()):
+        return []
+    keep = subsample_index(rest.n, CLIP_POINTS)
+    xyz, rgb, alpha = frozen_inputs(rest.rest.subset(keep)) if len(keep) < rest.n else (rest.xyz, rest.rgb,
+                                                                                        rest.alpha)
+    probes = np.linspace(0.0, float(duration), CLIP_PROBES).tolist()
+    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"})
+    return [f["centers"] for f in frames if "centers" in f]
+
+
 def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                      times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                      progress: Progress = _no_progress, should_stop: ShouldStop = _never,
-                     lod: bool = True) -> AnimationFrames:
-    """Every cell of an animation sheet, each hypothesis's fields evaluated once for all times and views."""
+                     lod: bool = True, margin: float = FRAME_MARGIN) -> AnimationFrames:
+    """Every cell of an animation sheet, each hypothesis's fields evaluated once for all times and views.
+    Every view's camera frames where the selection goes over the whole clip (``margin``: its margin factor)."""
     from pvfx_mcp.animation.motion import Motion, RestPose
 
     times = [float(t) for t in times]
@@ -172,8 +192,10 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
             motions.append((label, Motion(rest, program, executor, times, duration, seed)))
     with stage("framing"):
         moved = [f["centers"] for _, m in motions for f in m.frames if "centers" in f]
+        for _, program in programs:  # the whole clip, not only the times shown: every cell frames the same
+            moved += clip_path(rest, program, executor, duration, seed)
         lo, hi = motion_bounds(rest.xyz, moved)
-        cameras = {v: view_camera(v, lo, hi, size) for v in views}
+        cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
     plan = None
     cells: dict = {}

@@ -51,7 +51,7 @@ def test_one_phase_sway_is_rendered_and_reported_where_it_moves(studio):
     times = info["times"]
     assert times[0] == 0.0 and len(times) == 5
     swing = [abs(np.sin(np.pi * t)) for t in times[1:]]
-    assert min(swing) > 0.7, times
+    assert min(swing) > 0.3 and sorted(swing)[-2] > 0.95, times  # no zero crossing; both extremes
     # both directions of the sway are shown
     assert {np.sign(np.sin(np.pi * t)) for t in times[1:]} == {-1.0, 1.0}, times
     # refine renders at the same key times (not whole seconds)
