@@ -224,18 +224,23 @@ def build_server(studio_factory) -> MCPServer:
         tolerance: Annotated[float | None, Field(gt=0, le=1, description="colour distance (0-1)")] = None,
         view: ViewName | None = None,
         pixel: Annotated[list[float] | None, Field(min_length=2, max_length=2,
-                                                   description="[u, v] in a render_snapshots image of this "
-                                                               "scene from `view` at `size`")] = None,
+                                                   description="pick_pixel: [x, y] in the image you were shown "
+                                                               "(`sheet`); with `cell`, from that cell's top-left")] = None,
+        sheet: Annotated[str | None, Field(max_length=40, description="pick_pixel: the sheet_id of that image (a "
+                                                                      "render or selection preview)")] = None,
+        cell: Annotated[int | None, Field(ge=0, le=64, description="pick_pixel: a cell of the sheet (0-based, "
+                                                                   "in reading order)")] = None,
         size: Annotated[int, Field(ge=64, le=1024)] = 320,
         name: Annotated[str | None, Field(max_length=80)] = None,
     ) -> ImageResult:
         """Refine a selection into a new one: grow/shrink by distance, drop outliers, keep the largest connected
-        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel picked on a
-        rendered view. Returns the new selection with a preview."""
+        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel of an image
+        you were shown (pick_pixel with its sheet_id; without `sheet`, [u, v] of a bare `view` render at `size`).
+        Returns the new selection with a preview."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).refine_selection, selection_id, action, distance=distance, box_min=box_min,
             box_max=box_max, gaussian_id=gaussian_id, tolerance=tolerance, view=view, pixel=pixel, size=size,
-            name=name, owner=owner_of(ctx))
+            name=name, owner=owner_of(ctx), sheet=sheet, cell=cell)
         return content_blocks(info, images)
 
     # ------------------------------------------------------------------ animation

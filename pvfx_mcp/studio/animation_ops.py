@@ -237,7 +237,8 @@ class AnimationOps:
             image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress,
                                            should_stop=should_stop)
             self._save_render(scene_id, image)
-            return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
+            return self.shown({"scene_id": scene_id, "views": views, "width": image.width, "height": image.height},
+                              image, scene_id, owner), [image]
         anim = self.animation(animation_id, owner)
         names = list(hypotheses or [h for h, hyp in anim.hypotheses.items() if hyp.versions][:4])
         if not names:
@@ -269,7 +270,7 @@ class AnimationOps:
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
                 "next": "score(animation_id, hypothesis, score 0-100, critique) for each hypothesis"}
-        return info, [image]
+        return self.shown(info, image, anim.scene_id, owner), [image]
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:

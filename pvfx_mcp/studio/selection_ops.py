@@ -77,6 +77,8 @@ class SelectionOps:
         if info["count"] == 0:
             info["warning"] = "the selection is empty: widen the box, check the label, or use find_objects"
         images = [snapshots.selection_preview(scene, sel.mask(scene.cloud.n), size=size)] if preview and info["count"] else []
+        for img in images:
+            self.shown(info, img, sel.scene_id, owner)
         return info, images
 
     def select(self, scene_id: str, *, all: bool = False, label: str | None = None, candidate: int | None = None,
@@ -154,10 +156,12 @@ class SelectionOps:
 
     def refine_selection(self, selection_id: str, action: str, *, distance=None, box_min=None, box_max=None,
                          gaussian_id=None, tolerance=None, view=None, pixel=None, size: int = 320,
-                         name: str | None = None, owner: str = LOCAL_OWNER) -> tuple[dict, list[ImageOut]]:
+                         name: str | None = None, owner: str = LOCAL_OWNER, sheet: str | None = None,
+                         cell: int | None = None) -> tuple[dict, list[ImageOut]]:
         from pvfx_mcp import selection as S
         from pvfx_mcp.selection import refine as R
 
+        picked = None
         sel = self.selection_ref(selection_id, owner)
         scene = self.scene(sel.scene_id, owner)
         cloud = scene.cloud
@@ -184,11 +188,21 @@ class SelectionOps:
             new = mask | similar if action == "add_similar_color" else mask & ~similar
         elif action == "pick_pixel":
             need(pixel, "pixel")
-            v = view or "front"
-            snapshots.check_view(v)
-            lo, hi = snapshots.robust_bounds(cloud.means)
-            camera = snapshots.view_camera(v, lo, hi, size)
-            new = mask | R.pick_pixel(cloud, camera, pixel[0], pixel[1], sh_dir_transform=snapshots.sh_transform(scene))
+            if sheet is not None:  # a pixel of the image the caller saw, through the sheet's layout
+                sheet_scene, camera, u, v, picked = self.sheets.camera_pixel(owner, sheet, pixel, cell)
+                if sheet_scene != sel.scene_id:
+                    raise InvalidArgument(f"{sheet} shows scene {sheet_scene}, not this selection's {sel.scene_id}")
+            elif cell is not None:
+                raise InvalidArgument("`cell` needs `sheet` (the sheet_id of the image you were shown)")
+            else:  # a bare camera image of the scene from `view` at `size`
+                snapshots.check_view(view or "front")
+                lo, hi = snapshots.robust_bounds(cloud.means)
+                camera = snapshots.view_camera(view or "front", lo, hi, size)
+                u, v = pixel[0], pixel[1]
+            hit = R.pick_pixel(cloud, camera, u, v, sh_dir_transform=snapshots.sh_transform(scene))
+            if not hit.any():
+                raise InvalidArgument(f"pixel {list(pixel)} shows only background: pick a pixel on the object")
+            new = mask | hit
         else:
             raise InvalidArgument(f"unknown action {action!r}")
         recipe = f"{sel.name}: {action}"
@@ -196,6 +210,8 @@ class SelectionOps:
                                  forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
+        if picked is not None:
+            info["picked"] = {**picked, "gaussians": int(hit.sum())}
         return info, images
 
 

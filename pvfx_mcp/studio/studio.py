@@ -45,6 +45,9 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
         self.executor = executor or FieldExecutor(timeout_s=field_timeout_s)
         self.registry = Registry(workspace)
         self.registry.restore()
+        from pvfx_mcp.studio.sheets import SheetBook
+
+        self.sheets = SheetBook()  # the images callers were shown, for pick_pixel
         from pvfx_mcp.export.jobs import JobRunner
 
         # Job records live in the workspace: after a restart job_status still knows them.
@@ -72,6 +75,13 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
     # ------------------------------------------------------------------ renders
     def _save_render(self, object_id: str, image: "ImageOut") -> None:
         self.workspace.save_render(f"{object_id}.jpg", image.data)
+
+    def shown(self, info: dict, image: "ImageOut", scene_id: str, owner: str) -> dict:
+        """``info`` with the image's ``sheet_id`` (pick_pixel maps a pixel of it back to a camera)."""
+        sid = self.sheets.remember(owner, scene_id, image.sheet_map)
+        if sid is not None:
+            info["sheet_id"] = sid
+        return info
 
     def latest_render(self, object_id: str, owner: str = LOCAL_OWNER) -> bytes | None:
         """The latest contact sheet of a scene or animation the caller may see (None: none yet)."""

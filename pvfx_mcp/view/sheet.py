@@ -23,6 +23,7 @@ class SheetCell:
     label: str
     camera: Camera | None  # None: not a render (e.g. a blank)
     box: Box  # where the cell's image sits on the sheet (sheet pixels)
+    frame_time: float | None = None  # an animation frame at this time (its Gaussians are not at rest)
 
 
 @dataclass
@@ -38,6 +39,13 @@ class SheetMap:
         self.shown_width, self.shown_height = int(width), int(height)
         return self
 
+    def shown_box(self, index: int) -> tuple[float, float, float, float]:
+        """(x, y, w, h) of cell ``index`` in the image the client saw."""
+        sw, sh = self.shown_width or self.width, self.shown_height or self.height
+        b = self.cells[index].box
+        fx, fy = sw / self.width, sh / self.height
+        return b.x * fx, b.y * fy, b.w * fx, b.h * fy
+
     def to_camera(self, x: float, y: float) -> tuple[int, float, float]:
         """(cell index, u, v): pixel (x, y) of the image the client saw, in the camera of the cell under it."""
         sw, sh = self.shown_width or self.width, self.shown_height or self.height
@@ -52,8 +60,11 @@ class SheetMap:
 
 
 def view_sheet(images: Sequence[np.ndarray], labels: Sequence[str], cameras: Sequence[Camera | None],
-               columns: int | None = None, title: str | None = None) -> tuple[np.ndarray, SheetMap]:
-    """Lay out rendered views as one sheet and remember where each one went."""
+               columns: int | None = None, title: str | None = None,
+               frame_times: Sequence[float | None] | None = None) -> tuple[np.ndarray, SheetMap]:
+    """Lay out rendered views as one sheet and remember where each one went (``frame_times``: the
+    animation time each cell shows, None for the scene at rest)."""
     sheet, layout, placed = laid_out_sheet(list(zip(images, labels)), columns=columns, title=title)
-    cells = tuple(SheetCell(lbl, cam, box) for lbl, cam, box in zip(labels, cameras, placed))
+    frame_times = list(frame_times) if frame_times is not None else [None] * len(labels)
+    cells = tuple(SheetCell(lbl, cam, box, ft) for lbl, cam, box, ft in zip(labels, cameras, placed, frame_times))
     return sheet, SheetMap(layout.width, layout.height, cells)

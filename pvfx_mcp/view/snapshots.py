@@ -63,9 +63,9 @@ def encode(sheet: np.ndarray, caption: str, sheet_map: SheetMap, budget: int = R
     return SheetImage(caption, enc, sheet_map.shown(enc.width, enc.height))
 
 
-def _sheet(images, labels, cameras, columns, title, caption) -> SheetImage:
+def _sheet(images, labels, cameras, columns, title, caption, frame_times=None) -> SheetImage:
     with stage("encoding"):
-        sheet, smap = view_sheet(images, labels, cameras, columns=columns, title=title)
+        sheet, smap = view_sheet(images, labels, cameras, columns=columns, title=title, frame_times=frame_times)
     return encode(sheet, caption, smap)
 
 
@@ -123,7 +123,7 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
                               should_stop, lod, margin)
     times = [float(t) for t in times]
     rest = {v: view_for(scene).image(frames.cameras[v]) for v in views} if overlay == "difference" else {}
-    images, labels, cams = [], [], []
+    images, labels, cams, cell_times = [], [], [], []
     for label in frames.labels:
         for v in views:
             row = [frames.cells[(label, v, j)] for j in range(len(times))]
@@ -131,12 +131,14 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
                 images.append(difference_from_rest(row[j], rest[v]) if rest else row[j])
                 labels.append(f"{label} · {v} · t={t:g}s" + (" · vs rest" if rest else ""))
                 cams.append(frames.cameras[v])
+                cell_times.append(t)
             if overlay == "onion":
                 images.append(onion_skin(row))
                 labels.append(f"{label} · {v} · all times")
                 cams.append(frames.cameras[v])
+                cell_times.append(times[-1])
     columns = len(times) + (overlay == "onion")
-    image = _sheet(images, labels, cams, columns, title[:120], f"{title[:60]}: {len(images)} frames")
+    image = _sheet(images, labels, cams, columns, title[:120], f"{title[:60]}: {len(images)} frames", cell_times)
     layout = "rows = hypothesis x view, columns = time" + (", last column = all times ghosted" if overlay == "onion"
                                                            else "")
     meta = {"cells": len(images), "layout": layout, **frames.facts}
