@@ -153,6 +153,8 @@ def build_server(studio_factory) -> MCPServer:
         sphere_center: Vec3 | None = None,
         sphere_radius: Annotated[float | None, Field(gt=0)] = None,
         ids: Annotated[list[int] | None, Field(max_length=2_000_000, description="Gaussian ids")] = None,
+        selection: Annotated[str | None, Field(max_length=80, description="a stored selection (id or name), e.g. "
+                                                                     "to subtract it from `base`")] = None,
         op: Annotated[Literal["new", "union", "intersect", "subtract"],
                       Field(description="combine with `base`: union/intersect/subtract; 'new' ignores base")] = "new",
         base: Annotated[str | None, Field(description="an earlier selection_id (or name) for op")] = None,
@@ -163,7 +165,7 @@ def build_server(studio_factory) -> MCPServer:
         preview: bool = True,
     ) -> ImageResult:
         """Select Gaussians: all, by label, by find_objects candidate or support, by box or sphere (canonical frame:
-        +z up), or by ids; combine with an earlier selection (union / intersect / subtract).
+        +z up), by ids or a stored selection; combine with an earlier selection (union / intersect / subtract).
 
         Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
         the rest dimmed. Boxes may leave a coordinate open by using a very large number. A name persists with the
@@ -171,7 +173,7 @@ def build_server(studio_factory) -> MCPServer:
         info, images = await run_blocking(
             ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
             box_max=box_max, sphere_center=sphere_center, sphere_radius=sphere_radius, ids=ids, op=op, base=base,
-            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward)
+            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward, selection=selection)
         return content_blocks(info, images)
 
     @tool("Place an object", READ)

@@ -66,14 +66,25 @@ class AnimationOps:
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
                        selection_id: str | None = None, animation_id: str | None = None,
                        seed: int = 7, owner: str = LOCAL_OWNER) -> dict:
+        reselect = None
         if animation_id is not None:
             anim = self.animation(animation_id, owner)
-            scene_id, selection_id = anim.scene_id, anim.selection_id
+            if scene_id is not None and scene_id != anim.scene_id:
+                raise InvalidArgument(f"animation {animation_id} animates scene {anim.scene_id}, not {scene_id}: "
+                                      "start a new animation (omit animation_id) for another scene")
+            if selection_id is not None and self.selection_ref(selection_id, owner, anim.scene_id).id \
+                    != anim.selection_id:
+                reselect = self.selection_ref(selection_id, owner, anim.scene_id)  # applied with the new plan
+            scene_id, selection_id = anim.scene_id, reselect.id if reselect else anim.selection_id
         elif scene_id is None:
             raise InvalidArgument("give scene_id (to start an animation) or animation_id (to update one)")
         self.scene_entry(scene_id, owner)
         if not phases:
-            return self.design_instructions(scene_id, selection_id, description, owner)
+            out = self.design_instructions(scene_id, selection_id, description, owner)
+            if reselect is not None:
+                out["selection_change"] = (f"the animation still moves {anim.selection_id}; it moves {reselect.id} "
+                                           "once you call again with `phases` (and this selection_id)")
+            return out
         if duration is None:
             duration = anim.duration if animation_id is not None else 4.0
         plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
@@ -93,8 +104,18 @@ class AnimationOps:
                                      selection_count=int(mask.sum()), description=plan.description,
                                      duration=plan.duration, seed=seed), plan), owner)
         else:
-            anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
+            count = int(mask.sum())
+
+            def replan(a: Animation) -> Animation:
+                if reselect is not None:  # a new object: the new plan revision invalidates earlier diagnostics
+                    a.selection_id, a.selection_count = selection_id, count
+                return _with_plan(a, plan)
+
+            anim = self.update_animation(animation_id, replan, owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        if reselect is not None:
+            out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
+                                       "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")

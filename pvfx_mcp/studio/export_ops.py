@@ -77,7 +77,10 @@ class ExportOps:
         mask = np.zeros(n, dtype=bool)
         mask[idx] = True
         # Everything is checked: only now does anything become state.
+        earlier = self._earlier_load(source, owner, up, center)
         scene_id = self.register_scene(source, scene, up, center, scene_ref.get("name"), owner).id
+        if earlier is not None:
+            self._reload_note(scene_id, n)  # the earlier load's selections that no longer fit are dropped
         sel = self.add_selection(scene_id, mask, "imported from bundle", owner=owner)
         anim = anim.model_copy(deep=True)
         anim.id = self.workspace.new_id("anim")

@@ -101,6 +101,20 @@ class Registry:
         self._used(entry.id, entry.data)
         return entry
 
+    def drop_scene_objects(self, scene_id: str) -> tuple[int, int]:
+        """Forget a scene's selections and animations (they no longer fit its file); (selections, animations)."""
+        with self.lock:
+            sels = [k for k, s in self._selections.items() if s.scene_id == scene_id]
+            anims = [k for k, a in self._animations.items() if a.scene_id == scene_id]
+            for k in sels:
+                self.workspace.delete_selection(scene_id, k)
+                del self._selections[k]
+            for k in anims:
+                self.workspace.delete_animation(k)
+                del self._animations[k]
+                self._animation_owner.pop(k, None)
+        return len(sels), len(anims)
+
     def loaded_scene(self, entry: SceneEntry, load: Callable[[], Scene]) -> Scene:
         """The entry's scene data (loaded now if it is not in memory), marked as just used."""
         scene = entry.data.get(load)

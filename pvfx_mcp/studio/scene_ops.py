@@ -44,10 +44,33 @@ class SceneOps:
     def register_scene(self, source: str, scene: Scene, up: str | None, center: bool, name: str | None,
                        owner: str, forward: str | None = None, unit_m: float | None = None,
                        scale_note: str = "") -> SceneEntry:
-        entry = SceneEntry(id=self.workspace.new_id("scn"), name=(name or scene.name or Path(source).stem)[:80],
+        earlier = self._earlier_load(source, owner, up, center, forward)
+        entry = SceneEntry(id=earlier.id if earlier else self.workspace.new_id("scn"),
+                           name=(name or (earlier.name if earlier else None) or scene.name or Path(source).stem)[:80],
                            owner=owner, source=source, up=up, center=center, forward=forward, unit_m=unit_m,
-                           scale_note=scale_note, data=LoadedScene(scene))
+                           scale_note=scale_note, shared=earlier.shared if earlier else False,
+                           data=LoadedScene(scene))
         return self.registry.add_scene(entry)
+
+    def _earlier_load(self, source: str, owner: str, up: str | None, center: bool,
+                      forward: str | None = None) -> SceneEntry | None:
+        """The caller's earlier entry for the same file read the same way (a reload replaces it, keeping its
+        id); another up, centring or forward is another scene."""
+        same = [e for e in self.registry.scene_list() if e.source == source and e.owner == owner
+                and (e.up, bool(e.center), e.forward) == (up, bool(center), forward)]
+        return same[-1] if same else None
+
+    def _reload_note(self, scene_id: str, n: int) -> dict:
+        """What a reload kept: the selections and animations still fit the file (else they are dropped)."""
+        sels = [s for s in self.registry.selection_list() if s.scene_id == scene_id]
+        anims = [a for a, _ in self.registry.animation_list() if a.scene_id == scene_id]
+        if all(not len(s.indices) or int(s.indices.max()) < n for s in sels):
+            return {"reloaded": f"replaces the earlier load of this file (same scene_id); its {len(sels)} "
+                                f"selections and {len(anims)} animations are kept"}
+        dropped = self.registry.drop_scene_objects(scene_id)
+        return {"reloaded": f"replaces the earlier load of this file (same scene_id); the file changed "
+                            f"({n} Gaussians now), so its {dropped[0]} selections and {dropped[1]} animations "
+                            "were dropped"}
 
     def load_scene(self, path: str, up: str | None = None, name: str | None = None, center: bool = False,
                    owner: str = LOCAL_OWNER, overview: bool = True, size: int = 320, forward: str | None = None,
@@ -59,11 +82,13 @@ class SceneOps:
         unit_from(1.0, height_m, unit_m)  # argument errors before any work
         source, scene = self.open_scene(path, up, center, forward)
         unit, note = self._stated_scale(scene, height_m, unit_m)
+        earlier = self._earlier_load(source, owner, up, center, forward)
         entry = self.register_scene(source, scene, up, center, name, owner, forward=forward, unit_m=unit,
                                     scale_note=note)
+        reloaded = self._reload_note(entry.id, scene.cloud.n) if earlier else {}
         guidance = orientation_guidance(scene)
         warning = {"warning": guidance.pop("warning")} if "warning" in guidance else {}
-        info = {"scene_id": entry.id, "name": entry.name, "source": source, **warning,
+        info = {"scene_id": entry.id, "name": entry.name, "source": source, **warning, **reloaded,
                 **scene_facts(scene, unit, note), **guidance}
         images = [snapshots.scene_overview(scene, size=size)] if overview else []
         if warning and overview:

@@ -84,7 +84,8 @@ class SelectionOps:
     def select(self, scene_id: str, *, all: bool = False, label: str | None = None, candidate: int | None = None,
                box_min=None, box_max=None, sphere_center=None, sphere_radius=None, ids=None, op: str = "new",
                base: str | None = None, name: str | None = None, preview: bool = True, size: int = 320,
-               owner: str = LOCAL_OWNER, support: int | None = None, forward=None) -> tuple[dict, list[ImageOut]]:
+               owner: str = LOCAL_OWNER, support: int | None = None, forward=None,
+               selection: str | None = None) -> tuple[dict, list[ImageOut]]:
         from pvfx_mcp import selection as S
 
         scene = self.scene(scene_id, owner)
@@ -93,10 +94,10 @@ class SelectionOps:
                                 ("support", support is not None or None),
                                 ("box", box_min is not None or box_max is not None),
                                 ("sphere", sphere_center is not None or sphere_radius is not None),
-                                ("ids", ids)) if v]
+                                ("ids", ids), ("selection", selection)) if v]
         if len(given) != 1:
             raise InvalidArgument("give exactly one criterion: all, label, candidate, support, box_min/box_max, "
-                                  f"sphere_center+sphere_radius, or ids (got {', '.join(given) or 'none'})")
+                                  f"sphere_center+sphere_radius, ids or selection (got {', '.join(given) or 'none'})")
         kind = given[0]
         cloud = scene.cloud
         if kind == "all":
@@ -113,6 +114,9 @@ class SelectionOps:
             mask = np.zeros(cloud.n, dtype=bool)
             mask[found[candidate]] = True
             recipe = f"candidate {candidate}"
+        elif kind == "selection":  # a stored selection, e.g. to subtract it from `base`
+            other = self.selection_ref(selection, owner, scene_id=scene_id)
+            mask, recipe = self.resolve_selection(scene_id, other.id, owner), f"selection {other.name}"
         elif kind == "support":
             mask, recipe = self.support_mask(scene_id, support, owner), f"support {support}"
         elif kind == "box":
