@@ -59,9 +59,11 @@ def shrink(cloud: GaussianCloud, mask, distance: float) -> np.ndarray:
     return out
 
 
-def drop_outliers(cloud: GaussianCloud, mask, k: int = 8, std_ratio: float = 2.0) -> np.ndarray:
+def drop_outliers(cloud: GaussianCloud, mask, k: int = 8, std_ratio: float = 2.0,
+                  keep_overlapping: bool = True) -> np.ndarray:
     """Statistical outlier removal: drop selected Gaussians whose mean distance to their
-    k nearest selected neighbours exceeds mean + std_ratio * std over the selection."""
+    k nearest selected neighbours exceeds mean + std_ratio * std over the selection, except (with
+    ``keep_overlapping``) large splats whose 3-sigma extent reaches the rest of the selection."""
     mask = as_mask(mask, cloud.n)
     std_ratio = _distance(std_ratio, "std_ratio")
     if int(k) < 1:
@@ -73,8 +75,15 @@ def drop_outliers(cloud: GaussianCloud, mask, k: int = 8, std_ratio: float = 2.0
     d, _ = cKDTree(pts).query(pts, k=int(k) + 1, workers=-1)
     mean_d = d[:, 1:].mean(axis=1)
     limit = mean_d.mean() + std_ratio * mean_d.std()
+    flagged = mean_d > limit
+    if keep_overlapping and flagged.any() and (~flagged).any():
+        # A large soft splat sits far from its neighbours' centres but covers the object's surface: it
+        # carries the object's look. Kept when its 3-sigma extent reaches a kept centre.
+        reach = 3.0 * np.asarray(cloud.scales[sel[flagged]], np.float64).max(axis=1)
+        gap, _ = cKDTree(pts[~flagged]).query(pts[flagged], k=1, workers=-1)
+        flagged[np.flatnonzero(flagged)[gap <= reach]] = False
     out = mask.copy()
-    out[sel[mean_d > limit]] = False
+    out[sel[flagged]] = False
     return out
 
 

@@ -167,8 +167,9 @@ def build_server(studio_factory) -> MCPServer:
         """Select Gaussians: all, by label, by find_objects candidate or support, by box or sphere (canonical frame:
         +z up), by ids or a stored selection; combine with an earlier selection (union / intersect / subtract).
 
-        Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
-        the rest dimmed. Boxes may leave a coordinate open by using a very large number. A name persists with the
+        Returns the selection_id, count, bounding box, centre, a preview with the selection highlighted and
+        the rest dimmed, and `left_behind`: the unselected Gaussians inside / just around it that would stay
+        behind if it moved (visible weight shares; a preview of them when over 2%). Boxes may leave a coordinate open by using a very large number. A name persists with the
         scene and names the object for place_object, constraints and describe_scene(layout=true)."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
@@ -217,7 +218,7 @@ def build_server(studio_factory) -> MCPServer:
         ctx: Context,
         selection_id: Annotated[str, Field(max_length=80, description="the selection's id or name")],
         action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
-                                  "add_similar_color", "remove_similar_color", "pick_pixel"],
+                                  "add_similar_color", "remove_similar_color", "pick_pixel", "complete"],
                           Field(description="how to change the selection")],
         distance: Annotated[float | None, Field(gt=0, description="grow/shrink distance (scene units)")] = None,
         box_min: Vec3 | None = None,
@@ -236,9 +237,10 @@ def build_server(studio_factory) -> MCPServer:
         name: Annotated[str | None, Field(max_length=80)] = None,
     ) -> ImageResult:
         """Refine a selection into a new one: grow/shrink by distance, drop outliers, keep the largest connected
-        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel of an image
-        you were shown (pick_pixel with its sheet_id; without `sheet`, [u, v] of a bare `view` render at `size`).
-        Returns the new selection with a preview."""
+        part, add/remove a box, add/remove Gaussians of a similar colour, add what is under a pixel of an image
+        you were shown (pick_pixel with its sheet_id; without `sheet`, [u, v] of a bare `view` render at `size`),
+        or complete it (add the unselected Gaussians inside its volume, which `left_behind` reports). Returns the
+        new selection with a preview; `removed` says how much visible weight a shrinking action took away."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).refine_selection, selection_id, action, distance=distance, box_min=box_min,
             box_max=box_max, gaussian_id=gaussian_id, tolerance=tolerance, view=view, pixel=pixel, size=size,

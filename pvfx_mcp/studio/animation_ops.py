@@ -12,6 +12,7 @@ from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
+from pvfx_mcp.selection.completeness import completeness
 from pvfx_mcp.executor.budget import FieldBudgetExceeded
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
@@ -131,6 +132,9 @@ class AnimationOps:
             out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
                                        "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        left = completeness(self.scene(scene_id, owner).cloud, mask)
+        if left.inside_share > 0.02:  # the object is about to move: what its selection would leave standing
+            out["left_behind"] = left.summary()
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")
         return out

@@ -8,7 +8,11 @@ from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SelectionEntry
+from pvfx_mcp.selection.completeness import completeness, removed_weight
 from pvfx_mcp.studio.facts import selection_facts
+
+LEFT_BEHIND_SHOWN = 0.02  # above this share of visible weight left behind, results show a preview of it
+REMOVED_WARNING = 0.05  # a shrinking operation removing more than this share of visible weight warns
 
 
 class SelectionOps:
@@ -76,9 +80,18 @@ class SelectionOps:
         info = self._selection_summary(sel, scene)
         if info["count"] == 0:
             info["warning"] = "the selection is empty: widen the box, check the label, or use find_objects"
-        images = [snapshots.selection_preview(scene, sel.mask(scene.cloud.n), size=size)] if preview and info["count"] else []
+        mask = sel.mask(scene.cloud.n)
+        images = [snapshots.selection_preview(scene, mask, size=size)] if preview and info["count"] else []
         for img in images:
             self.shown(info, img, sel.scene_id, owner)
+        if 0 < info["count"] < scene.cloud.n:
+            left = completeness(scene.cloud, mask)
+            info["left_behind"] = {**left.to_dict(), "summary": left.summary()}
+            if preview and (left.inside_share > LEFT_BEHIND_SHOWN or left.around_share > LEFT_BEHIND_SHOWN):
+                shot = snapshots.selection_preview(scene, left.inside | left.around, size=min(size, 256))
+                shot.caption = "left behind if it moves: unselected Gaussians inside and just around it"
+                info["left_behind"]["preview_sheet_id"] = self.sheets.remember(owner, sel.scene_id, shot.sheet_map)
+                images.append(shot)
         return info, images
 
     def select(self, scene_id: str, *, all: bool = False, label: str | None = None, candidate: int | None = None,
@@ -182,6 +195,8 @@ class SelectionOps:
             new = R.shrink(cloud, mask, need(distance, "distance"))
         elif action == "drop_outliers":
             new = R.drop_outliers(cloud, mask)
+        elif action == "complete":  # what would be left behind inside its volume (see left_behind)
+            new = mask | completeness(cloud, mask).inside
         elif action == "largest_part":
             new = R.keep_largest_part(cloud, mask)
         elif action in ("add_box", "remove_box"):
@@ -214,6 +229,12 @@ class SelectionOps:
                                  forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
+        if (mask & ~new).any():  # a shrinking operation says what it took away, in what shows
+            info["removed"] = removed_weight(cloud, mask, new)
+            if info["removed"]["visible_weight_share"] > REMOVED_WARNING:
+                info["warning"] = (f"this removed {info['removed']['visible_weight_share']:.0%} of the selection's "
+                                   "visible weight (opacity x area): check the preview; the removed Gaussians "
+                                   "would stay behind when it moves")
         if picked is not None:
             info["picked"] = {**picked, "gaussians": int(hit.sum())}
         return info, images
