@@ -54,3 +54,13 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs, executor, times, v
                                        progress=progress, title=title, should_stop=should_stop, lod=lod,
                                        overlay=overlay, margin=framing_margin(margin, zoom))
     return image_out(img), meta
+
+
+def timeline_sheet(scene: Scene, timelines, times, views, size: int, progress=lambda *a: None, title: str = "",
+                   should_stop=lambda: False, lod: bool = True, overlay: str | None = None,
+                   margin: float | None = None, zoom: float | None = None) -> tuple[ImageOut, dict]:
+    """(label, Timeline) per hypothesis: every track of each drawn over the scene."""
+    img, meta = _views.timeline_sheet(scene, timelines, times, views, size, progress=progress, title=title,
+                                      should_stop=should_stop, lod=lod, overlay=overlay,
+                                      margin=framing_margin(margin, zoom))
+    return image_out(img), meta

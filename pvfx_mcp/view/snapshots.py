@@ -110,17 +110,27 @@ def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str
                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                     progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
                     lod: bool = True, overlay: str | None = None, margin: float = FRAME_MARGIN):
+    """One selection moved by each program (a one-track timeline per hypothesis): see ``timeline_sheet``."""
+    return timeline_sheet(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
+                          views, size, progress=progress, title=title, should_stop=should_stop, lod=lod,
+                          overlay=overlay, margin=margin)
+
+
+def timeline_sheet(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
+                   views: Sequence[str], size: int, progress: Progress = _no_progress, title: str = "",
+                   should_stop: ShouldStop = _never, lod: bool = True, overlay: str | None = None,
+                   margin: float = FRAME_MARGIN):
     """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
 
-    ``lod``: simplify large scenes to this preview's resolution (``view.lod``; the
-    result says what was simplified and the error measured); exports never do.
-    ``overlay``: "difference" tints what differs from the rest pose in every cell; "onion" adds a cell per
-    row with all its times ghosted together.
+    ``timelines``: (label, ``animation.timeline.Timeline``) per hypothesis. ``lod``: simplify large scenes
+    to this preview's resolution (``view.lod``; the result says what was simplified and the error
+    measured); exports never do. ``overlay``: "difference" tints what differs from the rest pose in every
+    cell; "onion" adds a cell per row with all its times ghosted together. ``margin``: the cameras' margin
+    factor around where everything goes over the clip.
     """
     if overlay not in OVERLAYS:
         raise PvfxError(f"unknown overlay {overlay!r}; overlays: {', '.join(o for o in OVERLAYS if o)}")
-    frames = animation_frames(scene, mask, programs, executor, times, views, size, duration, seed, progress,
-                              should_stop, lod, margin)
+    frames = timeline_frames(scene, timelines, times, views, size, progress, should_stop, lod, margin)
     times = [float(t) for t in times]
     rest = {v: view_for(scene).image(frames.cameras[v]) for v in views} if overlay == "difference" else {}
     images, labels, cams, cell_times = [], [], [], []
@@ -155,16 +165,28 @@ class AnimationFrames:
     facts: dict
 
 
+def one_track_timelines(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
+                        duration: float, seed: int) -> list[tuple[str, object]]:
+    """Each program moving ``mask`` over the whole clip, sharing one rest pose."""
+    from pvfx_mcp.animation.motion import RestPose
+    from pvfx_mcp.animation.timeline import SelectionTrack, Timeline
+
+    rest = RestPose(scene.cloud, mask)
+    return [(label, Timeline(scene.cloud, [SelectionTrack("main", scene.cloud, rest.idx, program, executor,
+                                                          (0.0, duration), seed, rest=rest)]))
+            for label, program in programs]
+
+
 CLIP_PROBES = 9  # times the framing samples over the whole clip
-CLIP_POINTS = 20_000  # of the selection's Gaussians (a fixed subsample)
+CLIP_POINTS = 20_000  # of a selection track's Gaussians (a fixed subsample)
 
 
 def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.ndarray]:
-    """Where (a subsample of) the selection's centres go at a few times over the whole clip."""
+    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock)."""
     from pvfx_mcp.animation.apply import frozen_inputs
     from pvfx_mcp.animation.sampling import subsample_index
 
-    if "centers" not in getattr(program, "functions", ()):
+    if program is None or "centers" not in getattr(program, "functions", ()):
         return []
     keep = subsample_index(rest.n, CLIP_POINTS)
     xyz, rgb, alpha = frozen_inputs(rest.rest.subset(keep)) if len(keep) < rest.n else (rest.xyz, rest.rgb,
@@ -174,51 +196,76 @@ def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.nd
     return [f["centers"] for f in frames if "centers" in f]
 
 
+def timeline_clip_points(tl) -> list[np.ndarray]:
+    """Where every track's Gaussians go over the whole clip: the framing of every cell of a sheet."""
+    from pvfx_mcp.animation.timeline import SelectionTrack
+
+    out: list[np.ndarray] = []
+    for src in tl.sources:
+        if isinstance(src, SelectionTrack):
+            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed)
+    return out
+
+
 def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                      times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                      progress: Progress = _no_progress, should_stop: ShouldStop = _never,
                      lod: bool = True, margin: float = FRAME_MARGIN) -> AnimationFrames:
-    """Every cell of an animation sheet, each hypothesis's fields evaluated once for all times and views.
-    Every view's camera frames where the selection goes over the whole clip (``margin``: its margin factor)."""
-    from pvfx_mcp.animation.motion import Motion, RestPose
+    return timeline_frames(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
+                           views, size, progress, should_stop, lod, margin)
+
+
+def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
+                    views: Sequence[str], size: int, progress: Progress = _no_progress,
+                    should_stop: ShouldStop = _never, lod: bool = True,
+                    margin: float = FRAME_MARGIN) -> AnimationFrames:
+    """Every cell of an animation sheet: each hypothesis's tracks evaluated once for all times and views,
+    drawn as layers over one cached static pass per view (the scene less every driven Gaussian). Every
+    view's camera frames where everything goes over the whole clip (``margin``: its margin factor)."""
+    from .track_layers import timeline_layers
 
     times = [float(t) for t in times]
-    total = len(programs) * len(views) * len(times)
+    total = len(timelines) * len(views) * len(times)
     progress(0, total, "evaluating the fields")
-    rest = RestPose(scene.cloud, mask)
-    motions = []
-    for label, program in programs:
+    evaluated = []
+    for label, tl in timelines:
         if should_stop():
             raise RenderCancelled("cancelled while evaluating the fields")
         with stage("field evaluation"):
-            motions.append((label, Motion(rest, program, executor, times, duration, seed)))
+            evaluated.append((label, timeline_layers(tl, times)))
     with stage("framing"):
-        moved = [f["centers"] for _, m in motions for f in m.frames if "centers" in f]
-        for _, program in programs:  # the whole clip, not only the times shown: every cell frames the same
-            moved += clip_path(rest, program, executor, duration, seed)
-        lo, hi = motion_bounds(rest.xyz, moved)
+        rest_xyz = [ev.rest_xyz for _, ev in evaluated if len(ev.rest_xyz)]
+        rest_xyz = np.concatenate(rest_xyz) if rest_xyz else scene.cloud.means
+        moved = [m for _, ev in evaluated for m in ev.moved_points]
+        for _, tl in timelines:  # the whole clip, not only the times shown: every cell frames the same
+            moved += timeline_clip_points(tl)
+        lo, hi = motion_bounds(rest_xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
     plan = None
     cells: dict = {}
     done = 0
-    for label, motion in motions:
-        with stage("jacobian"):
-            maps = motion.covariance_maps()
-        for j, (fields, J) in enumerate(zip(motion.frames, maps)):
+    for label, ev in evaluated:
+        for j in range(len(times)):
             with stage("covariance"):
-                layer = moved_layer(rest, fields, J, motion.fits[j])
-            if lod and not done:  # checked on the first cell: full and simplified
-                plan = lod_mod.plan_for(sv, rest, list(cameras.values()), size, probe=layer)
+                layers = ev.layers(j)
+            # Level of detail simplifies one moving selection over the static scene (one track).
+            single = ev.single_rest is not None and len(layers) == 1
+            if lod and single and plan is None and not done:  # checked on the first cell: full and simplified
+                plan = lod_mod.plan_for(sv, ev.single_rest, list(cameras.values()), size, probe=layers[0])
             for v in views:
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
-                simplified = isinstance(plan, lod_mod.LodPlan)
-                cells[(label, v, j)] = plan.image(cam, layer) if simplified else sv.image(cam, [layer])
+                simplified = isinstance(plan, lod_mod.LodPlan) and single and \
+                    np.array_equal(ev.single_rest.idx, plan.rest.idx)
+                cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
                 done += 1
-    facts = {"shape_maps": sorted({k for _, m in motions for k in m.kinds})}
+    facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:
         facts["simplified"] = plan.report()
-    return AnimationFrames([label for label, _ in motions], cameras, cells, facts)
+    counts = sorted({ev.count(j) for _, ev in evaluated for j in range(len(times))})
+    if counts and (len(counts) > 1 or counts[0] != scene.cloud.n):
+        facts["gaussians_per_frame"] = {"min": counts[0], "max": counts[-1]}
+    return AnimationFrames([label for label, _ in evaluated], cameras, cells, facts)
