@@ -153,6 +153,8 @@ def build_server(studio_factory) -> MCPServer:
         sphere_center: Vec3 | None = None,
         sphere_radius: Annotated[float | None, Field(gt=0)] = None,
         ids: Annotated[list[int] | None, Field(max_length=2_000_000, description="Gaussian ids")] = None,
+        selection: Annotated[str | None, Field(max_length=80, description="a stored selection (id or name), e.g. "
+                                                                     "to subtract it from `base`")] = None,
         op: Annotated[Literal["new", "union", "intersect", "subtract"],
                       Field(description="combine with `base`: union/intersect/subtract; 'new' ignores base")] = "new",
         base: Annotated[str | None, Field(description="an earlier selection_id (or name) for op")] = None,
@@ -163,15 +165,16 @@ def build_server(studio_factory) -> MCPServer:
         preview: bool = True,
     ) -> ImageResult:
         """Select Gaussians: all, by label, by find_objects candidate or support, by box or sphere (canonical frame:
-        +z up), or by ids; combine with an earlier selection (union / intersect / subtract).
+        +z up), by ids or a stored selection; combine with an earlier selection (union / intersect / subtract).
 
-        Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
-        the rest dimmed. Boxes may leave a coordinate open by using a very large number. A name persists with the
+        Returns the selection_id, count, bounding box, centre, a preview with the selection highlighted and
+        the rest dimmed, and `left_behind`: the unselected Gaussians inside / just around it that would stay
+        behind if it moved (visible weight shares; a preview of them when over 2%). Boxes may leave a coordinate open by using a very large number. A name persists with the
         scene and names the object for place_object, constraints and describe_scene(layout=true)."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
             box_max=box_max, sphere_center=sphere_center, sphere_radius=sphere_radius, ids=ids, op=op, base=base,
-            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward)
+            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward, selection=selection)
         return content_blocks(info, images)
 
     @tool("Place an object", READ)
@@ -215,7 +218,7 @@ def build_server(studio_factory) -> MCPServer:
         ctx: Context,
         selection_id: Annotated[str, Field(max_length=80, description="the selection's id or name")],
         action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
-                                  "add_similar_color", "remove_similar_color", "pick_pixel"],
+                                  "add_similar_color", "remove_similar_color", "pick_pixel", "complete"],
                           Field(description="how to change the selection")],
         distance: Annotated[float | None, Field(gt=0, description="grow/shrink distance (scene units)")] = None,
         box_min: Vec3 | None = None,
@@ -224,18 +227,24 @@ def build_server(studio_factory) -> MCPServer:
         tolerance: Annotated[float | None, Field(gt=0, le=1, description="colour distance (0-1)")] = None,
         view: ViewName | None = None,
         pixel: Annotated[list[float] | None, Field(min_length=2, max_length=2,
-                                                   description="[u, v] in a render_snapshots image of this "
-                                                               "scene from `view` at `size`")] = None,
+                                                   description="pick_pixel: [x, y] in the image you were shown "
+                                                               "(`sheet`); with `cell`, from that cell's top-left")] = None,
+        sheet: Annotated[str | None, Field(max_length=40, description="pick_pixel: the sheet_id of that image (a "
+                                                                      "render or selection preview)")] = None,
+        cell: Annotated[int | None, Field(ge=0, le=64, description="pick_pixel: a cell of the sheet (0-based, "
+                                                                   "in reading order)")] = None,
         size: Annotated[int, Field(ge=64, le=1024)] = 320,
         name: Annotated[str | None, Field(max_length=80)] = None,
     ) -> ImageResult:
         """Refine a selection into a new one: grow/shrink by distance, drop outliers, keep the largest connected
-        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel picked on a
-        rendered view. Returns the new selection with a preview."""
+        part, add/remove a box, add/remove Gaussians of a similar colour, add what is under a pixel of an image
+        you were shown (pick_pixel with its sheet_id; without `sheet`, [u, v] of a bare `view` render at `size`),
+        or complete it (add the unselected Gaussians inside its volume, which `left_behind` reports). Returns the
+        new selection with a preview; `removed` says how much visible weight a shrinking action took away."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).refine_selection, selection_id, action, distance=distance, box_min=box_min,
             box_max=box_max, gaussian_id=gaussian_id, tolerance=tolerance, view=view, pixel=pixel, size=size,
-            name=name, owner=owner_of(ctx))
+            name=name, owner=owner_of(ctx), sheet=sheet, cell=cell)
         return content_blocks(info, images)
 
     # ------------------------------------------------------------------ animation
@@ -310,19 +319,27 @@ def build_server(studio_factory) -> MCPServer:
         animation_id: str | None = None,
         scene_id: Annotated[str | None, Field(description="render a scene (no animation)")] = None,
         hypotheses: Annotated[list[str] | None, Field(max_length=8, description="default: all (up to 4)")] = None,
-        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: phase bounds")] = None,
+        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: where it moves "
+                                                   "most (the diagnostics' key times, one inside every phase)")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
         size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
         version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,
         selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection (id or "
                                                                 "name)")] = None,
+        overlay: Annotated[Literal["difference", "onion"] | None, Field(
+            description="difference: tint what changed from the rest pose (small motions); onion: add a cell per "
+                        "row with all times ghosted")] = None,
+        margin: Annotated[float | None, Field(ge=0, le=4, description="room around where the object goes over the "
+                                                                      "clip, a fraction of it (default 0.2)")] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
-        sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
+        sheet (JPEG, rows = hypothesis x view, columns = time). Each view frames where the object goes over the
+        whole clip, the same for every cell of a row. Look at it, then score each hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
-            owner=owner_of(ctx), progress=None)
+            owner=owner_of(ctx), progress=None, overlay=overlay, margin=margin, zoom=zoom)
         return content_blocks(info, images)
 
     @tool("Score a hypothesis", WRITE)
@@ -345,12 +362,14 @@ def build_server(studio_factory) -> MCPServer:
         feedback: Annotated[str | None, Field(max_length=4000, description="the user's words, for "
                                                                            "conversational refinement")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=4)] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Everything needed to improve a hypothesis: description, plan, current code, diagnostics, fresh frames
         and the refinement instructions (automatic, or following the user's `feedback`). Submit the rewrite with
         set_field(..., parent_version=N) so it becomes a child version."""
         out, images = await run_blocking(ctx, studio_of(ctx).refine, animation_id, hypothesis=hypothesis,
-                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None)
+                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None,
+                                         zoom=zoom)
         return content_blocks(out, images)
 
     @tool("Diagnose a version", READ)

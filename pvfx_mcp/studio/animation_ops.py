@@ -8,9 +8,11 @@ import numpy as np
 
 from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
+from pvfx_mcp.selection.completeness import completeness
 from pvfx_mcp.executor.budget import FieldBudgetExceeded
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
@@ -82,14 +84,25 @@ class AnimationOps:
                                     "or call propose_phases again with `phases` for the whole timeline"})
                 return out
             selection_id = anim.selection_id
+        reselect = None
         if animation_id is not None:
             anim = self.animation(animation_id, owner)
-            scene_id, selection_id = anim.scene_id, anim.selection_id
+            if scene_id is not None and scene_id != anim.scene_id:
+                raise InvalidArgument(f"animation {animation_id} animates scene {anim.scene_id}, not {scene_id}: "
+                                      "start a new animation (omit animation_id) for another scene")
+            if track is None and selection_id is not None and \
+                    self.selection_ref(selection_id, owner, anim.scene_id).id != anim.selection_id:
+                reselect = self.selection_ref(selection_id, owner, anim.scene_id)  # applied with the new plan
+            scene_id, selection_id = anim.scene_id, reselect.id if reselect else anim.selection_id
         elif scene_id is None:
             raise InvalidArgument("give scene_id (to start an animation) or animation_id (to update one)")
         self.scene_entry(scene_id, owner)
         if not phases:
-            return self.design_instructions(scene_id, selection_id, description, owner)
+            out = self.design_instructions(scene_id, selection_id, description, owner)
+            if reselect is not None:
+                out["selection_change"] = (f"the animation still moves {anim.selection_id}; it moves {reselect.id} "
+                                           "once you call again with `phases` (and this selection_id)")
+            return out
         if duration is None:
             duration = anim.duration if animation_id is not None else 4.0
         plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
@@ -109,9 +122,19 @@ class AnimationOps:
                                      tracks=[_first_track(track, selection_id, int(mask.sum()))],
                                      description=plan.description, duration=plan.duration, seed=seed), plan), owner)
         else:
+            if reselect is not None:  # a new object for the first selection track (overlaps refused there);
+                first = next(t for t in anim.tracks if t.kind == "selection")  # the new plan revision
+                self.put_track(animation_id, first.id, selection_id=selection_id, owner=owner)  # then
+                # invalidates the diagnostics made for the old one
             anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        if reselect is not None:
+            out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
+                                       "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        left = completeness(self.scene(scene_id, owner).cloud, mask)
+        if left.inside_share > 0.02:  # the object is about to move: what its selection would leave standing
+            out["left_behind"] = left.summary()
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")
         return out
@@ -144,7 +167,7 @@ class AnimationOps:
         duration = anim.duration if first else max(end - start, 1e-3)
         plan = anim.current_plan if first else _track_plan(anim.current_plan, start, end)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        dry_times = self.default_times(anim) if first else \
+        dry_times = self.dry_run_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
         ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
         with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
@@ -268,7 +291,9 @@ class AnimationOps:
             raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
         return best.name
 
-    def default_times(self, anim: Animation, count: int = 5) -> list[float]:
+    @staticmethod
+    def dry_run_times(anim: Animation, count: int = 5) -> list[float]:
+        """The phase bounds (where shapes and errors change), topped up evenly: set_field's dry run."""
         plan = anim.current_plan
         marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
         if len(marks) < count:
@@ -279,12 +304,30 @@ class AnimationOps:
             marks = [marks[i] for i in idx]
         return [round(float(m), 3) for m in marks]
 
+    def default_times(self, anim: Animation, versions: Sequence | None = None, count: int = 5) -> list[float]:
+        """Where the motion is: the rendered versions' key times from their diagnostics (the states most
+        unlike rest and each other, one inside every phase), else times inside the phases."""
+        plan = anim.current_plan
+        if versions is None:
+            versions = [h.current_version() for h in anim.hypotheses.values() if h.versions]
+        lists = []
+        for ver in versions:
+            d = (ver.diagnostics or {}) if ver is not None and ver.plan_revision == anim.plan_revision else {}
+            if d.get("key_times"):
+                lists.append([float(t) for t in d["key_times"]])
+        if lists:
+            return key_times_mod.merged(lists, count)
+        return sorted(key_times_mod.interior_times(plan.duration, plan.phases, count))
+
     def render_snapshots(self, animation_id: str | None = None, scene_id: str | None = None,
                          hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
-                         progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
-        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells."""
+                         progress: Progress = nop_progress, should_stop=None,
+                         overlay: str | None = None, margin: float | None = None,
+                         zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
+        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells.
+        ``overlay``: "difference" (changes from rest tinted) or "onion" (a cell per row with all times)."""
         progress = progress or nop_progress
         should_stop = should_stop or (lambda: False)
         views = list(views or ["front"])
@@ -298,7 +341,8 @@ class AnimationOps:
             image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress,
                                            should_stop=should_stop)
             self._save_render(scene_id, image)
-            return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
+            return self.shown({"scene_id": scene_id, "views": views, "width": image.width, "height": image.height},
+                              image, scene_id, owner), [image]
         anim = self.animation(animation_id, owner)
         names = list(hypotheses or [h for h, hyp in anim.hypotheses.items() if hyp.versions][:4])
         if not names:
@@ -309,24 +353,28 @@ class AnimationOps:
         for name in names:
             hyp, ver = self._version_of(anim, name, version)
             programs.append((f"{hyp.name} v{ver.number}", ver))
-        t_list = [float(t) for t in (times if times else self.default_times(anim))]
+        t_list = [float(t) for t in (times if times else self.default_times(anim, [v for _, v in programs]))]
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
                 raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
-        if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
+        snapshots.framing_margin(margin, zoom)  # a clear error before any work
+        if overlay not in snapshots.OVERLAYS:
+            raise InvalidArgument(f"unknown overlay {overlay!r}; overlays: difference, onion")
+        if (len(t_list) + (overlay == "onion")) * len(views) * len(programs) > snapshots.MAX_CELLS:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
         scene = self.scene(anim.scene_id, owner)
         rests: dict = {}  # hypotheses share each track's rest pose
         timelines = [(label, self.timeline(anim, ver, owner, rests=rests)) for label, ver in programs]
         image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
-                                               title=anim.description, should_stop=should_stop)
+                                               title=anim.description, should_stop=should_stop,
+                                               overlay=overlay, margin=margin, zoom=zoom)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
                 "next": "score(animation_id, hypothesis, score 0-100, critique) for each hypothesis"}
-        return info, [image]
+        return self.shown(info, image, anim.scene_id, owner), [image]
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -350,13 +398,15 @@ class AnimationOps:
 
     def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
-               progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
+               progress: Progress = nop_progress, should_stop=None, overlay: str | None = None,
+               margin: float | None = None, zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
         hyp, ver = self._version_of(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
-                                             size=size, owner=owner, progress=progress, should_stop=should_stop)
+                                             size=size, owner=owner, progress=progress, should_stop=should_stop,
+                                             overlay=overlay, margin=margin, zoom=zoom)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),
