@@ -98,7 +98,8 @@ def measure_flicker(
     all_times = np.stack([probes - delta, probes, probes + delta, probes + frame_step], axis=1).ravel().tolist()
     frames = []
     for i in range(0, len(all_times), batch):
-        frames += executor.evaluate(program, xyz, rgb, alpha, all_times[i : i + batch], duration, seed)
+        frames += executor.evaluate(program, xyz, rgb, alpha, all_times[i : i + batch], duration, seed,
+                                     functions=program.functions)
     rest = {"centers": xyz, "colors": rgb, "opacities": alpha}
     extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0))) if len(xyz) else 1.0
     thresholds = {"centers": CENTERS_THRESHOLD_REL * (extent or 1.0), "colors": VALUE_THRESHOLD, "opacities": VALUE_THRESHOLD}

@@ -140,7 +140,8 @@ class Motion:
         self.seed = int(seed)
         self.faithful = faithful
         self.frames: list[dict] = executor.evaluate(program, rest.xyz, rest.rgb, rest.alpha, self.times,
-                                                    self.duration, self.seed) if self.times else []
+                                                    self.duration, self.seed,
+                                                    functions=program.functions) if self.times else []
         self._maps: list | None = None
         self.kinds: list[str] = []  # per frame: "rest", "affine" or "per-gaussian"
         self.fits: list[AffineFit | None] = [None] * len(self.frames)  # per frame, where "affine"

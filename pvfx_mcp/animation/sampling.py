@@ -120,7 +120,8 @@ def evaluate_samples(
     for i in range(0, len(order), batch):
         idx = order[i : i + batch]
         try:
-            frames = executor.evaluate(program, xyz, rgb, alpha, [float(times[j]) for j in idx], duration, seed)
+            frames = executor.evaluate(program, xyz, rgb, alpha, [float(times[j]) for j in idx], duration, seed,
+                                      functions=program.functions)
         except FieldBudgetExceeded as e:
             results.update(zip(idx, e.frames))
             break

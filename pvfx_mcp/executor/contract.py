@@ -19,7 +19,14 @@ PAPER_FUNCTIONS = {
     "compute_rgbs": "colors",
     "compute_opacities": "opacities",
 }
-ENTRY_ARITY = {**{n: 3 for n in PVFX_FUNCTIONS}, **{n: 2 for n in PAPER_FUNCTIONS}}
+# Emitters: a module constant PARTICLES = K declares a pool of K new Gaussians; these entry points
+# (f(t, ctx)) give each particle's centre, colour, opacity (0 = not born yet / dead) and size.
+PARTICLES_NAME = "PARTICLES"
+MAX_PARTICLES = 200_000
+PARTICLE_FUNCTIONS = ("particle_centers", "particle_colors", "particle_opacities", "particle_sizes")
+PARTICLE_REQUIRED = ("particle_centers", "particle_colors", "particle_opacities")
+ENTRY_ARITY = {**{n: 3 for n in PVFX_FUNCTIONS}, **{n: 2 for n in PAPER_FUNCTIONS},
+               **{n: 2 for n in PARTICLE_FUNCTIONS}}
 
 # Curated `np`: functions and constants, never the module.
 NP_FUNCTIONS = (
@@ -41,7 +48,9 @@ SIZE_CHECKED = ("zeros", "ones", "full", "arange", "linspace")
 # numeric dtypes allowed for dtype=
 ALLOWED_DTYPES = ("float32", "float64", "int32", "int64")
 
-HELPERS = ("smoothstep", "lerp", "ease_in_out", "clamp01", "seeded_rng")
+HELPERS = ("smoothstep", "lerp", "ease_in_out", "clamp01", "seeded_rng",
+           # particles and contact (namespace.py / particles_helpers.py): pure numpy functions
+           "pid_random", "particle_life", "ballistic", "support_height", "curl_noise", "color_ramp", "fire_ramp")
 BUILTINS = ("range", "len", "abs", "min", "max", "float", "int", "round")
 PREBOUND = ("np",) + HELPERS + BUILTINS
 
@@ -50,7 +59,9 @@ ARRAY_ATTRS = (
     "flatten dot cumsum argmin argmax any all round transpose squeeze"
 ).split()
 RNG_METHODS = ("normal", "uniform", "random", "standard_normal", "integers")
-KEYWORDS = ("axis", "keepdims", "size", "loc", "scale", "low", "high", "ord", "endpoint", "out", "dtype")
+KEYWORDS = ("axis", "keepdims", "size", "loc", "scale", "low", "high", "ord", "endpoint", "out", "dtype",
+            # the particle helpers' options
+            "start", "end", "lifetime", "spread", "t0", "gravity", "restitution", "friction", "speed", "z")
 
 
 @dataclass(frozen=True)
@@ -86,10 +97,21 @@ CTX_REGISTRY: tuple[CtxField, ...] = (
     CtxField("duration", "float", "the clip length in seconds"),
     CtxField("seed", "int", "the animation's seed"),
     CtxField("rng", "rng", "a numpy Generator seeded with `seed`, rebuilt for every call"),
+    CtxField("rgb", "array", "the rest colours (in colors() and the particle functions)", dtype="float32",
+             shape=("N", 3)),
+    CtxField("k", "int", "the particle pool size K (PARTICLES; 0 without a pool)"),
+    CtxField("pid", "array", "the particle ids: a read-only int32 arange(K)", dtype="int32", shape=("K",)),
     CtxField("unit_m", "float", "metres per scene unit (the scene's real scale), where the scene's scale is "
              "known: rise 10 cm = `0.10 / ctx.unit_m` scene units", extra=True,
              missing="state the scene's real size first (load_scene with height_m= or unit_m=), or write the "
                      "field in scene units"),
+    CtxField("support_tops", "array", "the scene's support surfaces as height maps: (L, GX, GY) top heights of "
+             "L stacked supports per grid cell (lowest level first; the scene's bottom where a cell has none); "
+             "read them through support_height(ctx, xy, z)", extra=True, dtype="float32", shape=("M", "M", "M"),
+             missing="the scene has no layout (no supports found); land on a height of your own"),
+    CtxField("support_grid", "array", "the support maps' grid: (origin x, origin y, cell edge) in scene units",
+             extra=True, dtype="float32", shape=(3,),
+             missing="the scene has no layout (no supports found); land on a height of your own"),
 )
 CTX_EXTRA_KINDS = ("float", "int", "array")
 CTX_ARRAY_DTYPES = ("float32", "int32")
@@ -174,11 +196,64 @@ def _ctx_lines() -> str:
     extra = [f for f in CTX_REGISTRY if f.extra]
     lines = [f"`ctx` (read-only): {', '.join(arrays)} (float32 (3,)), `xyz` (rest centres (N, 3)),",
              "`n`, `duration`, `seed`, and `rng`: a numpy Generator seeded with `seed`, rebuilt for every call",
-             f"(the same draws every frame). rng methods: {_names(RNG_METHODS)}."]
+             f"(the same draws every frame). rng methods: {_names(RNG_METHODS)}.",
+             "`rgb` (rest colours (N, 3); in colors() and the particle functions), `k` (the pool size K, 0 without",
+             "PARTICLES) and `pid` (read-only int32 arange(K))."]
     if extra:
         lines.append("Only where the server knows them (reading one it did not supply is an error naming it):")
         lines += [f"- `ctx.{f.name}`: {f.doc}." for f in extra]
     return "\n".join(lines)
+
+
+PARTICLES_MARKDOWN = f"""\
+**Particles (emitters).** A module constant `{PARTICLES_NAME} = K` (an integer literal, 1 to {MAX_PARTICLES:,})
+declares a pool of K new Gaussians, emitted from the source selection: `ctx.xyz` / `ctx.rgb` are its
+rest centres and colours. Define `particle_centers(t, ctx)` -> (K, 3), `particle_colors(t, ctx)` -> (K, 3)
+in [0, 1] and `particle_opacities(t, ctx)` -> (K,) in [0, 1] (0 before a particle is born and after it
+dies), and optionally `particle_sizes(t, ctx)` -> (K,) (splat radius in scene units; default 0.3% of the
+scene diagonal). Same checks as above. There is no state between frames: derive everything from `ctx.pid` and `t`.
+Particle helpers (pure functions; `ctx` is the call's ctx):
+- `pid_random(ctx, salt)`: (K,) in [0, 1), fixed per particle (per point in scene fields) and salt.
+- `age, frac, alive = particle_life(t, ctx, start=0.0, end=None, lifetime=1.0, spread=0.3)`: births spread
+  over [start, end) (end: ctx.duration), lifetimes lifetime x (1 +/- spread); frac = age / lifetime in [0, 1],
+  alive = 1.0 while born and not dead, else 0.0.
+- `ballistic(t, p0, v0, ctx, t0=0.0, gravity=None, restitution=0.4, friction=0.4, z=None)`: (M, 3) points
+  launched from p0 with velocity v0 (scene units / s) at t0 (scalar or (M,)), falling under gravity (default
+  9.81 m/s^2 through ctx.unit_m, else 9.81 units / s^2), **bouncing on the support under each point** (the
+  table top, the floor: the scene's supports, so debris lands instead of passing through) with restitution
+  and friction, sliding and coming to rest; `z=` a fixed ground height instead. Works in centers() too.
+- `support_height(ctx, xy, z=None)`: (M,) height of the support surface under xy (M, 2+), the highest one
+  at or below z when given.
+- `curl_noise(p, t, scale=1.0, speed=1.0)`: (M, 3) smooth swirling (divergence-free) field in about [-1, 1];
+  `scale` the eddy size in scene units.
+- `color_ramp(x, colors)` (evenly spaced [r, g, b] stops over x in [0, 1]); `fire_ramp(x)`: white, yellow,
+  orange, red, smoke grey.
+
+```python
+PARTICLES = 20000                      # smoke rising from the source (a mug)
+
+def particle_centers(t, ctx):
+    age, frac, alive = particle_life(t, ctx, lifetime=2.5)
+    src = ctx.xyz[ctx.pid % ctx.n]     # each particle starts on a point of the source
+    a = np.maximum(age, 0.0)
+    up = np.stack([0.0 * a, 0.0 * a, 0.12 * a + 0.02 * a * a], axis=1)
+    return src + up + 0.05 * a[:, None] * curl_noise(src + up, t, scale=0.15)
+
+def particle_colors(t, ctx):
+    age, frac, alive = particle_life(t, ctx, lifetime=2.5)
+    return color_ramp(frac, [[0.9, 0.9, 0.9], [0.55, 0.55, 0.58]])
+
+def particle_opacities(t, ctx):
+    age, frac, alive = particle_life(t, ctx, lifetime=2.5)
+    return alive * 0.5 * (1.0 - frac)
+
+def particle_sizes(t, ctx):
+    age, frac, alive = particle_life(t, ctx, lifetime=2.5)
+    return 0.01 + 0.03 * frac
+```
+Debris that lands (in centers(), on the selection's own Gaussians): `v0 = (xyz - ctx.center) * 3.0 +
+[0, 0, 1.5]`, then `return ballistic(t, xyz, v0, ctx, t0=1.0, restitution=0.45)`.
+"""
 
 
 def contract_markdown() -> str:
@@ -215,9 +290,11 @@ strictly earlier `t`.
 Pre-bound names (everything else is unknown):
 - `np` (a curated namespace, not the numpy module): {_names(NP_FUNCTIONS)}, {_names(NP_CONSTANTS)}, `np.linalg.norm`.
 - helpers: `smoothstep(e0, e1, x)`, `lerp(a, b, w)` (b may be a 3-item colour list), `ease_in_out(x)`,
-  `clamp01(x)`, `seeded_rng(key)` (a Generator deterministic in the int key; `ctx.seed * K + frame` for new noise per frame).
+  `clamp01(x)`, `seeded_rng(key)` (a Generator deterministic in the int key; `ctx.seed * K + frame` for new noise per frame);
+  the particle helpers below.
 - builtins: {_names(BUILTINS)} (`range` at most {MAX_RANGE_ITEMS} items).
 
+{PARTICLES_MARKDOWN}
 Allowed attributes on values: {_names(ARRAY_ATTRS)}; on ctx: {_names(ctx_names())}.
 Allowed keyword arguments: {_names(KEYWORDS)} (`dtype=` only np.float32/float64/int32/int64).
 Statements: assignment (also tuple unpacking, `+=` etc. on names and slices), `if`/`elif`/`else`,

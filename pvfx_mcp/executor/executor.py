@@ -61,7 +61,9 @@ _OUTPUT_BYTES_TOTAL = 256 << 20  # output segments over the whole pool (memory a
 _RESULT_POOL_BYTES = 256 << 20
 _RECYCLE_AFTER_JOBS = 1000
 SLICE_TARGET_S = 0.25
-_WIDTH = {"centers": 3, "colors": 3, "opacities": 1}
+_WIDTH = {"centers": 3, "colors": 3, "opacities": 1,
+          "particle_centers": 3, "particle_colors": 3, "particle_opacities": 1, "particle_sizes": 1}
+_ORDER = tuple(_WIDTH)
 _NP_DTYPES = {"float32": np.float32, "int32": np.int32}
 
 
@@ -300,7 +302,9 @@ class FieldExecutor:
                  duration: float, seed: int, functions: Iterable[str] | None = None,
                  ctx_xyz=None, ctx_extra: Mapping | None = None, owner: str | None = None,
                  budget: FieldBudget | None = None) -> list[dict]:
-        """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32.
+        """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32, and for an
+        emitter (``program.particles`` = K) particle_centers (K,3), particle_colors (K,3), particle_opacities
+        (K,), particle_sizes (K,). ``functions`` picks some (None: all the program defines).
 
         ``ctx_extra``: values of the registry's extra ctx fields (contract.CTX_REGISTRY, e.g. unit_m).
         ``owner``/``budget``: default to the enclosing ``scope``'s (else the calling thread, no budget).
@@ -312,11 +316,13 @@ class FieldExecutor:
             raise InvalidArgument("times must be finite")
         if not (float(duration) > 0):
             raise InvalidArgument("duration must be > 0")
-        wanted = program.functions if functions is None else frozenset(functions)
+        # None: everything the program defines (an emitter's particle functions too: K rows, not N)
+        wanted = program.functions | program.particle_functions if functions is None else frozenset(functions)
         unknown = wanted - set(_WIDTH)
         if unknown:
             raise InvalidArgument(f"unknown field function(s): {sorted(unknown)}")
-        run = [f for f in ("centers", "colors", "opacities") if f in wanted and f in program.functions]
+        defined = program.functions | program.particle_functions
+        run = [f for f in _ORDER if f in wanted and f in defined]
         if not times or not run:
             return [{} for _ in times]
         xyz = _as_f32("xyz", xyz, 3)
@@ -368,6 +374,20 @@ class FieldExecutor:
                 self._scheduler.release(owner, time.monotonic() - held_from)
         return frames
 
+    def evaluate_particles(self, program: FieldProgram, xyz, rgb, times: Sequence[float] | float, duration: float,
+                           seed: int, ctx_extra: Mapping | None = None, owner: str | None = None,
+                           budget: FieldBudget | None = None) -> list[dict]:
+        """An emitter's particle fields at ``times``: one dict per t with particle_centers (K, 3),
+        particle_colors (K, 3), particle_opacities (K,) and, where defined, particle_sizes (K,), float32.
+        ``xyz``/``rgb``: the source selection's rest centres and colours (ctx.xyz / ctx.rgb)."""
+        if not isinstance(program, FieldProgram) or not program.is_emitter:
+            raise InvalidArgument("evaluate_particles() needs an emitter program (one that declares PARTICLES = K)")
+        xyz = np.asarray(xyz)
+        alpha = np.ones(xyz.shape[0] if xyz.ndim == 2 else 0, np.float32)
+        return self.evaluate(program, xyz, rgb, alpha, times, duration, seed,
+                             functions=sorted(program.particle_functions), ctx_extra=ctx_extra, owner=owner,
+                             budget=budget)
+
     def _prepare_inputs(self, w: Worker, job: "_Job"):
         """Copies the job's inputs into this worker's input segment (unless it holds them already)."""
         n = job.n
@@ -402,7 +422,7 @@ class FieldExecutor:
 
     def _run_slice(self, w: Worker, job: "_Job", refs: dict, bounds: dict, start: int) -> list[dict]:
         n = job.n
-        frame_floats = n * sum(_WIDTH[f] for f in job.run)
+        frame_floats = sum(job.count(f) * _WIDTH[f] for f in job.run)
         per_chunk = max(1, self._out_bytes // max(1, frame_floats * 4))
         chunk = job.times[start:start + self._slice_size(job, len(job.times) - start, per_chunk)]
         if job.budget.remaining() <= 0:  # ran out at a slice boundary: stop here, the worker stays
@@ -415,9 +435,10 @@ class FieldExecutor:
         for _t in chunk:
             o = {}
             for f in job.run:
-                shape = (n, 3) if _WIDTH[f] == 3 else (n,)
-                o[f] = {"seg": "out", "offset": off, "count": n * _WIDTH[f], "shape": list(shape)}
-                off += n * _WIDTH[f] * 4
+                c = job.count(f)
+                shape = (c, 3) if _WIDTH[f] == 3 else (c,)
+                o[f] = {"seg": "out", "offset": off, "count": c * _WIDTH[f], "shape": list(shape)}
+                off += c * _WIDTH[f] * 4
             outputs.append(o)
         extra = dict(job.scalars)
         extra.update({k: refs["x:" + k] for k in job.arrays})
@@ -580,7 +601,8 @@ class _Job:
         layout = []
         if "centers" in run or ctx_is_xyz:
             layout.append(("xyz", xyz, (n, 3), "float32"))
-        if "colors" in run:
+        self.k = int(program.particles)
+        if "colors" in run or any(f in C.PARTICLE_FUNCTIONS for f in run):  # particles read ctx.rgb
             layout.append(("rgb", rgb, (n, 3), "float32"))
         if "opacities" in run:
             layout.append(("alpha", alpha, (n,), "float32"))
@@ -596,6 +618,10 @@ class _Job:
         self.key = tuple((k, a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str)
                          for k, a, _, _ in layout)
         self.cost_key = (program.sha256, n, tuple(run))
+
+    def count(self, function: str) -> int:
+        """Rows of one function's result: K for the particle functions, N for the others."""
+        return self.k if function in C.PARTICLE_FUNCTIONS else self.n
 
 
 class _Replace(Exception):

@@ -16,6 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from pvfx_mcp.executor import contract as C
+from pvfx_mcp.executor.particle_helpers import PARTICLE_HELPERS
 
 _NUMERIC_KINDS = frozenset("biuf")
 _DTYPES = {getattr(np, n) for n in C.ALLOWED_DTYPES}
@@ -252,6 +253,18 @@ def seeded_rng(key):
 
 
 _BASE_CTX = tuple(f.name for f in C.CTX_REGISTRY if not f.extra)
+_PID_CACHE: dict = {}
+
+
+def particle_ids(k: int) -> np.ndarray:
+    """ctx.pid: a read-only int32 arange(K), shared by the calls of one pool size."""
+    ids = _PID_CACHE.get(k)
+    if ids is None:
+        ids = np.arange(k, dtype=np.int32)
+        ids.setflags(write=False)
+        _PID_CACHE.clear()
+        _PID_CACHE[k] = ids
+    return ids
 
 
 class FieldContext:
@@ -260,7 +273,8 @@ class FieldContext:
 
     __slots__ = _BASE_CTX + ("_extra",)
 
-    def __init__(self, rest_xyz: np.ndarray, duration: float, seed: int, bounds=None, extra=None):
+    def __init__(self, rest_xyz: np.ndarray, duration: float, seed: int, bounds=None, extra=None, rgb=None,
+                 particles: int = 0):
         def put(k, v):
             object.__setattr__(self, k, v)
 
@@ -274,11 +288,18 @@ class FieldContext:
         put("seed", int(seed))
         put("rng", SafeRng(int(seed)))
         put("_extra", dict(extra or {}))
+        put("k", int(particles))
+        put("pid", particle_ids(int(particles)))
+        if rgb is not None:  # else unset: reading it is the clear error below
+            put("rgb", rgb)
 
-    def __getattr__(self, name):  # only for names that are not slots: the extra fields
+    def __getattr__(self, name):  # only for names that are not set: the extra fields (and rgb)
         extra = object.__getattribute__(self, "_extra")
         if name in extra:
             return extra[name]
+        if name == "rgb":
+            raise AttributeError("ctx.rgb is only available in colors() and the particle functions; use the "
+                                 "rgb argument of colors()")
         if name in C.ctx_extra_fields():
             field = C.ctx_extra_fields()[name]
             raise AttributeError(f"ctx.{name} is not available in this call ({field.doc}); {field.missing}")
@@ -381,7 +402,8 @@ def ease_in_out(x):
 
 
 HELPER_FUNCTIONS = {"smoothstep": smoothstep, "lerp": lerp, "ease_in_out": ease_in_out,
-                    "clamp01": clamp01, "seeded_rng": seeded_rng}
+                    "clamp01": clamp01, "seeded_rng": seeded_rng, **PARTICLE_HELPERS}
+assert set(HELPER_FUNCTIONS) == set(C.HELPERS), "contract.HELPERS and the namespace disagree"
 
 
 # ---- builtins ------------------------------------------------------------

@@ -21,6 +21,12 @@ class FieldProgram:
     sha256: str
     entry_names: dict = field(repr=False)  # output name -> function name in the source
     code: CodeType = field(repr=False, compare=False)
+    particles: int = 0  # PARTICLES: the emitter's pool size (0: none)
+    particle_functions: frozenset = frozenset()  # subset of contract.PARTICLE_FUNCTIONS defined
+
+    @property
+    def is_emitter(self) -> bool:
+        return self.particles > 0
 
 
 _CACHE: "OrderedDict[str, FieldProgram]" = OrderedDict()
@@ -47,7 +53,8 @@ def compile_field(source) -> FieldProgram:
                            line=getattr(e, "lineno", None), rule="compile") from None
     prog = FieldProgram(source=text, functions=checked.functions, style=checked.style,
                         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
-                        entry_names=dict(checked.entry_names), code=code)
+                        entry_names=dict(checked.entry_names), code=code, particles=checked.particles,
+                        particle_functions=checked.particle_functions)
     with _CACHE_LOCK:
         _CACHE[key] = prog
         while len(_CACHE) > _CACHE_SIZE:

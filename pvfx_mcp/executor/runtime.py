@@ -17,8 +17,22 @@ from pvfx_mcp.executor.namespace import (SIZE_ADVICE, FieldContext, FieldRuntime
 from pvfx_mcp.executor.program import FILENAME, FieldProgram
 from pvfx_mcp.executor.outcomes import Outcome
 
-_SHAPES = {"centers": 3, "colors": 3, "opacities": None}
+_SHAPES = {"centers": 3, "colors": 3, "opacities": None,
+           "particle_centers": 3, "particle_colors": 3, "particle_opacities": None, "particle_sizes": None}
 _INPUT_OF = {"centers": "xyz", "colors": "rgb", "opacities": "alpha"}
+_POSITIONS = ("centers", "particle_centers")
+
+
+def _value_range(name: str, limit) -> tuple[float, float] | None:
+    """The clip range of a result: colours, opacities [0, 1]; particle sizes [0, R]; centres: none."""
+    if name in _POSITIONS:
+        return None
+    if name == "particle_sizes":
+        return 0.0, (limit[0] if limit is not None else _F32_MAX_SIZE)
+    return 0.0, 1.0
+
+
+_F32_MAX_SIZE = 1e30
 
 
 class FieldRunError(Exception):
@@ -128,7 +142,7 @@ def _checked_shape(name: str, value, n: int):
                             "return an array (e.g. np.stack([...], axis=1) instead of a list)", function=name)
     want = (n, 3) if _SHAPES[name] == 3 else (n,)
     shape = value.shape
-    if name == "opacities" and shape == (n, 1):
+    if _SHAPES[name] is None and shape == (n, 1):
         value = value.reshape(n)
         shape = value.shape
     if shape != want:
@@ -159,7 +173,7 @@ def center_limit(bounds: dict) -> tuple[float, float, float]:
 
 
 def _check_span(name: str, d: np.ndarray, limit) -> None:
-    if limit is None or name != "centers" or not d.size:
+    if limit is None or name not in _POSITIONS or not d.size:
         return
     r, lo, hi = limit
     if d.min() < lo or d.max() > hi:
@@ -178,8 +192,9 @@ def check_result(name: str, value, n: int, style: str, limit=None) -> np.ndarray
     out = value.astype(np.float32, copy=False) if value.dtype != np.float32 else value
     _check_finite(name, out)
     _check_span(name, out, limit)
-    if name != "centers":
-        out = np.clip(out, 0.0, 1.0)
+    rng = _value_range(name, limit)
+    if rng is not None:
+        out = np.clip(out, *rng)
     return out
 
 
@@ -195,8 +210,8 @@ def check_result_into(name: str, value, n: int, dst: np.ndarray, limit=None) -> 
     allocate nothing the size of the result. One min and one max per chunk check finiteness (NaN and
     Inf fall outside any finite range) and the centre span together."""
     value = _checked_shape(name, value, n)
-    clip = name != "centers"
-    lo, hi = (limit[1], limit[2]) if limit is not None and name == "centers" else (-_F32_MAX, _F32_MAX)
+    clip = _value_range(name, limit)
+    lo, hi = (limit[1], limit[2]) if limit is not None and name in _POSITIONS else (-_F32_MAX, _F32_MAX)
     rows = max(1, _CHUNK_FLOATS // max(1, dst.size // max(1, n)))
     for r0 in range(0, n, rows):
         d = dst[r0:r0 + rows]
@@ -206,8 +221,8 @@ def check_result_into(name: str, value, n: int, dst: np.ndarray, limit=None) -> 
                 np.copyto(dst, value, casting="unsafe")
                 _check_finite(name, dst)  # raises, counting the bad values over the whole result
             _check_span(name, d, limit)  # raises
-        if clip:
-            np.clip(d, 0.0, 1.0, out=d)
+        if clip is not None:
+            np.clip(d, clip[0], clip[1], out=d)
     return dst
 
 
@@ -229,16 +244,22 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
         bounds = context_bounds(ctx_xyz)
     limit = center_limit(bounds)
     result = {}
+    k = int(getattr(program, "particles", 0))
     for name in functions:
         fname = program.entry_names[name]
         fn = g[fname]
-        arg = inputs[_INPUT_OF[name]]
-        if program.style == "paper":
+        count = k if name in C.PARTICLE_FUNCTIONS else n
+        if name in C.PARTICLE_FUNCTIONS:
+            args = (t, FieldContext(ctx_xyz, duration, seed, bounds, ctx_extra, rgb=inputs.get("rgb"), particles=k))
+        elif program.style == "paper":
+            arg = inputs[_INPUT_OF[name]]
             if name == "opacities":
                 arg = arg.reshape(n, 1)
             args = (t, arg)
         else:
-            args = (t, arg, FieldContext(ctx_xyz, duration, seed, bounds, ctx_extra))
+            arg = inputs[_INPUT_OF[name]]
+            args = (t, arg, FieldContext(ctx_xyz, duration, seed, bounds, ctx_extra,
+                                         rgb=inputs.get("rgb") if name == "colors" else None, particles=k))
         try:
             value = fn(*args)
         except FieldRunError:
@@ -248,9 +269,9 @@ def evaluate_frame(program: FieldProgram, inputs: dict, t: float, duration: floa
         into = out.get(name) if out is not None else None
         try:
             if into is not None:
-                result[name] = check_result_into(name, value, n, into, limit)
+                result[name] = check_result_into(name, value, count, into, limit)
             else:
-                checked = check_result(name, value, n, program.style, limit)
+                checked = check_result(name, value, count, program.style, limit)
                 result[name] = checked if checked is not value else checked.copy()
         except FieldRunError as e:
             e.function, e.t = fname, t

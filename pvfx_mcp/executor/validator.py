@@ -94,6 +94,8 @@ class ValidatedSource:
     functions: frozenset  # output names: centers / colors / opacities
     style: str  # "pvfx" | "paper"
     entry_names: dict  # output name -> function name in the source
+    particles: int = 0  # the PARTICLES pool size (0: no emitter)
+    particle_functions: frozenset = frozenset()  # particle_* entry points defined
 
 
 def refuse(msg, node=None, rule="", line=None, col=None):
@@ -470,7 +472,8 @@ def _check_signature(fn: ast.FunctionDef) -> None:
     fn.type_comment = None
     want = C.ENTRY_ARITY.get(fn.name)
     if want is not None and len(a.args) != want:
-        sig = {"centers": "centers(t, xyz, ctx)", "colors": "colors(t, rgb, ctx)",
+        sig = {**{n: f"{n}(t, ctx)" for n in C.PARTICLE_FUNCTIONS},
+               "centers": "centers(t, xyz, ctx)", "colors": "colors(t, rgb, ctx)",
                "opacities": "opacities(t, alpha, ctx)", "compute_centers": "compute_centers(t, centers)",
                "compute_rgbs": "compute_rgbs(t, rgbs)", "compute_opacities": "compute_opacities(t, opacities)"}
         refuse(f"`{fn.name}` must take exactly {want} parameters: def {sig[fn.name]}", fn, rule="signature")
@@ -604,17 +607,67 @@ def validate_tree(tree: ast.Module) -> ValidatedSource:
 
     pvfx = [n for n in C.PVFX_FUNCTIONS if n in functions]
     paper = [n for n in C.PAPER_FUNCTIONS if n in functions]
+    particle_fns = [n for n in C.PARTICLE_FUNCTIONS if n in functions]
+    particles = _particle_pool(body, particle_fns, functions)
     if pvfx and paper:
         refuse(f"do not mix styles: define {', '.join(pvfx)} (pvfx style, f(t, values, ctx)) or "
                f"{', '.join(paper)} (paper style, f(t, values)), not both", functions[paper[0]], rule="style")
-    if not pvfx and not paper:
-        refuse("define at least one of centers(t, xyz, ctx), colors(t, rgb, ctx), opacities(t, alpha, ctx)",
-               rule="entry", line=1)
-    entry = {n: n for n in pvfx} if pvfx else {C.PAPER_FUNCTIONS[n]: n for n in paper}
+    if paper and particle_fns:
+        refuse("particle functions go with the pvfx style: write centers(t, xyz, ctx) etc. instead of compute_*",
+               functions[paper[0]], rule="style")
+    if not pvfx and not paper and not particle_fns:
+        refuse("define at least one of centers(t, xyz, ctx), colors(t, rgb, ctx), opacities(t, alpha, ctx) "
+               "(or, with PARTICLES = K, particle_centers(t, ctx), particle_colors(t, ctx), "
+               "particle_opacities(t, ctx))", rule="entry", line=1)
+    entry = {n: n for n in pvfx} if pvfx or not paper else {C.PAPER_FUNCTIONS[n]: n for n in paper}
+    entry.update({n: n for n in particle_fns})
     tree = _GuardRewriter().visit(tree)
     ast.fix_missing_locations(tree)
-    return ValidatedSource(tree=tree, functions=frozenset(entry), style="pvfx" if pvfx else "paper",
-                           entry_names=entry)
+    return ValidatedSource(tree=tree, functions=frozenset(n for n in entry if n not in C.PARTICLE_FUNCTIONS),
+                           style="paper" if paper else "pvfx", entry_names=entry, particles=particles,
+                           particle_functions=frozenset(particle_fns))
+
+
+def _const_int(e) -> int | None:
+    """An integer literal, or literals joined by + - * // (50_000, 200 * 1000); else None."""
+    if isinstance(e, ast.Constant) and type(e.value) is int:
+        return e.value
+    if isinstance(e, ast.BinOp) and isinstance(e.op, (ast.Add, ast.Sub, ast.Mult, ast.FloorDiv)):
+        a, b = _const_int(e.left), _const_int(e.right)
+        if a is None or b is None or abs(a) > C.MAX_INT_LITERAL or abs(b) > C.MAX_INT_LITERAL:
+            return None
+        if isinstance(e.op, ast.Add):
+            return a + b
+        if isinstance(e.op, ast.Sub):
+            return a - b
+        if isinstance(e.op, ast.Mult):
+            return a * b
+        return a // b if b else None
+    return None
+
+
+def _particle_pool(body, particle_fns, functions) -> int:
+    """PARTICLES = K: known before anything runs (it sizes the result buffers), so it must be an integer
+    literal (or literals joined by + - * //), 1 <= K <= MAX_PARTICLES, with the required particle functions."""
+    node = next((s for s in body if isinstance(s, ast.Assign) and isinstance(s.targets[0], ast.Name)
+                 and s.targets[0].id == C.PARTICLES_NAME), None)
+    if node is None:
+        if particle_fns:
+            refuse(f"`{particle_fns[0]}` needs a particle pool: declare `{C.PARTICLES_NAME} = K` (an integer, "
+                   f"at most {C.MAX_PARTICLES:,}) at module level", functions[particle_fns[0]], rule="particles")
+        return 0
+    k = _const_int(node.value)
+    if k is None:
+        refuse(f"`{C.PARTICLES_NAME}` must be an integer literal (e.g. {C.PARTICLES_NAME} = 20000): the pool size "
+               "is fixed before the field runs", node, rule="particles")
+    if k < 1 or k > C.MAX_PARTICLES:
+        refuse(f"`{C.PARTICLES_NAME} = {k:,}`: the pool holds 1 to {C.MAX_PARTICLES:,} particles; use fewer, "
+               "larger particles (particle_sizes) for dense effects", node, rule="particles")
+    missing = [n for n in C.PARTICLE_REQUIRED if n not in functions]
+    if missing:
+        refuse(f"`{C.PARTICLES_NAME}` declares a particle pool: define {', '.join(f'{n}(t, ctx)' for n in missing)} "
+               "too", node, rule="particles")
+    return int(k)
 
 
 def validate(source) -> tuple[str, ValidatedSource]:

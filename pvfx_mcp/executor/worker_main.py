@@ -191,7 +191,7 @@ class _Worker:
         for v in bounds.values():
             v.setflags(write=False)
         extra = self.ctx_extra(msg.get("ctx_extra"))
-        functions = [f for f in msg["functions"] if f in program.functions]
+        functions = [f for f in msg["functions"] if f in program.functions or f in program.particle_functions]
         for i, t in enumerate(msg["times"]):
             outs = {name: self.view(ref, writable=True) for name, ref in msg["outputs"][i].items()}
             try:

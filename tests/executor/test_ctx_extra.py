@@ -75,9 +75,9 @@ def registry_with_arrays(monkeypatch):
     """Two array fields, as a later issue would add them (issue 13's particle pools: per-point ids and weights)."""
     fields = C.CTX_REGISTRY + (
         C.CtxField("weights", "array", "per-point weights", extra=True, dtype="float32", shape=("N",)),
-        C.CtxField("pid", "array", "per-point ids", extra=True, dtype="int32", shape=("N",)),
+        C.CtxField("ids", "array", "per-point ids", extra=True, dtype="int32", shape=("N",)),
         C.CtxField("anchors", "array", "any number of 3D points", extra=True, dtype="float32", shape=("M", 3)),
-        C.CtxField("k", "int", "an integer", extra=True),
+        C.CtxField("level", "int", "an integer", extra=True),
     )
     monkeypatch.setattr(C, "CTX_REGISTRY", fields)
     with FieldExecutor(timeout_s=10.0, workers=1) as ex:  # workers started now get this registry
@@ -94,10 +94,10 @@ def test_array_fields_travel_read_only_like_the_inputs(registry_with_arrays):
         "def centers(t, xyz, ctx):\n"
         "    out = xyz.copy()\n"
         "    out[:, 0] += ctx.weights\n"
-        "    out[:, 1] += ctx.pid % 7\n"
-        "    out[:, 2] += ctx.anchors.mean(axis=0)[2] * ctx.k\n"
+        "    out[:, 1] += ctx.ids % 7\n"
+        "    out[:, 2] += ctx.anchors.mean(axis=0)[2] * ctx.level\n"
         "    return out\n")
-    extra = {"weights": w, "pid": pid, "anchors": anchors, "k": 2}
+    extra = {"weights": w, "ids": pid, "anchors": anchors, "level": 2}
     [fr] = ex.evaluate(prog, xyz, rgb, alpha, [0.0], 4.0, 7, ctx_extra=extra)
     np.testing.assert_allclose(fr["centers"][:, 0], xyz[:, 0] + w, rtol=1e-6)
     np.testing.assert_allclose(fr["centers"][:, 1], xyz[:, 1] + (pid % 7), rtol=1e-6)
