@@ -16,7 +16,8 @@ HELP = "validate a field-function file and run it on synthetic points; prints OK
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", metavar="FILE", help="Python source defining centers/colors/opacities")
+    parser.add_argument("file", metavar="FILE", help="Python source defining centers/colors/opacities "
+                        "(and, with PARTICLES = K, particle_centers/colors/opacities/sizes)")
     parser.add_argument("--n", type=int, default=20_000, help="number of synthetic points (default 20000)")
     parser.add_argument("--t", type=float, action="append", dest="times", metavar="T",
                         help="time sample(s) in seconds (repeatable; default 0, 1.3, 2.9, 4.0 scaled to --duration)")
@@ -56,9 +57,12 @@ def _run(ex, raw: bytes, n: int, times, duration: float, seed: int) -> dict:
         ex.evaluate(program, xyz, rgb, alpha, times, duration, seed)
     except (FieldRefused, FieldFailure) as e:
         return {**e.to_dict(), "summary": str(e)}
-    fns = ", ".join(sorted(program.functions))
+    ran = sorted(program.functions) + sorted(program.particle_functions)
+    fns = ", ".join(ran)
     msg = f"{fns} ran at t = {', '.join(f'{t:g}' for t in times)} on {n:,} points ({program.style} style)"
-    return {"outcome": "OK", "message": msg, "line": None, "functions": sorted(program.functions),
+    if program.is_emitter:
+        msg += f", emitting {program.particles:,} particles"
+    return {"outcome": "OK", "message": msg, "line": None, "functions": ran,
             "style": program.style, "summary": f"OK: {msg}"}
 
 

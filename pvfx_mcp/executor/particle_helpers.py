@@ -25,6 +25,7 @@ REST_FRACTION = 0.01  # a bounce lower than this share of the source's size ends
 DEFAULT_G_M = 9.81
 _U64 = np.uint64
 _MIX1, _MIX2, _GOLD = _U64(0xBF58476D1CE4E5B9), _U64(0x94D049BB133111EB), _U64(0x9E3779B97F4A7C15)
+# (uint64 array arithmetic wraps modulo 2**64, which a hash wants)
 
 
 def _ids(ctx) -> np.ndarray:
@@ -35,7 +36,8 @@ def _ids(ctx) -> np.ndarray:
 def pid_random(ctx, salt=0):
     """(K,) floats in [0, 1), one per particle (per point in scene fields), fixed for a (seed, salt):
     a hash of the id, so it does not depend on the order of other draws."""
-    x = _ids(ctx) + _U64((int(ctx.seed) * 1_000_003 + int(salt) * 7_919) % 2**63) * _GOLD
+    offset = ((int(ctx.seed) * 1_000_003 + int(salt) * 7_919) * 0x9E3779B97F4A7C15) % 2**64  # Python ints: exact
+    x = _ids(ctx) * _GOLD + _U64(offset)
     x = (x ^ (x >> _U64(30))) * _MIX1
     x = (x ^ (x >> _U64(27))) * _MIX2
     x = x ^ (x >> _U64(31))

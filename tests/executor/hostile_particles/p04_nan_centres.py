@@ -1,0 +1,11 @@
+# NaN centres -> EXPECT REJECT
+PARTICLES = 1000
+
+def particle_centers(t, ctx):
+    return np.zeros((ctx.k, 3)) / 0.0
+
+def particle_colors(t, ctx):
+    return np.zeros((ctx.k, 3))
+
+def particle_opacities(t, ctx):
+    return np.zeros(ctx.k)
