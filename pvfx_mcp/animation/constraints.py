@@ -79,10 +79,22 @@ def _series_result(c, description, samples: FieldSamples, idx, values, limit, un
     )
 
 
-def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z):
-    height = c.height if c.height is not None else (floor_z if floor_z is not None else float(s.rest_xyz[:, 2].min()))
+def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z, context=None):
     tol = c.tolerance if c.tolerance is not None else FLOOR_TOL_REL * s.scale
     idx = s.in_window(*c.window(s.duration))
+    smap = getattr(context, "support_map", None) if c.height is None else None
+    if smap is not None and len(idx) and s.centers.size:
+        # the real support under each point (table top, floor...), not one height for the whole scene
+        from .contact import support_series
+
+        heights = support_series(s.centers, s.rest_xyz, smap)[idx]
+        z = s.centers[idx, :, 2]
+        share = (z < heights - tol).mean(axis=1)
+        r = _series_result(c, c.describe(), s, idx, share, c.max_share, "share",
+                           what="share of centres below the support under them")
+        r.message += f"; deepest point {max(float((heights - z).max()), 0.0):.4g} units below its support"
+        return r
+    height = c.height if c.height is not None else (floor_z if floor_z is not None else float(s.rest_xyz[:, 2].min()))
     z = s.centers[idx, :, 2]
     share = (z < height - tol).mean(axis=1) if z.size else np.zeros(len(idx))
     r = _series_result(c, c.describe(), s, idx, share, c.max_share, "share", what="share of centres below the floor")
@@ -288,7 +300,7 @@ def check_constraints(constraints, samples: FieldSamples, floor_z: float | None 
     out = []
     for c in constraints:
         if c.kind == "floor":
-            out.append(_check_floor(c, samples, floor_z))
+            out.append(_check_floor(c, samples, floor_z, context))
         elif c.kind in _SCENE_CHECKS:
             out.append(_SCENE_CHECKS[c.kind](c, samples, context))
         else:

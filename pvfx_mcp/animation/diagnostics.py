@@ -37,7 +37,8 @@ def _r(x, nd=3):
     return round(float(x), nd)
 
 
-def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: float) -> dict:
+def window_stats(s: FieldSamples, idx: np.ndarray, floor, floor_tol: float) -> dict:
+    """``floor``: one height, or (T, M) support heights under each point at each sample (contact.support_series)."""
     """Statistics over the samples idx (sorted by time); see module doc."""
     if not len(idx):
         return {"samples": 0}
@@ -46,7 +47,8 @@ def window_stats(s: FieldSamples, idx: np.ndarray, floor: float, floor_tol: floa
     cen = s.centers[idx].mean(axis=1)  # (k, 3)
     speeds, _ = centroid_speeds(s, idx)
     disp = np.linalg.norm(s.centers[idx] - s.rest_xyz[None], axis=2)  # (k, M)
-    below = (s.centers[idx, :, 2] < floor - floor_tol).sum(axis=1)
+    ref = floor[idx] if np.ndim(floor) == 2 else floor
+    below = (s.centers[idx, :, 2] < ref - floor_tol).sum(axis=1)
     col_dev = np.abs(s.colors[idx] - s.rest_rgb[None]).mean(axis=2).mean(axis=1)
     op_mean = s.opacities[idx].mean(axis=1)
     vis = (s.opacities[idx] >= VISIBLE_ALPHA).mean(axis=1)
@@ -99,6 +101,7 @@ class Diagnostics:
     skipped_times: tuple[float, ...] = ()  # the call's field-time budget ran out before these (see sampling)
     flicker_skipped: bool = False  # ... or before the flicker check
     evaluated_times: tuple[float, ...] = ()
+    contact: dict = field(default_factory=dict)  # animation.contact.contact_report where the scene has supports
 
     @property
     def ok(self) -> bool:
@@ -117,6 +120,7 @@ class Diagnostics:
             "constraints": [c.to_dict() for c in self.constraints],
             "flicker": {k: v.to_dict() for k, v in self.flicker.items()},
             "ok": self.ok,
+            **({"contact": self.contact} if self.contact else {}),
             "partial": bool(self.skipped_times) or self.flicker_skipped,
             "skipped_times": [round(t, 3) for t in self.skipped_times],
             **({"evaluated_times": [round(t, 3) for t in self.evaluated_times], "flicker_checked": False}
@@ -178,6 +182,12 @@ class Diagnostics:
         out += block("overall", self.overall)
         for c in self.constraints:
             out.append(f"constraint {c.kind} [{c.description}]: {c.message}")
+        if self.contact:
+            from .contact import contact_line
+
+            line = contact_line(self.contact)
+            if line:
+                out.append(line)
         for f in self.flicker.values():
             if f.flagged:
                 ts = ", ".join(f"{t:.2f}" for t in f.times[:6])
@@ -193,18 +203,29 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
     """Diagnostics from sampled arrays (no executor)."""
     floor = float(floor_z) if floor_z is not None else (float(s.rest_xyz[:, 2].min()) if len(s.rest_xyz) else 0.0)
     tol = FLOOR_TOL_REL * s.scale
+    smap = getattr(context, "support_map", None)
+    under = floor
+    if smap is not None and len(s.times) and s.centers.size:  # "below floor" = below the support under each point
+        from .contact import support_series
+
+        under = support_series(s.centers, s.rest_xyz, smap)
     phases = []
     if plan is not None:
         for i, p in enumerate(plan.phases, 1):
             phases.append({"index": i, "start": p.start, "end": p.end, "title": p.title,
-                           **window_stats(s, s.in_window(p.start, p.end), floor, tol)})
-    overall = window_stats(s, np.arange(len(s.times)), floor, tol)
+                           **window_stats(s, s.in_window(p.start, p.end), under, tol)})
+    overall = window_stats(s, np.arange(len(s.times)), under, tol)
     results = (check_constraints(plan.constraints, s, floor_z=floor_z, context=context)
                if plan is not None and len(s.times) else [])
+    contact = {}
+    if smap is not None and "centers" in s.changed and len(s.times):
+        from .contact import contact_report
+
+        contact = contact_report(s.times, s.centers, s.rest_xyz, smap, tol)
     return Diagnostics(
         duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
         floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},
-        skipped_times=s.skipped_times, evaluated_times=tuple(float(t) for t in s.times),
+        skipped_times=s.skipped_times, evaluated_times=tuple(float(t) for t in s.times), contact=contact,
     )
 
 

@@ -72,11 +72,17 @@ def support_height(ctx, xy, z=None):
     """(M,) height of the support surface under each xy (M, 2) (or (M, 3): its first two columns):
     the highest support top at or below z (M,) (a scalar, or None: the highest of all), from the
     scene's layout; the scene's bottom where there is none."""
+    # reading ctx.support_tops raises the registry's message where the caller did not supply it
+    return heights_under(ctx.support_tops, ctx.support_grid, xy, z)
+
+
+def heights_under(tops, grid, xy, z=None):
+    """support_height on the arrays themselves: ``tops`` (L, GX, GY) support top heights per cell (lowest
+    level first, the scene's bottom where a level has none), ``grid`` (origin x, origin y, cell)."""
     xy = np.asarray(xy, dtype=np.float64)
     if xy.ndim == 1:
         xy = xy.reshape(1, -1)
-    tops = ctx.support_tops  # (L, GX, GY); reading it raises the registry's message where absent
-    ox, oy, cell = (float(v) for v in ctx.support_grid)
+    ox, oy, cell = (float(v) for v in grid)
     ix = np.clip(np.floor((xy[:, 0] - ox) / cell), 0, tops.shape[1] - 1).astype(np.int64)
     iy = np.clip(np.floor((xy[:, 1] - oy) / cell), 0, tops.shape[2] - 1).astype(np.int64)
     h = tops[:, ix, iy].astype(np.float64)  # (L, M)

@@ -45,6 +45,13 @@ class PlacementContext:
         self._obstacles: dict[tuple, Obstacles] = {}
 
     @property
+    def support_map(self):
+        """The scene's supports as height maps (``layout.support_map``; None without supports)."""
+        from pvfx_mcp.layout.support_map import support_map_of
+
+        return support_map_of(self.layout)
+
+    @property
     def contact_tolerance(self) -> float:
         return contact_tolerance(self.layout)
 

@@ -56,10 +56,12 @@ class AnimationOps:
         """The scene's extra ctx fields for field code (``unit_m`` where its real size was stated)."""
         return {k: v for k, v in units_for(self.scene_entry(scene_id, owner)).items() if v is not None}
 
-    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None):
+    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None, code: str = ""):
         """The executor scope every field evaluation of a tool call runs in: the caller as owner (fair
-        scheduling), one field-time budget, and the scene's extra ctx fields."""
-        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=self.field_ctx_extra(scene_id, owner))
+        scheduling), one field-time budget, and the scene's extra ctx fields (with the support maps
+        where ``code`` lands on supports)."""
+        extra = {**self.field_ctx_extra(scene_id, owner), **self.support_ctx_extra(scene_id, code, owner)}
+        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=extra)
 
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
@@ -112,7 +114,7 @@ class AnimationOps:
         scene, mask = self._evaluation_inputs(anim, owner)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.default_times(anim)
-        with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
+        with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S, code=program.source) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
                 self.executor.evaluate(program, xyz, rgb, alpha, dry_times, anim.duration, anim.seed)
@@ -121,7 +123,8 @@ class AnimationOps:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
                                                                   anim.current_plan, anim.seed,
-                                                                  context=self.constraint_context(anim, mask, owner))
+                                                                  context=self.constraint_context(anim, mask, owner,
+                                                                                                  program.source))
         budget = scope.budget.report()
         if report is not None:
             out = report.to_dict()

@@ -30,6 +30,7 @@ from pvfx_mcp.layout import (
 )
 from pvfx_mcp.layout.entities import unit_forward
 from pvfx_mcp.layout.preview import placement_sheet
+from pvfx_mcp.layout.support_map import support_map_of, uses_supports
 from pvfx_mcp.layout.units import user_units
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut
@@ -142,13 +143,24 @@ class LayoutOps:
         layout, entities = self.scene_entities(scene_id, owner)
         return PlacementContext(layout, entities, selection_mask)
 
-    def constraint_context(self, anim, selection_mask: np.ndarray, owner: str = LOCAL_OWNER) -> PlacementContext | None:
-        """The layout for an animation's diagnostics, only when its plan has constraints that need it
-        (building a layout runs the candidate search once per scene)."""
+    def constraint_context(self, anim, selection_mask: np.ndarray, owner: str = LOCAL_OWNER,
+                           code: str = "") -> PlacementContext | None:
+        """The layout for an animation's diagnostics, only when its plan has constraints that need it, or
+        its field ``code`` lands on supports (building a layout runs the candidate search once per scene)."""
         plan = anim.current_plan
-        if plan is None or not any(c.kind in SCENE_CONSTRAINT_KINDS for c in plan.constraints):
+        needs = plan is not None and any(c.kind in SCENE_CONSTRAINT_KINDS or (c.kind == "floor" and c.height is None)
+                                         for c in plan.constraints)
+        if not needs and not uses_supports(code):
             return None
         return self.placement_context(anim.scene_id, selection_mask, owner)
+
+    def support_ctx_extra(self, scene_id: str, code: str, owner: str = LOCAL_OWNER) -> dict:
+        """ctx.support_tops / ctx.support_grid for field code that lands on supports ({} otherwise, or
+        where the scene has none): the layout is built only for code that reads them."""
+        if not uses_supports(code):
+            return {}
+        smap = support_map_of(self.scene_layout(scene_id, owner))
+        return smap.ctx_fields() if smap is not None else {}
 
     def check_scene_constraints(self, scene_id: str, selection_mask: np.ndarray, constraints, owner: str = LOCAL_OWNER):
         """Refuse a plan whose stays_on / no_overlap constraints name things the scene does not have."""

@@ -1,0 +1,58 @@
+"""Contact with the scene's supports, measured on sampled centres: what ends below a support, and where.
+
+The support under a point at a sampled time is the highest support top under its
+xy at or below where the point was at the previous sample (its rest height at the
+first): a point that was on the table top and is now under it passed through it;
+one that slid under the table along the floor did not. ``layout.support_map``
+gives the maps (the same ones field code lands on).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def support_series(centers: np.ndarray, rest_xyz: np.ndarray, smap) -> np.ndarray:
+    """(T, M) the support height under each of M points at each of T samples (centres (T, M, 3))."""
+    centers = np.asarray(centers, np.float64)
+    out = np.empty(centers.shape[:2])
+    prev = np.asarray(rest_xyz, np.float64)[:, 2]
+    for i in range(centers.shape[0]):
+        out[i] = smap.height_under(centers[i], np.maximum(prev, centers[i, :, 2]) if i == 0 else prev)
+        prev = centers[i, :, 2]
+    return out
+
+
+def contact_report(times, centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: float) -> dict:
+    """How much of the selection (or of the live particles) is below the support under it, per sampled
+    time: the worst share, when, how deep, and where (the support and the xy box of those points)."""
+    centers = np.asarray(centers, np.float64)
+    if smap is None or centers.size == 0:
+        return {"checked": False, "why": "no supports found in this scene" if smap is None else "no points"}
+    heights = support_series(centers, rest_xyz, smap)
+    depth = heights - centers[:, :, 2]
+    below = depth > tolerance
+    share = below.mean(axis=1)
+    w = int(np.argmax(share))
+    out = {"checked": True, "supports": list(smap.names), "tolerance": round(float(tolerance), 5),
+           "below_share_max": round(float(share[w]), 4), "worst_time": round(float(times[w]), 3),
+           "below_share_end": round(float(share[-1]), 4), "deepest": round(float(max(depth.max(), 0.0)), 5)}
+    if below[w].any():
+        pts = centers[w][below[w]]
+        levels = smap.level_under(pts, pts[:, 2] + depth[w][below[w]] + 1e-6)
+        named = [smap.names[i] for i in levels if i >= 0]
+        out["where"] = {"support": max(set(named), key=named.count) if named else "the scene's bottom",
+                        "xy_min": [round(float(v), 4) for v in pts[:, :2].min(axis=0)],
+                        "xy_max": [round(float(v), 4) for v in pts[:, :2].max(axis=0)]}
+    return out
+
+
+def contact_line(report: dict, unit: str = "units") -> str:
+    if not report.get("checked"):
+        return ""
+    if report["below_share_max"] <= 0:
+        return f"contact: nothing passes through a support ({', '.join(report['supports'])})"
+    where = report.get("where", {})
+    return (f"contact: {report['below_share_max']:.1%} of the points below the support under them at "
+            f"t={report['worst_time']:.2f} s (under {where.get('support', '?')}, xy {where.get('xy_min')} to "
+            f"{where.get('xy_max')}; deepest {report['deepest']:.4g} {unit}); {report['below_share_end']:.1%} at the end")
