@@ -87,7 +87,7 @@ def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z, context=None):
         # the real support under each point (table top, floor...), not one height for the whole scene
         from .contact import support_series
 
-        heights = support_series(s.centers, s.rest_xyz, smap)[idx]
+        heights = support_series(s.centers, s.rest_xyz, smap, tol)[idx]
         z = s.centers[idx, :, 2]
         share = (z < heights - tol).mean(axis=1)
         r = _series_result(c, c.describe(), s, idx, share, c.max_share, "share",

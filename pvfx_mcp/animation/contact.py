@@ -1,9 +1,9 @@
 """Contact with the scene's supports, measured on sampled centres: what ends below a support, and where.
 
 The support under a point at a sampled time is the highest support top under its
-xy at or below where the point was at the previous sample (its rest height at the
-first): a point that was on the table top and is now under it passed through it;
-one that slid under the table along the floor did not. ``layout.support_map``
+xy at or below where the point last was on or above its support (its rest height
+at first): a point that was on the table top and is now under it passed through
+it; one that slid under the table along the floor did not. ``layout.support_map``
 gives the maps (the same ones field code lands on).
 """
 
@@ -12,14 +12,20 @@ from __future__ import annotations
 import numpy as np
 
 
-def support_series(centers: np.ndarray, rest_xyz: np.ndarray, smap) -> np.ndarray:
-    """(T, M) the support height under each of M points at each of T samples (centres (T, M, 3))."""
+def support_series(centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: float = 0.0) -> np.ndarray:
+    """(T, M) the support height under each of M points at each of T samples (centres (T, M, 3)).
+
+    The reference height is where the point last was on or above its support (its rest height at
+    first): a point that went through the table top stays "under the table top" until it comes back
+    above it, and one that slid under the table along the floor is on the floor."""
     centers = np.asarray(centers, np.float64)
     out = np.empty(centers.shape[:2])
-    prev = np.asarray(rest_xyz, np.float64)[:, 2]
+    ref = np.asarray(rest_xyz, np.float64)[:, 2].copy()
     for i in range(centers.shape[0]):
-        out[i] = smap.height_under(centers[i], np.maximum(prev, centers[i, :, 2]) if i == 0 else prev)
-        prev = centers[i, :, 2]
+        z = centers[i, :, 2]
+        out[i] = smap.height_under(centers[i], np.maximum(ref, z) if i == 0 else ref)
+        above = z >= out[i] - tolerance
+        ref = np.where(above, z, ref)
     return out
 
 
@@ -29,7 +35,7 @@ def contact_report(times, centers: np.ndarray, rest_xyz: np.ndarray, smap, toler
     centers = np.asarray(centers, np.float64)
     if smap is None or centers.size == 0:
         return {"checked": False, "why": "no supports found in this scene" if smap is None else "no points"}
-    heights = support_series(centers, rest_xyz, smap)
+    heights = support_series(centers, rest_xyz, smap, tolerance)
     depth = heights - centers[:, :, 2]
     below = depth > tolerance
     share = below.mean(axis=1)

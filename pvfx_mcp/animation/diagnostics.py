@@ -208,7 +208,7 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
     if smap is not None and len(s.times) and s.centers.size:  # "below floor" = below the support under each point
         from .contact import support_series
 
-        under = support_series(s.centers, s.rest_xyz, smap)
+        under = support_series(s.centers, s.rest_xyz, smap, tol)
     phases = []
     if plan is not None:
         for i, p in enumerate(plan.phases, 1):
