@@ -28,10 +28,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def synthetic_points(n: int, seed: int = 0):
-    """A unit-ish blob standing on z = 0 (+z up), random colours and opacities."""
+    """A unit-ish blob standing on z = 0 (+z up, a floor there: synthetic_supports), random colours and
+    opacities."""
     rng = np.random.default_rng(seed)
     xyz = (rng.normal(size=(n, 3)) * [0.3, 0.3, 0.4] + [0.0, 0.0, 0.5]).astype(np.float32)
     return xyz, rng.random((n, 3), dtype=np.float32), rng.random(n, dtype=np.float32)
+
+
+def synthetic_supports(xyz) -> dict:
+    """A floor at z = 0 under the synthetic blob (and well around it), for code that lands on supports."""
+    lo, hi = xyz[:, :2].min(axis=0) - 2.0, xyz[:, :2].max(axis=0) + 2.0
+    cell = float(max(hi - lo)) / 64.0
+    tops = np.zeros((1, 64, 64), np.float32)
+    return {"support_tops": tops, "support_grid": np.array([lo[0], lo[1], cell], np.float32)}
 
 
 def check(raw: bytes, n: int, times, duration: float, seed: int, timeout: float) -> dict:
@@ -54,7 +63,7 @@ def _run(ex, raw: bytes, n: int, times, duration: float, seed: int) -> dict:
         return {**e.to_dict(), "summary": str(e)}
     xyz, rgb, alpha = synthetic_points(n)
     try:
-        ex.evaluate(program, xyz, rgb, alpha, times, duration, seed)
+        ex.evaluate(program, xyz, rgb, alpha, times, duration, seed, ctx_extra=synthetic_supports(xyz))
     except (FieldRefused, FieldFailure) as e:
         return {**e.to_dict(), "summary": str(e)}
     ran = sorted(program.functions) + sorted(program.particle_functions)

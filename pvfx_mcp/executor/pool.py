@@ -53,8 +53,8 @@ def default_pool_size() -> int:
 
 
 def worker_options() -> dict:
-    extra = [{"name": f.name, "kind": f.kind, "doc": f.doc, "dtype": f.dtype, "shape": list(f.shape)}
-             for f in C.ctx_registry() if f.extra]
+    extra = [{"name": f.name, "kind": f.kind, "doc": f.doc, "dtype": f.dtype, "shape": list(f.shape),
+              "missing": f.missing} for f in C.ctx_registry() if f.extra]
     return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING)}
 
 

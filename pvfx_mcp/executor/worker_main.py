@@ -132,7 +132,8 @@ def _register_ctx_fields(specs) -> None:
     extra = []
     for spec in specs or []:
         f = C.CtxField(name=str(spec["name"]), kind=str(spec["kind"]), doc=str(spec.get("doc", "")), extra=True,
-                       dtype=str(spec.get("dtype", "")), shape=tuple(spec.get("shape", ())))
+                       dtype=str(spec.get("dtype", "")), shape=tuple(spec.get("shape", ())),
+                       missing=str(spec.get("missing", "write the field without it")))
         if f.kind in C.CTX_EXTRA_KINDS and not unsafe_ctx_names([f.name]):
             extra.append(f)
     C.CTX_REGISTRY = tuple(f for f in C.CTX_REGISTRY if not f.extra) + tuple(extra)
