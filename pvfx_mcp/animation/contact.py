@@ -62,3 +62,39 @@ def contact_line(report: dict, unit: str = "units") -> str:
     return (f"contact: {report['below_share_max']:.1%} of the points below the support under them at "
             f"t={report['worst_time']:.2f} s (under {where.get('support', '?')}, xy {where.get('xy_min')} to "
             f"{where.get('xy_max')}; deepest {report['deepest']:.4g} {unit}); {report['below_share_end']:.1%} at the end")
+
+
+def particle_contact(times, frames: list[dict], smap, tolerance: float, dead: float = 1.0 / 255.0) -> dict:
+    """contact_report for an emitter's live particles: a particle's support is judged from where it was
+    born (its first live sample) on, like a point's from its rest pose; dead ones do not count."""
+    if smap is None or not frames:
+        return {"checked": False, "why": "no supports found in this scene" if smap is None else "no samples"}
+    ref = np.full(len(frames[0]["particle_opacities"]), np.nan)
+    worst = (0.0, 0, 0.0)  # share, sample, deepest
+    shares, where = [], None
+    for i, f in enumerate(frames):
+        c = np.asarray(f["particle_centers"], np.float64)
+        live = np.asarray(f["particle_opacities"]) > dead
+        z = c[:, 2]
+        r = np.where(np.isnan(ref), z, ref)
+        h = smap.height_under(c, r)
+        depth = np.where(live, h - z, -np.inf)
+        below = depth > tolerance
+        share = float(below.sum() / max(int(live.sum()), 1))
+        shares.append(share)
+        if share > worst[0]:
+            worst = (share, i, float(depth[below].max()))
+            pts = c[below]
+            levels = smap.level_under(pts, h[below] + 1e-6)
+            named = [smap.names[j] for j in levels if j >= 0]
+            where = {"support": max(set(named), key=named.count) if named else "the scene's bottom",
+                     "xy_min": [round(float(v), 4) for v in pts[:, :2].min(axis=0)],
+                     "xy_max": [round(float(v), 4) for v in pts[:, :2].max(axis=0)]}
+        above = live & (z >= h - tolerance)
+        ref = np.where(above, z, np.where(live & np.isnan(ref), z, ref))
+    out = {"checked": True, "supports": list(smap.names), "tolerance": round(float(tolerance), 5),
+           "below_share_max": round(worst[0], 4), "worst_time": round(float(times[worst[1]]), 3),
+           "below_share_end": round(shares[-1], 4), "deepest": round(max(worst[2], 0.0), 5), "of": "live particles"}
+    if where is not None:
+        out["where"] = where
+    return out

@@ -134,6 +134,13 @@ class AnimationOps:
         track's (on the shared clock), so that track's numbers are its own motion."""
         t = anim.track(track)
         scene = self.scene(anim.scene_id, owner)
+        if t.kind == "emitter":
+            from pvfx_mcp.studio.emitter_diagnostics import diagnose_emitter
+
+            return diagnose_emitter(self, anim, t, program, owner)
+        if program.is_emitter:
+            raise InvalidArgument(f"this code declares PARTICLES (an emitter) but track {t.id!r} is a {t.kind} track: "
+                                  "add an emitter track for it (its selection is the source) and set_field(track=...)")
         if t.kind != "selection":
             return {"ok": None, "track": t.id, "kind": t.kind, "constraints": [], "flicker": {},
                     "summary": f"track {t.id!r} ({t.kind}): no diagnostics for this kind here yet",
