@@ -41,7 +41,8 @@ def contact_report(times, centers: np.ndarray, rest_xyz: np.ndarray, smap, toler
     share = below.mean(axis=1)
     w = int(np.argmax(share))
     out = {"checked": True, "supports": list(smap.names), "tolerance": round(float(tolerance), 5),
-           "below_share_max": round(float(share[w]), 4), "worst_time": round(float(times[w]), 3),
+           "below_share_max": round(float(share[w]), 4), "below_count_max": int(below.sum(axis=1).max()),
+           "worst_time": round(float(times[w]), 3),
            "below_share_end": round(float(share[-1]), 4), "deepest": round(float(max(depth.max(), 0.0)), 5)}
     if below[w].any():
         pts = centers[w][below[w]]

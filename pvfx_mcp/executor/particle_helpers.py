@@ -76,9 +76,10 @@ def support_height(ctx, xy, z=None):
     return heights_under(ctx.support_tops, ctx.support_grid, xy, z)
 
 
-def heights_under(tops, grid, xy, z=None):
+def heights_under(tops, grid, xy, z=None, none=None):
     """support_height on the arrays themselves: ``tops`` (L, GX, GY) support top heights per cell (lowest
-    level first, the scene's bottom where a level has none), ``grid`` (origin x, origin y, cell)."""
+    level first, the scene's bottom where a level has none), ``grid`` (origin x, origin y, cell);
+    ``none``: the height where no support is at or below z (default: the lowest of the maps)."""
     xy = np.asarray(xy, dtype=np.float64)
     if xy.ndim == 1:
         xy = xy.reshape(1, -1)
@@ -88,23 +89,25 @@ def heights_under(tops, grid, xy, z=None):
     h = tops[:, ix, iy].astype(np.float64)  # (L, M)
     if z is None:
         return h.max(axis=0)
-    bottom = float(tops.min())
+    bottom = float(tops.min()) if none is None else float(none)
     tol = 0.5 * cell
     zz = np.broadcast_to(np.asarray(z, dtype=np.float64), (xy.shape[0],))
     return np.where(h <= zz[None, :] + tol, h, bottom).max(axis=0)
 
 
 def _ground(ctx, xy, z, fixed):
+    """The ground under each point at or below z; -inf where there is none (below every support)."""
     if fixed is not None:
         return np.full(xy.shape[0], float(fixed))
     if not _has_supports(ctx):
         return np.full(xy.shape[0], -np.inf)
-    return support_height(ctx, xy, z)
+    return heights_under(ctx.support_tops, ctx.support_grid, xy, z, none=-np.inf)
 
 
 def _fall_time(vz, dz, g):
-    """Time until a point dz above the ground, rising at vz, reaches it (the later root)."""
-    return (vz + np.sqrt(np.maximum(vz * vz + 2.0 * g * np.maximum(dz, 0.0), 0.0))) / g
+    """Time until a point dz above the ground (dz < 0: below it), rising at vz, comes down to it (the later
+    root)."""
+    return (vz + np.sqrt(np.maximum(vz * vz + 2.0 * g * dz, 0.0))) / g  # dz < 0: it rises to a ground above it
 
 
 def ballistic(t, p0, v0, ctx, t0=0.0, gravity=None, restitution=0.4, friction=0.4, z=None):
@@ -124,23 +127,28 @@ def ballistic(t, p0, v0, ctx, t0=0.0, gravity=None, restitution=0.4, friction=0.
     size = float(np.max(np.asarray(ctx.extent, dtype=np.float64))) if m else 1.0
     rest_h = REST_FRACTION * max(size, 1e-6)
     tol = 1e-6 * max(size, 1.0)
-    ground = _ground(ctx, p, p[:, 2] + tol, z)
-    ground = np.minimum(ground, p[:, 2])  # a point that starts below its support stands on it
     resting = np.zeros(m, dtype=bool)
     for _ in range(MAX_BOUNCES):
         active = (rem > 0.0) & ~resting
         if not active.any():
             break
+        # the support under the highest point of this flight (a capture's base Gaussians poke a little
+        # into what they stand on: thrown up, they land on its top; never rising above it, they stay)
+        apex = p[:, 2] + np.maximum(v[:, 2], 0.0) ** 2 / (2.0 * g)
+        ground = _ground(ctx, p, apex + tol, z)
+        # below every support (inside the floor), or never rising above the one it starts in: it stays there
+        ground = np.where(np.isfinite(ground) & (apex >= ground) | (z is not None) | ~_has_supports(ctx),
+                          ground, p[:, 2])
         s = _fall_time(v[:, 2], p[:, 2] - ground, g)
         if z is None and np.isfinite(ground).any():
-            for _ in range(3):  # landing beyond a support's edge: fall on to the one below
+            for _ in range(3):  # land on the support under the landing point (beyond an edge: the one below)
                 land = p[:, :2] + v[:, :2] * np.where(np.isfinite(s), s, 0.0)[:, None]
-                lower = _ground(ctx, land, ground + tol, None)
-                drop = np.isfinite(s) & (lower < ground - tol)
-                if not drop.any():
+                there = np.minimum(_ground(ctx, land, apex + tol, None), apex)
+                moved = np.isfinite(s) & np.isfinite(there) & (np.abs(there - ground) > tol)
+                if not moved.any():
                     break
-                ground = np.where(drop, lower, ground)
-                s = np.where(drop, _fall_time(v[:, 2], p[:, 2] - ground, g), s)
+                ground = np.where(moved, there, ground)
+                s = np.where(moved, _fall_time(v[:, 2], p[:, 2] - ground, g), s)
         hit = active & np.isfinite(s) & (s <= rem)
         fly = active & ~hit
         r = np.where(fly, rem, np.where(hit, s, 0.0))
@@ -172,8 +180,10 @@ def ballistic(t, p0, v0, ctx, t0=0.0, gravity=None, restitution=0.4, friction=0.
         ts = np.minimum(rem[idx], speed / decel)
         dist = speed * ts - 0.5 * decel * ts * ts
         p[idx, :2] += vt / np.maximum(speed, 1e-12)[:, None] * dist[:, None]
-        if z is None and _has_supports(ctx):  # slid off an edge: it lies on the surface below
-            p[idx, 2] = np.minimum(p[idx, 2], _ground(ctx, p[idx], p[idx, 2] + tol, None))
+        if z is None and _has_supports(ctx):  # it lies on the surface where it stopped (off an edge: the one below)
+            rested = ground[idx] >= p[idx, 2] - tol  # on a support, not stuck below every one
+            below = _ground(ctx, p[idx], p[idx, 2] + rest_h, None)
+            p[idx, 2] = np.where(rested & np.isfinite(below), below, p[idx, 2])
     return p.astype(np.float32)
 
 

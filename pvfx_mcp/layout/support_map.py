@@ -32,9 +32,10 @@ class SupportMap:
     bottom: float  # the height of "no support" (the scene's bottom)
 
     def height_under(self, xyz: np.ndarray, z_ref: np.ndarray | float | None = None) -> np.ndarray:
-        """(M,) the highest support top under each point at or below ``z_ref`` (default: the point's z)."""
+        """(M,) the highest support top under each point at or below ``z_ref`` (default: the point's z);
+        -inf where none is (a point below every support is below none of them)."""
         xyz = np.asarray(xyz, np.float64)
-        return heights_under(self.tops, self.grid, xyz[:, :2], xyz[:, 2] if z_ref is None else z_ref)
+        return heights_under(self.tops, self.grid, xyz[:, :2], xyz[:, 2] if z_ref is None else z_ref, none=-np.inf)
 
     def level_under(self, xyz: np.ndarray, z_ref) -> np.ndarray:
         """(M,) index into ``names`` of that support (-1: none, the scene's bottom)."""
@@ -46,7 +47,7 @@ class SupportMap:
         levels = self.tops[:, ix, iy]
         match = np.abs(levels - h[None, :]) <= 1e-6
         out = np.where(match.any(axis=0), levels.shape[0] - 1 - np.argmax(match[::-1], axis=0), -1)
-        return np.where(h <= self.bottom + 1e-9, -1, out)
+        return np.where(np.isfinite(h), out, -1)
 
     def ctx_fields(self) -> dict:
         """The ctx fields field code reads (contract.CTX_REGISTRY: support_tops, support_grid)."""

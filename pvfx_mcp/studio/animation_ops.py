@@ -227,6 +227,9 @@ class AnimationOps:
                "field_time": _field_time(diagnostics),
                "next": "render_snapshots(animation_id) to look at it, then score(...); "
                        "diagnose(...) has every number"}
+        for key in ("particles", "contact"):  # an emitter's numbers over time; contact with the supports
+            if diagnostics.get(key):
+                out[key] = diagnostics[key]
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out

@@ -93,6 +93,11 @@ class TrackOps:
             out["after"] = t.after
         return out
 
+    def track_ctx_extra(self, scene_id: str, code: str, owner: str = LOCAL_OWNER) -> dict:
+        """The extra ctx fields a track's code runs with in every render and export, as in set_field: the
+        scene's real scale, and its support maps where the code lands on supports (ballistic, ...)."""
+        return {**self.field_ctx_extra(scene_id, owner), **self.support_ctx_extra(scene_id, code, owner)}
+
     def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
                  faithful: bool = True) -> Timeline:
         """The tracks of ``version`` (None: every track at rest) as frame sources over the scene."""
@@ -103,6 +108,7 @@ class TrackOps:
             code = anim.code_of(version, t.id) if version is not None else ""
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
+                           ctx_extra=self.track_ctx_extra(anim.scene_id, code, owner),
                            extras={"studio": self, "owner": owner, "scene_id": anim.scene_id})
             sources.append(build_source(env))
         return Timeline(scene.cloud, sources)
