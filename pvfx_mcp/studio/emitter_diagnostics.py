@@ -16,8 +16,9 @@ SAMPLES = 21
 CONTACT_TOL_OF_DIAGONAL = 0.002
 
 
-def diagnose_emitter(studio, anim, track, program, owner: str) -> dict:
-    """Raises PvfxError (FieldRefused / FieldFailure / InvalidArgument) where the code or track is wrong."""
+def diagnose_emitter(studio, anim, track, program, owner: str, ctx_extra: dict | None = None) -> dict:
+    """Raises PvfxError (FieldRefused / FieldFailure / InvalidArgument) where the code or track is wrong.
+    ``ctx_extra``: what the track's code reads beyond the scene's fields (other tracks)."""
     check_emitter_program(program, track.id)
     scene = studio.scene(anim.scene_id, owner)
     xyz, rgb = source_points(scene.cloud, studio.track_index(anim, track, owner), dict(track.params or {}), track.id)
@@ -26,7 +27,8 @@ def diagnose_emitter(studio, anim, track, program, owner: str) -> dict:
     times = [round(float(x), 4) for x in np.linspace(0.0, duration, SAMPLES)]
     with studio.field_scope(anim.scene_id, owner, DEFAULT_CALL_BUDGET_S, code=program.source) as scope:
         try:
-            frames = studio.executor.evaluate_particles(program, xyz, rgb, times, duration, anim.seed)
+            frames = studio.executor.evaluate_particles(program, xyz, rgb, times, duration, anim.seed,
+                                                        ctx_extra=ctx_extra or None)
             skipped = []
         except FieldBudgetExceeded as e:
             frames, skipped = list(e.frames), list(e.times_missing)
