@@ -19,6 +19,7 @@ STAGES = {
     "scoring": "Score rendered frames of a hypothesis 0-100 against the description.",
     "refine_auto": "Compare frames with the description and rewrite the fields.",
     "refine_feedback": "Rewrite the fields to follow the user's feedback.",
+    "particles": "Emitters (smoke, fire, sparks, snow) and debris that lands: worked field programs.",
 }
 
 

@@ -269,7 +269,9 @@ def particle_sizes(t, ctx):
     return 0.01 + 0.03 * frac
 ```
 Debris that lands (in centers(), on the selection's own Gaussians): `v0 = (xyz - ctx.center) * 3.0 +
-[0, 0, 1.5]`, then `return ballistic(t, xyz, v0, ctx, t0=1.0, restitution=0.45)`.
+[0, 0, 1.5]`, then `return ballistic(t, xyz, v0, ctx, t0=1.0, restitution=0.45)`. An emitter runs as its
+own track (kind `emitter`, its selection the source); the `particles` prompt has worked programs (smoke,
+sparks, fire, snow, an explosion's debris and smoke cloud).
 """
 
 

@@ -82,6 +82,10 @@ class AnimationOps:
                 out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
                             "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
                                     "or call propose_phases again with `phases` for the whole timeline"})
+                if t.kind == "emitter":  # what an emitter's code looks like, with worked examples
+                    out["particles"] = prompts.load("particles")
+                    out["next"] = (f"write this emitter's code (PARTICLES = K and particle_centers/colors/opacities"
+                                   f"(t, ctx)): set_field(animation_id, code, track='{t.id}')")
                 return out
             selection_id = anim.selection_id
         if animation_id is not None:
