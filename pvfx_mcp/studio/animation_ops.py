@@ -58,10 +58,12 @@ class AnimationOps:
         """The scene's extra ctx fields for field code (``unit_m`` where its real size was stated)."""
         return {k: v for k, v in units_for(self.scene_entry(scene_id, owner)).items() if v is not None}
 
-    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None):
+    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None, code: str = ""):
         """The executor scope every field evaluation of a tool call runs in: the caller as owner (fair
-        scheduling), one field-time budget, and the scene's extra ctx fields."""
-        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=self.field_ctx_extra(scene_id, owner))
+        scheduling), one field-time budget, and the scene's extra ctx fields (with the support maps
+        where ``code`` lands on supports)."""
+        extra = {**self.field_ctx_extra(scene_id, owner), **self.support_ctx_extra(scene_id, code, owner)}
+        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=extra)
 
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
@@ -82,6 +84,10 @@ class AnimationOps:
                 out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
                             "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
                                     "or call propose_phases again with `phases` for the whole timeline"})
+                if t.kind == "emitter":  # what an emitter's code looks like, with worked examples
+                    out["particles"] = prompts.load("particles")
+                    out["next"] = (f"write this emitter's code (PARTICLES = K and particle_centers/colors/opacities"
+                                   f"(t, ctx)): set_field(animation_id, code, track='{t.id}')")
                 return out
             selection_id = anim.selection_id
         reselect = None
@@ -157,6 +163,13 @@ class AnimationOps:
         track's (on the shared clock), so that track's numbers are its own motion."""
         t = anim.track(track)
         scene = self.scene(anim.scene_id, owner)
+        if t.kind == "emitter":
+            from pvfx_mcp.studio.emitter_diagnostics import diagnose_emitter
+
+            return diagnose_emitter(self, anim, t, program, owner, ctx_extra)
+        if program.is_emitter:
+            raise InvalidArgument(f"this code declares PARTICLES (an emitter) but track {t.id!r} is a {t.kind} track: "
+                                  "add an emitter track for it (its selection is the source) and set_field(track=...)")
         if t.kind != "selection":
             return {"ok": None, "track": t.id, "kind": t.kind, "constraints": [], "flicker": {},
                     "summary": f"track {t.id!r} ({t.kind}): no diagnostics for this kind here yet",
@@ -169,7 +182,8 @@ class AnimationOps:
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.dry_run_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
-        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
+        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **self.support_ctx_extra(anim.scene_id, program.source,
+                                                                                     owner), **(ctx_extra or {})}
         with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
@@ -179,7 +193,8 @@ class AnimationOps:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
                                                                   plan, anim.seed, duration=duration,
-                                                                  context=self.constraint_context(anim, mask, owner))
+                                                                  context=self.constraint_context(anim, mask, owner,
+                                                                                                  program.source))
         budget = scope.budget.report()
         if report is not None:
             out = report.to_dict()
@@ -264,6 +279,9 @@ class AnimationOps:
                "field_time": _field_time(diagnostics),
                "next": "render_snapshots(animation_id) to look at it, then score(...); "
                        "diagnose(...) has every number"}
+        for key in ("particles", "contact"):  # an emitter's numbers over time; contact with the supports
+            if diagnostics.get(key):
+                out[key] = diagnostics[key]
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out
