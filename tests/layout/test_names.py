@@ -66,7 +66,8 @@ def test_a_name_on_two_scenes_needs_the_id(tmp_path):
     studio = Studio(Workspace(tmp_path / "ws"), policy=AllowedRoots.of([tmp_path]))
     try:
         a = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
-        b = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+        b = studio.load_scene("tabletop", overview=False, center=True)[0]["scene_id"]  # loaded another way: a second scene
+        assert a != b
         first = studio.select(a, candidate=5, name="ball", preview=False)[0]["selection_id"]
         second = studio.select(b, candidate=5, name="ball", preview=False)[0]["selection_id"]
         with pytest.raises(InvalidArgument, match="used on scenes"):
