@@ -34,8 +34,8 @@ def centers(t, xyz, ctx):
 EMITTER = """
 PARTICLES = {k}
 
-def life(t, ctx):
-    return particle_life(t, ctx, start=-1.0, end=4.0, lifetime=2.0, spread=0.3)
+def life(t, ctx):  # every particle alive over the whole clip: K splats in every cell
+    return particle_life(t, ctx, start=-2.0, end=0.0, lifetime=8.0, spread=0.0)
 
 def particle_centers(t, ctx):
     age, frac, alive = life(t, ctx)
@@ -51,7 +51,7 @@ def particle_colors(t, ctx):
 
 def particle_opacities(t, ctx):
     age, frac, alive = life(t, ctx)
-    return alive * 0.4 * (1.0 - frac)
+    return alive * 0.4 * (1.0 - 0.5 * frac)
 
 def particle_sizes(t, ctx):
     return np.full(ctx.k, 0.01 * ctx.extent.max())
