@@ -254,14 +254,17 @@ def calibrate_slow(scene_path: Path) -> tuple[int, float]:
     xyz = np.ascontiguousarray(load_ply(scene_path).means, np.float32)
     rgb, alpha = np.full_like(xyz, 0.5), np.ones(len(xyz), np.float32)
     with FieldExecutor(timeout_s=30.0) as ex:
-        loops, per = 20, 0.0
-        for _ in range(2):
+        def once(loops: int) -> float:
             t0 = time.perf_counter()
             ex.evaluate(compile_field(SLOW_FIELD.format(loops=loops)), xyz, rgb, alpha, [0.0], 4.0, 7,
                         owner="calibrate")
-            per = time.perf_counter() - t0
-            loops = max(2, int(loops / max(per, 1e-3)))
-    return loops, per
+            return time.perf_counter() - t0
+
+        once(2)  # the worker's first call
+        loops = 10
+        for _ in range(2):
+            loops = max(2, int(loops / max(once(loops), 1e-3)))
+        return loops, once(loops)
 
 
 def _free_port() -> int:
@@ -472,11 +475,17 @@ def main() -> int:
             path = paths[name]
             if not args.skip_stages:
                 stages[name] = stage_breakdown(path, executor)
-                print(f"[{name}] stages done ({load_average()})", flush=True)
+                print(f"[{name}] stages done ({load_average()}): " + json.dumps(stages[name], default=float),
+                      flush=True)
             if not args.skip_session:
                 with tempfile.TemporaryDirectory() as ws:
                     results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
-                print(f"[{name}] session done ({load_average()})", flush=True)
+                r = results[name]
+                print(f"[{name}] session done ({load_average()}): load {r['load_s']:.1f}, select all "
+                      f"{r['select_all_s']:.1f}, find_objects {r['find_objects_s']:.1f}, scene sheet "
+                      f"{r['scene_sheet_s']:.1f}, sheet sway {r['sheet_sway_s']:.2f} (first {r['sheet_sway_first_s']:.2f})"
+                      f", bend {r['sheet_bend_s']:.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
+                      f"calls: " + ", ".join(f"{k} {v:.1f}" for k, v in r["calls"]), flush=True)
         conc = None
         if not args.skip_concurrency:
             with tempfile.TemporaryDirectory() as ws:

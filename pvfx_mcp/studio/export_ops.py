@@ -93,7 +93,10 @@ class ExportOps:
         if driven and int(np.sum(driven, axis=0).max()) > 1:
             raise InvalidArgument(f"{path}: two of the bundle's selection tracks drive the same Gaussians")
         # Everything is checked: only now does anything become state.
+        earlier = self._earlier_load(source, owner, up, center)
         scene_id = self.register_scene(source, scene, up, center, scene_ref.get("name"), owner).id
+        if earlier is not None:
+            self._reload_note(scene_id, n)  # the earlier load's selections that no longer fit are dropped
         anim = anim.model_copy(deep=True)
         anim.id = self.workspace.new_id("anim")
         anim.scene_id = scene_id
