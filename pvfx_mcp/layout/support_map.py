@@ -30,6 +30,7 @@ class SupportMap:
     grid: np.ndarray  # (3,) float32: origin x, origin y, cell edge
     names: tuple[str, ...]  # per level: "support 1", ...
     bottom: float  # the height of "no support" (the scene's bottom)
+    present: np.ndarray = field(repr=False, default=None)  # (L, GX, GY) bool: the level has a top in that cell
 
     def height_under(self, xyz: np.ndarray, z_ref: np.ndarray | float | None = None) -> np.ndarray:
         """(M,) the highest support top under each point at or below ``z_ref`` (default: the point's z);
@@ -45,7 +46,7 @@ class SupportMap:
         ix = np.clip(np.floor((p[:, 0] - ox) / cell), 0, self.tops.shape[1] - 1).astype(np.int64)
         iy = np.clip(np.floor((p[:, 1] - oy) / cell), 0, self.tops.shape[2] - 1).astype(np.int64)
         levels = self.tops[:, ix, iy]
-        match = np.abs(levels - h[None, :]) <= 1e-6
+        match = (np.abs(levels - h[None, :]) <= 1e-6) & self.present[:, ix, iy]
         out = np.where(match.any(axis=0), levels.shape[0] - 1 - np.argmax(match[::-1], axis=0), -1)
         return np.where(np.isfinite(h), out, -1)
 
@@ -72,15 +73,19 @@ def support_map(layout: SceneLayout) -> SupportMap | None:
     levels.sort(key=lambda x: x[0])
     bottom = min(bottom, levels[0][0])
     tops = np.full((len(levels), *grid.shape), bottom, np.float32)
+    present = np.zeros(tops.shape, bool)
     for i, (_, part, top) in enumerate(levels):
         if i == 0 and levels[0][0] - bottom <= FLOOR_CELLS * grid.cell:
             tops[0] = top  # the floor goes on beyond what the capture saw of it
+            present[0] = True
         else:
             tops[i][part.top_footprint] = top[part.top_footprint]
+            present[i] = part.top_footprint
     grid_arr = np.array([grid.origin[0], grid.origin[1], grid.cell], np.float32)
     tops.setflags(write=False)
     grid_arr.setflags(write=False)
-    return SupportMap(tops=tops, grid=grid_arr, names=tuple(p.key for _, p, _ in levels), bottom=bottom)
+    return SupportMap(tops=tops, grid=grid_arr, names=tuple(p.key for _, p, _ in levels), bottom=bottom,
+                      present=present)
 
 
 def support_map_of(layout: SceneLayout) -> SupportMap | None:
