@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,8 +236,10 @@ class LodPlan:
             out.band_gain = self._appearance(layer.band_gain, per.get("band_gain"))
         return out
 
-    def image(self, camera, layer: Layer) -> np.ndarray:
-        return self.static_view.image(camera, [self.layer(layer)])
+    def image(self, camera, layer: Layer, extra: Sequence[Layer] = ()) -> np.ndarray:
+        """``layer`` simplified over the simplified static scene; ``extra`` (added Gaussians: particles)
+        drawn in full with them."""
+        return self.static_view.image(camera, [self.layer(layer), *extra])
 
     def drawn(self) -> int:
         return self.static_drawn + self.moving_groups.drawn

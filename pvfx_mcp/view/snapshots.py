@@ -250,7 +250,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
             with stage("covariance"):
                 layers = ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
-            single = ev.single_rest is not None and len(layers) == 1
+            single = ev.single_rest is not None  # layers[0] the selection, any others only add
             if lod and single and plan is None and not done:  # checked on the first frame in every view
                 plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
                                                probe=layers[0])
@@ -261,10 +261,11 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                 cam = cameras[v]
                 simplified = isinstance(plan, lod_mod.LodPlan) and single and \
                     np.array_equal(ev.single_rest.idx, plan.rest.idx)
-                if first is not None and done < len(views):
+                if first is not None and done < len(views) and len(layers) == 1:
                     cells[(label, v, j)] = first[k]  # the check's full render of this very cell
                 else:
-                    cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
+                    cells[(label, v, j)] = plan.image(cam, layers[0], layers[1:]) if simplified \
+                        else sv.image(cam, layers)
                 done += 1
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:

@@ -50,7 +50,9 @@ class TimelineLayers:
                     self.moved_points.append(f.moved.means)
                 if f.added is not None and f.added.n:
                     self.moved_points.append(f.added.means)
-        one = len(self._selection) == 1 and not self._other
+        # One moving selection, and other tracks that only add Gaussians (emitters): the level of detail may
+        # simplify that selection (layer 0); the added layers are drawn in full over it.
+        one = len(self._selection) == 1 and not any(len(s.driven) for s, _ in self._other)
         self.single_rest = self._selection[0][0].rest if one else None
 
     def _selection_layer(self, src, motion, which, cache, j) -> Layer:
