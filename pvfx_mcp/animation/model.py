@@ -77,15 +77,17 @@ class _ConstraintBase(_Model):
 
 
 class FloorConstraint(_ConstraintBase):
-    """No centre goes below the floor: the scene's support height, else the selection's lowest rest z."""
+    """No centre goes below the support under it (the table top, the floor: the scene's supports, where it
+    has them), else below the selection's lowest rest z; ``height``: one fixed floor z instead."""
 
     kind: Literal["floor"] = "floor"
-    height: float | None = Field(None, description="floor z; default: the selection's lowest rest z")
+    height: float | None = Field(None, description="one floor z for every point; default: the support under each "
+                                                   "point (the selection's lowest rest z without supports)")
     tolerance: float | None = Field(None, ge=0, description="scene units; default 1% of the selection's largest extent")
     max_share: float = Field(0.0, ge=0, le=1, description="share of Gaussians allowed below")
 
     def describe(self) -> str:
-        where = "the lowest original z" if self.height is None else f"z = {self.height:g}"
+        where = "the support under them (or the lowest original z)" if self.height is None else f"z = {self.height:g}"
         return f"centres never go below {where}{self._window_text()}"
 
 
