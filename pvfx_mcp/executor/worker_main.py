@@ -133,7 +133,7 @@ def _register_ctx_fields(specs) -> None:
     for spec in specs or []:
         f = C.CtxField(name=str(spec["name"]), kind=str(spec["kind"]), doc=str(spec.get("doc", "")), extra=True,
                        dtype=str(spec.get("dtype", "")), shape=tuple(spec.get("shape", ())),
-                       **({"missing": str(spec["missing"])} if spec.get("missing") else {}))
+                       missing=str(spec.get("missing", "write the field without it")))
         if f.kind in C.CTX_EXTRA_KINDS and not unsafe_ctx_names([f.name]):
             extra.append(f)
     C.CTX_REGISTRY = tuple(f for f in C.CTX_REGISTRY if not f.extra) + tuple(extra)
@@ -192,7 +192,7 @@ class _Worker:
         for v in bounds.values():
             v.setflags(write=False)
         extra = self.ctx_extra(msg.get("ctx_extra"))
-        functions = [f for f in msg["functions"] if f in program.functions]
+        functions = [f for f in msg["functions"] if f in program.functions or f in program.particle_functions]
         for i, t in enumerate(msg["times"]):
             outs = {name: self.view(ref, writable=True) for name, ref in msg["outputs"][i].items()}
             try:
@@ -248,6 +248,8 @@ def main(argv) -> int:
     np.seterr(all="ignore")
     sock = socket.socket(fileno=fd)
     _register_ctx_fields(options.get("ctx_fields"))
+    if options.get("nice"):
+        os.nice(int(options["nice"]))  # below the server: see pool.WORKER_NICE
     _warm_up()
     abi, holds = _lock_down(as_bytes, set(options.get("skip", ())))
     ipc.send(sock, {"type": "ready", "pid": os.getpid(), "landlock_abi": abi, "protections": holds})

@@ -8,9 +8,11 @@ import numpy as np
 
 from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
+from pvfx_mcp.selection.completeness import completeness
 from pvfx_mcp.executor.budget import FieldBudgetExceeded
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
@@ -56,10 +58,12 @@ class AnimationOps:
         """The scene's extra ctx fields for field code (``unit_m`` where its real size was stated)."""
         return {k: v for k, v in units_for(self.scene_entry(scene_id, owner)).items() if v is not None}
 
-    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None):
+    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None, code: str = ""):
         """The executor scope every field evaluation of a tool call runs in: the caller as owner (fair
-        scheduling), one field-time budget, and the scene's extra ctx fields."""
-        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=self.field_ctx_extra(scene_id, owner))
+        scheduling), one field-time budget, and the scene's extra ctx fields (with the support maps
+        where ``code`` lands on supports)."""
+        extra = {**self.field_ctx_extra(scene_id, owner), **self.support_ctx_extra(scene_id, code, owner)}
+        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=extra)
 
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
@@ -80,16 +84,31 @@ class AnimationOps:
                 out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
                             "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
                                     "or call propose_phases again with `phases` for the whole timeline"})
+                if t.kind == "emitter":  # what an emitter's code looks like, with worked examples
+                    out["particles"] = prompts.load("particles")
+                    out["next"] = (f"write this emitter's code (PARTICLES = K and particle_centers/colors/opacities"
+                                   f"(t, ctx)): set_field(animation_id, code, track='{t.id}')")
                 return out
             selection_id = anim.selection_id
+        reselect = None
         if animation_id is not None:
             anim = self.animation(animation_id, owner)
-            scene_id, selection_id = anim.scene_id, anim.selection_id
+            if scene_id is not None and scene_id != anim.scene_id:
+                raise InvalidArgument(f"animation {animation_id} animates scene {anim.scene_id}, not {scene_id}: "
+                                      "start a new animation (omit animation_id) for another scene")
+            if track is None and selection_id is not None and \
+                    self.selection_ref(selection_id, owner, anim.scene_id).id != anim.selection_id:
+                reselect = self.selection_ref(selection_id, owner, anim.scene_id)  # applied with the new plan
+            scene_id, selection_id = anim.scene_id, reselect.id if reselect else anim.selection_id
         elif scene_id is None:
             raise InvalidArgument("give scene_id (to start an animation) or animation_id (to update one)")
         self.scene_entry(scene_id, owner)
         if not phases:
-            return self.design_instructions(scene_id, selection_id, description, owner)
+            out = self.design_instructions(scene_id, selection_id, description, owner)
+            if reselect is not None:
+                out["selection_change"] = (f"the animation still moves {anim.selection_id}; it moves {reselect.id} "
+                                           "once you call again with `phases` (and this selection_id)")
+            return out
         if duration is None:
             duration = anim.duration if animation_id is not None else 4.0
         plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
@@ -109,9 +128,19 @@ class AnimationOps:
                                      tracks=[_first_track(track, selection_id, int(mask.sum()))],
                                      description=plan.description, duration=plan.duration, seed=seed), plan), owner)
         else:
+            if reselect is not None:  # a new object for the first selection track (overlaps refused there);
+                first = next(t for t in anim.tracks if t.kind == "selection")  # the new plan revision
+                self.put_track(animation_id, first.id, selection_id=selection_id, owner=owner)  # then
+                # invalidates the diagnostics made for the old one
             anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        if reselect is not None:
+            out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
+                                       "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        left = completeness(self.scene(scene_id, owner).cloud, mask)
+        if left.inside_share > 0.02:  # the object is about to move: what its selection would leave standing
+            out["left_behind"] = left.summary()
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")
         return out
@@ -134,6 +163,13 @@ class AnimationOps:
         track's (on the shared clock), so that track's numbers are its own motion."""
         t = anim.track(track)
         scene = self.scene(anim.scene_id, owner)
+        if t.kind == "emitter":
+            from pvfx_mcp.studio.emitter_diagnostics import diagnose_emitter
+
+            return diagnose_emitter(self, anim, t, program, owner, ctx_extra)
+        if program.is_emitter:
+            raise InvalidArgument(f"this code declares PARTICLES (an emitter) but track {t.id!r} is a {t.kind} track: "
+                                  "add an emitter track for it (its selection is the source) and set_field(track=...)")
         if t.kind != "selection":
             return {"ok": None, "track": t.id, "kind": t.kind, "constraints": [], "flicker": {},
                     "summary": f"track {t.id!r} ({t.kind}): no diagnostics for this kind here yet",
@@ -144,9 +180,10 @@ class AnimationOps:
         duration = anim.duration if first else max(end - start, 1e-3)
         plan = anim.current_plan if first else _track_plan(anim.current_plan, start, end)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        dry_times = self.default_times(anim) if first else \
+        dry_times = self.dry_run_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
-        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
+        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **self.support_ctx_extra(anim.scene_id, program.source,
+                                                                                     owner), **(ctx_extra or {})}
         with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
@@ -156,7 +193,8 @@ class AnimationOps:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
                                                                   plan, anim.seed, duration=duration,
-                                                                  context=self.constraint_context(anim, mask, owner))
+                                                                  context=self.constraint_context(anim, mask, owner,
+                                                                                                  program.source))
         budget = scope.budget.report()
         if report is not None:
             out = report.to_dict()
@@ -243,6 +281,9 @@ class AnimationOps:
                        "diagnose(...) has every number"}
         if len(anim.tracks) > 1:
             out["window"] = diagnostics.get("window")  # the track's start and end on the shared clock
+        for key in ("particles", "contact"):  # an emitter's numbers over time; contact with the supports
+            if diagnostics.get(key):
+                out[key] = diagnostics[key]
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out
@@ -270,7 +311,9 @@ class AnimationOps:
             raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
         return best.name
 
-    def default_times(self, anim: Animation, count: int = 5) -> list[float]:
+    @staticmethod
+    def dry_run_times(anim: Animation, count: int = 5) -> list[float]:
+        """The phase bounds (where shapes and errors change), topped up evenly: set_field's dry run."""
         plan = anim.current_plan
         marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
         if len(marks) < count:
@@ -281,12 +324,30 @@ class AnimationOps:
             marks = [marks[i] for i in idx]
         return [round(float(m), 3) for m in marks]
 
+    def default_times(self, anim: Animation, versions: Sequence | None = None, count: int = 5) -> list[float]:
+        """Where the motion is: the rendered versions' key times from their diagnostics (the states most
+        unlike rest and each other, one inside every phase), else times inside the phases."""
+        plan = anim.current_plan
+        if versions is None:
+            versions = [h.current_version() for h in anim.hypotheses.values() if h.versions]
+        lists = []
+        for ver in versions:
+            d = (ver.diagnostics or {}) if ver is not None and ver.plan_revision == anim.plan_revision else {}
+            if d.get("key_times"):
+                lists.append([float(t) for t in d["key_times"]])
+        if lists:
+            return key_times_mod.merged(lists, count)
+        return sorted(key_times_mod.interior_times(plan.duration, plan.phases, count))
+
     def render_snapshots(self, animation_id: str | None = None, scene_id: str | None = None,
                          hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
-                         progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
-        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells."""
+                         progress: Progress = nop_progress, should_stop=None,
+                         overlay: str | None = None, margin: float | None = None,
+                         zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
+        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells.
+        ``overlay``: "difference" (changes from rest tinted) or "onion" (a cell per row with all times)."""
         progress = progress or nop_progress
         should_stop = should_stop or (lambda: False)
         views = list(views or ["front"])
@@ -300,7 +361,8 @@ class AnimationOps:
             image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress,
                                            should_stop=should_stop)
             self._save_render(scene_id, image)
-            return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
+            return self.shown({"scene_id": scene_id, "views": views, "width": image.width, "height": image.height},
+                              image, scene_id, owner), [image]
         anim = self.animation(animation_id, owner)
         names = list(hypotheses or [h for h, hyp in anim.hypotheses.items() if hyp.versions][:4])
         if not names:
@@ -311,24 +373,28 @@ class AnimationOps:
         for name in names:
             hyp, ver = self._version_of(anim, name, version)
             programs.append((f"{hyp.name} v{ver.number}", ver))
-        t_list = [float(t) for t in (times if times else self.default_times(anim))]
+        t_list = [float(t) for t in (times if times else self.default_times(anim, [v for _, v in programs]))]
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
                 raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
-        if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
+        snapshots.framing_margin(margin, zoom)  # a clear error before any work
+        if overlay not in snapshots.OVERLAYS:
+            raise InvalidArgument(f"unknown overlay {overlay!r}; overlays: difference, onion")
+        if (len(t_list) + (overlay == "onion")) * len(views) * len(programs) > snapshots.MAX_CELLS:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
         scene = self.scene(anim.scene_id, owner)
         rests: dict = {}  # hypotheses share each track's rest pose
         timelines = [(label, self.timeline(anim, ver, owner, rests=rests)) for label, ver in programs]
         image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
-                                               title=anim.description, should_stop=should_stop)
+                                               title=anim.description, should_stop=should_stop,
+                                               overlay=overlay, margin=margin, zoom=zoom)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
                 "next": "score(animation_id, hypothesis, score 0-100, critique) for each hypothesis"}
-        return info, [image]
+        return self.shown(info, image, anim.scene_id, owner), [image]
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -352,13 +418,15 @@ class AnimationOps:
 
     def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
-               progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
+               progress: Progress = nop_progress, should_stop=None, overlay: str | None = None,
+               margin: float | None = None, zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
         hyp, ver = self._version_of(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
-                                             size=size, owner=owner, progress=progress, should_stop=should_stop)
+                                             size=size, owner=owner, progress=progress, should_stop=should_stop,
+                                             overlay=overlay, margin=margin, zoom=zoom)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),
