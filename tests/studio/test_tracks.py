@@ -215,14 +215,16 @@ def test_timeline_refuses_sources_driving_the_same_gaussians(studio, two_tracks)
 def test_a_kind_not_installed_is_refused_and_changes_nothing(studio, monkeypatch):
     from pvfx_mcp.animation import timeline as timeline_mod
 
-    monkeypatch.delitem(timeline_mod._BUILDERS, "emitter", raising=False)
-    if timeline_mod.kind_available("emitter"):
-        pytest.skip("an emitter track kind is installed here")
+    for kind in ("emitter", "generated"):
+        monkeypatch.delitem(timeline_mod._BUILDERS, kind, raising=False)
+    missing = [k for k in ("emitter", "generated") if not timeline_mod.kind_available(k)]
+    if not missing:
+        pytest.skip("every track kind is installed here")
     scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
     ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
     anim = studio.propose_phases(scene, "ball", phases=PHASES, selection_id=ball)["animation_id"]
-    with pytest.raises(InvalidArgument, match="emitter tracks are not available"):
-        studio.put_track(anim, "sparks", kind="emitter")
+    with pytest.raises(InvalidArgument, match=f"{missing[0]} tracks are not available"):
+        studio.put_track(anim, "extra", kind=missing[0])
     assert len(studio.animation(anim).tracks) == 1
 
 
