@@ -124,11 +124,24 @@ def _generate_cached(name: str, seed: int) -> GaussianCloud:
     return generate_tabletop(seed)
 
 
-def generate_tabletop(seed: int = 0) -> GaussianCloud:
+# Each object's contact shadow painted into the table top: (centre, radius), by label.
+CONTACT_SHADOWS = {2: (VASE_AT, 0.06), 4: (BULLDOZER_AT, 0.11), 5: (BALL_AT, 0.03), 6: (MUG_AT, MUG_RADIUS)}
+
+
+def generate_tabletop(seed: int = 0, without: str | None = None) -> GaussianCloud:
+    """The tabletop. ``without``: an object's name (``LABEL_NAMES``): the scene as if it had never been there,
+    its Gaussians and its contact shadow on the table left out; every other Gaussian is bit-identical (the
+    object is still generated, so the random sequence is the same)."""
+    skip = None
+    if without is not None:
+        skip = next((k for k, v in LABEL_NAMES.items() if v == without and v not in ("floor", "table")), None)
+        if skip is None:
+            names = [v for v in LABEL_NAMES.values() if v not in ("floor", "table")]
+            raise NotFoundError(f"no object {without!r} in the tabletop; objects: {', '.join(names)}")
     rng = np.random.default_rng(seed)
     builders = [
         (0, _floor),
-        (1, _table),
+        (1, lambda r: _table(r, shadows=[v for k, v in CONTACT_SHADOWS.items() if k != skip])),
         (2, _vase),
         (3, _plant),
         (4, _bulldozer),
@@ -139,7 +152,8 @@ def generate_tabletop(seed: int = 0) -> GaussianCloud:
     for label, build in builders:
         cloud = build(rng)
         cloud.extra["label"] = np.full(cloud.n, label, np.int32)
-        clouds.append(cloud)
+        if label != skip:
+            clouds.append(cloud)
     return pg.merge_clouds(clouds)
 
 
@@ -187,7 +201,7 @@ def _wood(points: np.ndarray, rng, base=(0.52, 0.33, 0.17)) -> np.ndarray:
     return np.asarray(base)[None, :] * shade[:, None] + rng.normal(0, 0.01, (len(points), 3))
 
 
-def _table(rng) -> GaussianCloud:
+def _table(rng, shadows=tuple(CONTACT_SHADOWS.values())) -> GaussianCloud:
     top_half = TABLE_TOP_HALF
     top_c = (0.0, 0.0, TABLE_TOP_Z - top_half[2])
     top = pg.concat([  # fine where it is seen most, coarse underneath
@@ -202,7 +216,7 @@ def _table(rng) -> GaussianCloud:
     albedo[seam & (top.normals[:, 2] > 0.5)] *= 0.55
     # Contact shadows around the objects' bases.
     on_top = top.normals[:, 2] > 0.5
-    for centre, radius in ((VASE_AT, 0.06), (BULLDOZER_AT, 0.11), (BALL_AT, 0.03), (MUG_AT, MUG_RADIUS)):
+    for centre, radius in shadows:
         d = np.linalg.norm(top.points[:, :2] - centre, axis=1)
         albedo[on_top] *= (1.0 - 0.35 * np.clip(1.0 - (d[on_top] - radius) / 0.035, 0, 1))[:, None]
     parts = [(top, albedo)]

@@ -263,6 +263,9 @@ def build_server(studio_factory) -> MCPServer:
             "hidden_at_end, and for placements ends_at (position), stays_on (support name), no_overlap (others "
             "names, default everything); place_object suggests the last three")] = None,
         animation_id: Annotated[str | None, Field(description="update this animation's plan")] = None,
+        background: Annotated[Literal["auto", "off"] | None, Field(
+            description="auto (default): when the object leaves its footprint its baked shadow lifts and the "
+                        "hole is filled (a generated track); off: neither")] = None,
     ) -> dict[str, Any]:
         """Start or update an animation with a timed phase plan.
 
@@ -274,7 +277,7 @@ def build_server(studio_factory) -> MCPServer:
             ctx, studio_of(ctx).propose_phases, scene_id, description, duration=duration,
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,
             constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
-            selection_id=selection_id, animation_id=animation_id, owner=owner_of(ctx))
+            selection_id=selection_id, animation_id=animation_id, background=background, owner=owner_of(ctx))
         return out
 
     @tool("Set field code", WRITE)

@@ -20,6 +20,7 @@ from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progres
 from pvfx_mcp.studio.facts import r, selection_facts
 
 MAX_HYPOTHESES = 8
+BACKGROUND_TRACK = "background"  # the generated track that fills what a leaving object uncovers
 FIELD_CALL_BUDGET_S = DEFAULT_CALL_BUDGET_S  # field time one set_field/diagnose may spend (queue time excluded)
 
 
@@ -68,7 +69,8 @@ class AnimationOps:
                        selection_id: str | None = None, animation_id: str | None = None,
                        seed: int = 7, track: str | None = None, track_kind: str = "selection",
                        start: float | None = None, after: str | None = None, track_duration: float | None = None,
-                       reads: list[str] | None = None, owner: str = LOCAL_OWNER) -> dict:
+                       reads: list[str] | None = None, owner: str = LOCAL_OWNER,
+                       background: str | None = None) -> dict:
         """Start an animation (scene_id) or revise one (animation_id). ``track`` names a track: on a new
         animation its first (default ``main``); on an existing one it adds or edits that track (selection,
         kind, timing: ``start`` seconds, ``after`` another track, ``track_duration``) before the plan."""
@@ -132,6 +134,8 @@ class AnimationOps:
             out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
                                        "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        if background is not None:
+            out["background"] = self.set_background(anim.id, background, owner)
         left = completeness(self.scene(scene_id, owner).cloud, mask)
         if left.inside_share > 0.02:  # the object is about to move: what its selection would leave standing
             out["left_behind"] = left.summary()
@@ -245,15 +249,66 @@ class AnimationOps:
             return version
 
         version = self.update_animation(anim.id, store, owner)
+        background = self.background_for(anim.id, tid, diagnostics, owner) if first else None
         out = {"animation_id": anim.id, "hypothesis": hyp_name, "version": version.number, "track": tid,
                "parent": version.parent, "origin": origin, "functions": sorted(program.functions),
                "summary": diagnostics["summary"], "checks": _checks(diagnostics),
                "field_time": _field_time(diagnostics),
                "next": "render_snapshots(animation_id) to look at it, then score(...); "
                        "diagnose(...) has every number"}
+        if background:
+            out["background"] = background
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out
+
+    def set_background(self, animation_id: str, mode: str, owner: str) -> str:
+        """``auto`` (default: on when the object leaves its footprint) or ``off``, stored on the first track."""
+        if mode not in ("auto", "off"):
+            raise InvalidArgument(f"background must be 'auto' or 'off', got {mode!r}")
+        anim = self.animation(animation_id, owner)
+        first = next(t for t in anim.tracks if t.kind == "selection")
+
+        def store(a: Animation) -> None:
+            for i, t in enumerate(a.tracks):
+                if t.id == first.id:
+                    a.tracks[i] = t.model_copy(update={"params": {**(t.params or {}), "background": mode}})
+                elif t.kind == "generated" and first.id in t.reads:
+                    a.tracks[i] = t.model_copy(update={"params": {**(t.params or {}), "enabled": mode != "off"}})
+
+        self.update_animation(animation_id, store, owner)
+        return f"background completion {mode}"
+
+    def background_for(self, animation_id: str, track_id: str, diagnostics: dict, owner: str) -> str | None:
+        """When the object leaves its footprint (moves off it, or mostly fades away), add the generated
+        'background' track: its baked shadow lifts and what it uncovers is filled, on the timeline. Off for
+        an animation whose first track says ``params["background"] = "off"``."""
+        anim = self.animation(animation_id, owner)
+        t = anim.track(track_id)
+        existing = next((g for g in anim.tracks if g.kind == "generated" and track_id in g.reads), None)
+        if (t.params or {}).get("background") == "off":
+            return "background completion is off for this animation"
+        overall = diagnostics.get("overall") or {}
+        c, op = overall.get("centers") or {}, overall.get("opacities") or {}
+        scene = self.scene(anim.scene_id, owner)
+        mask = self.resolve_selection(anim.scene_id, t.selection_id, owner)
+        xy = scene.cloud.means[mask][:, :2]
+        size = float(np.max(np.percentile(xy, 99, axis=0) - np.percentile(xy, 1, axis=0))) if len(xy) else 0.0
+        shift = float(np.linalg.norm(c.get("centroid_shift_from_rest_end") or [0, 0, 0]))
+        leaves = shift > 0.5 * size or (op.get("visible_share_end", 1.0) < 0.5)
+        if not leaves:
+            return None
+        if existing is None:
+            existing = self.put_track(animation_id, BACKGROUND_TRACK, kind="generated", reads=[track_id],
+                                      params={"what": "background"}, owner=owner)
+        from pvfx_mcp.animation.track_kinds.generated import background_plan
+
+        plan = background_plan(scene.cloud, np.flatnonzero(mask), seed=anim.seed)
+        f = plan.facts
+        return (f"the object leaves its footprint: track {existing.id!r} lifts its baked shadow "
+                f"({f.get('shadow_lifted', 0)} support Gaussians recoloured, darkest x{f.get('darkest_gain', 1)}) "
+                f"and fills {f.get('added', 0)} Gaussians where it stood, fading in as it leaves; "
+                f"propose_phases(animation_id, background='off') turns it off")
 
     def _version_of(self, anim: Animation, hypothesis: str, version: int | None):
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))

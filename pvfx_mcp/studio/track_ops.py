@@ -122,7 +122,9 @@ class TrackOps:
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
                            ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
-                                                  "rests": rests if rests is not None else {}})
+                                                  "rests": rests if rests is not None else {},
+                                                  # the built sources of the tracks it reads (generated tracks)
+                                                  "read_sources": {r: built[r] for r in t.reads}})
             built[t.id] = build_source(env)
         return built
 

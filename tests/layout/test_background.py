@@ -1,0 +1,48 @@
+"""Background completion and shadow lift on the built-in scene, against the scene generated without the object.
+
+The reference is ``generate_tabletop(without=name)``: every other Gaussian bit-identical, the object and its
+contact shadow left out. After the object leaves (driven off, lifted away), the final frame's support region
+from the default views matches it (mean CIEDE2000 <= 3, no cluster of more than 10 pixels above 10); without
+the background track it does not (the baked shadow stays).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pvfx_mcp.errors import NotFoundError
+from pvfx_mcp.scene.default_scene import LABEL_NAMES, generate_tabletop
+
+from .background_compare import measure
+
+
+def test_reference_without_an_object_keeps_everything_else():
+    full = generate_tabletop(0)
+    for name in ("bulldozer", "vase", "mug", "ball", "plant"):
+        lab = next(k for k, v in LABEL_NAMES.items() if v == name)
+        ref = generate_tabletop(0, without=name)
+        keep = full.extra["label"] != lab
+        assert ref.n == int(keep.sum())
+        for attr in ("means", "quats", "scales", "opacities"):
+            assert np.array_equal(getattr(full, attr)[keep], getattr(ref, attr)), (name, attr)
+        others = keep & (full.extra["label"] != 1)  # everything but the table is bit-identical
+        assert np.array_equal(full.sh[others], ref.sh[others[keep]])
+        table = ref.extra["label"] == 1
+        changed = np.abs(full.sh[keep][table] - ref.sh[table]).max(axis=(1, 2)) > 0
+        assert changed.any() == (name != "plant")  # its contact shadow is gone (the plant casts none)
+        if changed.any():  # it was darker with the shadow
+            assert full.sh[keep][table][changed][:, 0].sum() < ref.sh[table][changed][:, 0].sum()
+    with pytest.raises(NotFoundError):
+        generate_tabletop(0, without="table")
+
+
+@pytest.mark.parametrize("name", ["bulldozer", "vase"])
+def test_the_support_matches_the_scene_without_the_object(name):
+    done = measure(name, size=256)
+    assert "lifts its baked shadow" in done["background"]
+    assert done["pixels"] > 300
+    assert done["mean_de2000"] <= 3.0 and done["largest_cluster_px"] <= 10, done
+    if name == "bulldozer":  # without the background track its shadow stays painted on the table
+        left = measure(name, size=256, background="off")
+        assert left["mean_de2000"] > 3.0 or left["largest_cluster_px"] > 10, left
