@@ -12,8 +12,9 @@ support was never seen (few or no Gaussians). Without a learned model:
   grains, against the ring's (a plane fitted to it, so slow changes of the
   support stay) gives a gain; dividing the colour by it brings the region back
   to its surroundings and keeps its texture (the per-Gaussian detail);
-- **fill**: footprint cells where the support is much sparser than in the ring
-  get copies of ring patches (same Gaussians: scale, density, opacity,
+- **fill**: under the object, Gaussians whose (lifted) colour is far from every
+  colour of the ring (its underside, smears of a surface never seen) fade out;
+  footprint cells where what stays is much sparser than in the ring get copies of ring patches (same Gaussians: scale, density, opacity,
   colour), moved onto the support's level.
 
 ``plan_background(cloud, mask)`` does this once per object; ``BackgroundPlan``
@@ -38,8 +39,13 @@ SUPPORT_BAND = 0.08  # of the object's height (at least 2 cells): how close to i
 REACH = 0.8  # the region around the footprint, in footprint radii (contact shadows spread beyond it) ...
 HEIGHT_REACH = 0.25  # ... plus this share of the object's height
 RING = 0.5  # the reference ring beyond the region, in footprint radii
-SMOOTH = 0.12  # luminance averaging radius, in footprint radii (a few texture grains)
+SMOOTH = 0.12  # luminance neighbourhood radius, in footprint radii (a few texture grains)
+LEVEL_Q = 80  # the percentile of a neighbourhood's luminance that stands for its lighting level
 MIN_GAIN = 0.25
+MIN_RING = 200  # support Gaussians the ring needs to stand for the surroundings
+FOREIGN = 3.0  # a colour this many times the ring's own 95th-percentile spacing from every ring colour is foreign
+UNSEEN = 0.1  # more foreign than this share of the footprint's support: the surface there was never seen
+HOLE_SHARE = 0.25  # sparse cells fill only when they cover this share of the footprint
 SPARSE = 0.3  # a footprint cell with fewer support Gaussians than this x the ring's median count is a hole
 LEAVE = 1.5  # the object has left once it moved this many footprint radii
 
@@ -57,6 +63,7 @@ class BackgroundPlan:
     footprint_radius: float
     centre: np.ndarray  # (3,) the object's bottom centre
     facts: dict
+    fade: np.ndarray  # (S,) bool: support Gaussians unlike the surroundings (faded out, filled instead)
 
     def support_cloud(self, cloud: GaussianCloud, w: float) -> GaussianCloud:
         """The support Gaussians recoloured a share ``w`` of the way to their lifted colour."""
@@ -65,6 +72,10 @@ class BackgroundPlan:
         sh = part.sh.copy()
         sh[:, 0, :] += ((rgb - self.rest_rgb) / SH_C0).astype(np.float32)
         part.sh = sh
+        if self.fade.any():
+            op = part.opacities.copy()
+            op[self.fade] *= np.float32(1.0 - np.clip(w, 0.0, 1.0))
+            part.opacities = op
         return part
 
     def added_cloud(self, w: float) -> GaussianCloud | None:
@@ -115,51 +126,88 @@ def plan_background(cloud: GaussianCloud, mask, seed: int = 0) -> BackgroundPlan
     ok = np.all((cc >= 0) & (cc < shape), axis=1)
     cand, cc = cand[ok], cc[ok]
     d = dist[tuple(cc.T)]
-    in_region = d <= reach
-    in_ring = (d > reach) & (d <= reach + ring_w)
-    facts = {"footprint_radius": round(radius, 4), "support_level": round(bottom, 4)}
+    for _ in range(3):  # a small support (a mat under a tall box): a narrower region, so the ring is on it
+        in_region = d <= reach
+        in_ring = (d > reach) & (d <= reach + ring_w)
+        if in_ring.sum() >= MIN_RING or reach <= 2 * cell:
+            break
+        reach *= 0.5
+    facts = {"footprint_radius": round(radius, 4), "support_level": round(bottom, 4), "reach": round(reach, 4)}
     rgb_all = cloud.base_rgb().astype(np.float64)
     if in_ring.sum() < 20:  # nothing to learn the surroundings from (an object in mid-air, a bare capture)
         return BackgroundPlan(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), None, radius, centre,
-                              {**facts, "support": "none found under it"})
+                              {**facts, "support": "none found under it"}, np.zeros(0, bool))
     pts = cloud.means[cand, :2].astype(np.float64)
     lum = _luminance(rgb_all[cand])
     tree = cKDTree(pts)
     nbrs = tree.query_ball_point(pts, smooth, workers=-1)
-    smooth_lum = np.array([lum[n].mean() for n in nbrs])
+    # the neighbourhood's bright level: a high-contrast texture (a speckled mat) keeps it, a shadow lowers it
+    smooth_lum = np.array([np.percentile(lum[n], LEVEL_Q) for n in nbrs])
     # the surroundings' level: a plane through the ring's smoothed luminance (slow changes of the support)
     ring_pts = pts[in_ring]
     A = np.c_[np.ones(len(ring_pts)), ring_pts - centre[:2]]
     coef, *_ = np.linalg.lstsq(A, smooth_lum[in_ring], rcond=None)
     trend = np.c_[np.ones(len(pts)), pts - centre[:2]] @ coef
     gain = np.clip(smooth_lum / np.maximum(trend, 1e-6), MIN_GAIN, 1.0)
-    lift = in_region & (gain < 0.985)
+    lifted_all = np.clip(rgb_all[cand] / gain[:, None], 0.0, 1.0)
+    # under the object, what does not look like the surroundings even lifted (its underside, smears of a
+    # surface never seen) is faded out and filled like a hole
+    in_foot = d <= 0.0
+    foreign = np.zeros(len(cand), bool)
+    ring_rgb = lifted_all[in_ring][np.random.default_rng(seed).permutation(int(in_ring.sum()))[:4000]]
+    if in_foot.any() and len(ring_rgb) > 10:
+        palette = cKDTree(ring_rgb)
+        own = palette.query(ring_rgb, k=2)[0][:, 1]
+        limit = FOREIGN * float(np.percentile(own, 95))
+        foreign[in_foot] = palette.query(lifted_all[in_foot], k=1)[0] > limit
+        if foreign[in_foot].mean() > UNSEEN:  # the surface under it was never seen: replace all of it
+            foreign[in_foot] = True
+    lift = in_region & ((gain < 0.985) | foreign)
     support = cand[lift]
     rest_rgb = rgb_all[support]
-    lifted = np.clip(rest_rgb / gain[lift, None], 0.0, 1.0)
-    facts.update({"shadow_lifted": int(lift.sum()), "darkest_gain": round(float(gain[in_region].min()), 3)
-                  if in_region.any() else 1.0})
+    lifted = np.where(foreign[lift, None], rest_rgb, lifted_all[lift])
+    fade = foreign[lift]
+    facts.update({"shadow_lifted": int((lift & ~foreign).sum()), "faded_unlike_surroundings": int(foreign.sum()),
+                  "darkest_gain": round(float(gain[in_region].min()), 3) if in_region.any() else 1.0})
 
     # holes: footprint cells much sparser than the ring, filled with copies of ring patches
     counts = np.zeros(shape, np.int32)
-    np.add.at(counts, tuple(cc.T), 1)
+    np.add.at(counts, tuple(cc[~foreign].T), 1)  # what stays counts: faded Gaussians leave holes
     ring_cells = (dist > reach) & (dist <= reach + ring_w)
     # density over windows a few support spacings wide (a cell is smaller than the spacing)
     spacing = float(np.median(cKDTree(ring_pts).query(ring_pts, k=2)[0][:, 1]))
     k = max(1, int(np.ceil(3 * spacing / cell)))
     density = ndimage.uniform_filter(counts.astype(np.float64), size=k, mode="constant")
-    typical = float(np.median(density[ring_cells])) if ring_cells.any() else 0.0
-    holes = np.argwhere(foot & (density < SPARSE * typical)) if typical > 0 else np.zeros((0, 2), int)
+    populated = ring_cells & (density > 0)  # the ring where the support is (a mat may end inside it)
+    typical = float(np.median(density[populated])) if populated.any() else 0.0
+    sparse = foot & (density < SPARSE * typical) if typical > 0 else np.zeros_like(foot)
+    # scattered sparse cells are sampling noise of a surface that was seen; a hole covers the footprint
+    holes = np.argwhere(sparse) if sparse.sum() >= HOLE_SHARE * foot.sum() else np.zeros((0, 2), int)
     added = None
     if len(holes):
         rng = np.random.default_rng(seed)
-        donors = np.argwhere(ring_cells)  # any ring cell: copies keep the ring's density on average
+        donors = np.argwhere(populated)  # ring cells on the support: copies keep its density on average
         by_cell: dict = {}
-        for i, key in zip(cand[in_ring], map(tuple, cc[in_ring])):
+        source = (d > reach) & ~foreign  # unshadowed support outside the region
+        for i, key in zip(cand[source], map(tuple, cc[source])):
             by_cell.setdefault(key, []).append(i)
+        # one translation for the whole hole keeps the copied texture coherent (dots stay dots): the one
+        # whose copy source lies on the populated ring most
+        good = populated | ((dist > reach) & (counts > 0))
+        best, best_score = None, -1.0
+        for r_cells in (np.array([1.0, 1.5, 2.0]) * (reach + 0.5 * ring_w + radius) / cell):
+            for th in np.linspace(0, 2 * np.pi, 16, endpoint=False):
+                off = np.round(r_cells * np.array([np.cos(th), np.sin(th)])).astype(int)
+                src = holes + off
+                inside = np.all((src >= 0) & (src < shape), axis=1)
+                score = float(good[tuple(src[inside].T)].sum()) / len(holes) if inside.any() else 0.0
+                if score > best_score:
+                    best, best_score = off, score
         picks, shifts = [], []
         for h in holes:
-            src = tuple(donors[rng.integers(len(donors))])
+            src = tuple(np.asarray(h) + best)
+            if not (all(0 <= src[i] < shape[i] for i in range(2)) and good[src]):
+                src = tuple(donors[rng.integers(len(donors))])
             ids = by_cell.get(src, [])
             picks += ids
             shifts += [(np.asarray(h) - np.asarray(src)) * cell] * len(ids)
@@ -172,4 +220,4 @@ def plan_background(cloud: GaussianCloud, mask, seed: int = 0) -> BackgroundPlan
                 if k == "label":  # generated: no object label
                     added.extra[k] = np.full(added.n, -1, added.extra[k].dtype)
         facts.update({"holes_filled_cells": int(len(holes)), "added": int(added.n) if added is not None else 0})
-    return BackgroundPlan(support, lifted, rest_rgb, added, radius, centre, facts)
+    return BackgroundPlan(support, lifted, rest_rgb, added, radius, centre, facts, fade)

@@ -298,16 +298,19 @@ class AnimationOps:
         leaves = shift > 0.5 * size or (op.get("visible_share_end", 1.0) < 0.5)
         if not leaves:
             return None
-        if existing is None:
-            existing = self.put_track(animation_id, BACKGROUND_TRACK, kind="generated", reads=[track_id],
-                                      params={"what": "background"}, owner=owner)
         from pvfx_mcp.animation.track_kinds.generated import background_plan
 
         plan = background_plan(scene.cloud, np.flatnonzero(mask), seed=anim.seed)
         f = plan.facts
+        if not len(plan.support) and plan.added is None:
+            return "the object leaves its footprint; no support under it to restore (nothing added)"
+        if existing is None:
+            existing = self.put_track(animation_id, BACKGROUND_TRACK, kind="generated", reads=[track_id],
+                                      params={"what": "background"}, owner=owner)
         return (f"the object leaves its footprint: track {existing.id!r} lifts its baked shadow "
-                f"({f.get('shadow_lifted', 0)} support Gaussians recoloured, darkest x{f.get('darkest_gain', 1)}) "
-                f"and fills {f.get('added', 0)} Gaussians where it stood, fading in as it leaves; "
+                f"({f.get('shadow_lifted', 0)} support Gaussians recoloured, darkest x{f.get('darkest_gain', 1)}), "
+                f"fades {f.get('faded_unlike_surroundings', 0)} unlike the surroundings and fills "
+                f"{f.get('added', 0)} Gaussians where it stood, as it leaves; "
                 f"propose_phases(animation_id, background='off') turns it off")
 
     def _version_of(self, anim: Animation, hypothesis: str, version: int | None):

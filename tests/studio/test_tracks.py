@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pvfx_mcp.animation import iter_frames
-from pvfx_mcp.animation.timeline import Timeline, TrackEnv, TrackFrame, register_track_kind
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, TrackFrame
 from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.executor import compile_field
 from pvfx_mcp.scene.model import GaussianCloud
@@ -66,7 +66,7 @@ def two_tracks(studio):
     ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
     mug = studio.select(scene, label="mug", preview=False)[0]["selection_id"]
     anim = studio.propose_phases(scene, "ball then mug", phases=PHASES, selection_id=ball, track="ball",
-                                 duration=4.0)["animation_id"]
+                                 duration=4.0, background="off")["animation_id"]  # exactly these two tracks
     studio.propose_phases(None, "", animation_id=anim, track="ball", track_duration=2.0)
     studio.propose_phases(None, "", animation_id=anim, track="mug", selection_id=mug, after="ball")
     studio.set_field(anim, RISE_AND_FADE, track="ball")
@@ -155,10 +155,12 @@ def test_set_field_per_track_keeps_the_other_tracks_code(studio, two_tracks):
     assert d["tracks"]["ball"]["diagnostics"]["track"] == "ball"
 
 
-def test_composition_of_tracks_with_a_varying_count(studio, two_tracks):
+def test_composition_of_tracks_with_a_varying_count(studio, two_tracks, monkeypatch):
     """Selection tracks replace their own Gaussians (each equal to its own frames on its own clock), the
     generated stand-in appends a count that grows with t; the rest of the scene is untouched."""
-    register_track_kind("generated", _build_ring)
+    from pvfx_mcp.animation import timeline
+
+    monkeypatch.setitem(timeline._BUILDERS, "generated", _build_ring)  # for this test only (the real kind stays)
     _, ball, mug, anim_id = two_tracks
     studio.put_track(anim_id, "ring", kind="generated")
     anim = studio.animation(anim_id)

@@ -68,7 +68,8 @@ class BackgroundTrack:
         out = []
         for w in self.weights(times):
             moved = self.plan.support_cloud(self.cloud, w) if len(self.plan.support) else None
-            out.append(TrackFrame(moved=moved, changed=frozenset({"sh"}), added=self.plan.added_cloud(w)))
+            changed = {"sh", "opacities"} if self.plan.fade.any() else {"sh"}
+            out.append(TrackFrame(moved=moved, changed=frozenset(changed), added=self.plan.added_cloud(w)))
         return out
 
 
