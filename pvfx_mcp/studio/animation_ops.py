@@ -512,7 +512,10 @@ class AnimationOps:
             raise InvalidArgument(f"hypothesis {hyp.name!r} v{ver.number} has no field code: call set_field")
         per = {tid: self._track_diagnostics(anim, hyp, ver, tid, owner) for tid in ids}
         out = {"animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number}
-        if len(anim.tracks) == 1:
+        generated = [t for t in anim.tracks if t.kind == "generated"]
+        if generated:  # server-made tracks (background completion) have no field code to diagnose
+            out["generated_tracks"] = [self.track_info(anim, t.id) for t in generated]
+        if len(anim.tracks) - len(generated) == 1:
             diagnostics = per[ids[0]]
             return {**out, "summary": diagnostics.pop("summary"), "diagnostics": diagnostics}
         summaries = {tid: d.pop("summary") for tid, d in per.items()}
