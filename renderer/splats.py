@@ -8,6 +8,8 @@ recoloured base plus damped view-dependent bands).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +52,24 @@ class Splats:
 _FIELDS = ("index", "means2d", "cov2d", "conic", "q_max", "depth", "opacity", "colors")
 
 
+_DEVICE: contextvars.ContextVar[torch.device | None] = contextvars.ContextVar("pvfx_render_device", default=None)
+
+
+@contextlib.contextmanager
+def use_device(device):
+    """Render on ``device`` ("cpu", "cuda") within the block (default: the inputs' device, else CUDA where
+    present): what a Ray task uses to pick its GPU or to stay on the CPU."""
+    token = _DEVICE.set(torch.device(device))
+    try:
+        yield
+    finally:
+        _DEVICE.reset(token)
+
+
 def default_device(*arrays) -> torch.device:
+    chosen = _DEVICE.get()
+    if chosen is not None:  # asked for explicitly: tensors elsewhere are moved there
+        return chosen
     for a in arrays:
         if isinstance(a, torch.Tensor):
             return a.device

@@ -29,16 +29,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-root", action="append", default=None, metavar="DIR",
                    help="a directory load_scene may read below (repeatable; default: $PVFX_ALLOWED_ROOTS, "
                         "else the current directory and your home)")
+    p.add_argument("--ray", default=os.environ.get("PVFX_RAY_ADDRESS"), metavar="ADDRESS",
+                   help="render export frames as Ray tasks: 'local' (a Ray instance on this machine) or a cluster "
+                        "address (default: $PVFX_RAY_ADDRESS; unset: in-process). Needs pip install 'pvfx[ray]'")
     p.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
 
 
-def make_studio_factory(workspace: Path | None, allow_roots: list[str] | None):
+def make_studio_factory(workspace: Path | None, allow_roots: list[str] | None, ray: str | None = None):
     def factory():
+        from pvfx_mcp.export.ray_frames import from_environment
         from pvfx_mcp.studio import Studio
         from pvfx_mcp.workspace import AllowedRoots, Workspace
 
         ws = Workspace(workspace)  # None: $PVFX_WORKSPACE, else ~/.local/share/pvfx/workspace
-        return Studio(ws, policy=AllowedRoots.configure(allow_roots or (), workspace=ws.root))
+        # Ray is joined lazily (first export), so the server starts as fast without it.
+        return Studio(ws, policy=AllowedRoots.configure(allow_roots or (), workspace=ws.root),
+                      ray_frames=from_environment(ray or ""))
 
     return factory
 
@@ -153,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     warn_missing_roots(args.allow_root)
     bound_native_memory()
     if not args.http:
-        server = build_server(make_studio_factory(args.workspace, args.allow_root))
+        server = build_server(make_studio_factory(args.workspace, args.allow_root, args.ray))
         server.run()  # stdio: stdout is the wire; logs go to stderr
         return 0
     import uvicorn
@@ -166,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     except PortTaken as exc:
         print(f"pvfx-mcp serve: error: {exc}", file=sys.stderr)
         return 2
-    server = build_server(make_studio_factory(args.workspace, args.allow_root))
+    server = build_server(make_studio_factory(args.workspace, args.allow_root, args.ray))
     app = server.streamable_http_app(streamable_http_path=args.path, host=args.host)
     if args.token:
         app = BearerAuth(app, args.token)

@@ -15,7 +15,8 @@ import numpy as np
 from pvfx_mcp.animation import iter_frames
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
-from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera, view_for
+from pvfx_mcp.export.clip import make_clip, render_frames
+from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera
 
 MAX_FRAMES = 1200
 MAX_PLY_FRAMES = 240
@@ -44,23 +45,6 @@ def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
     return motion_bounds(scene.cloud.means[mask], pts)
 
 
-def _video_frames(scene, mask, program, executor, times, duration: float, seed: int, cams):
-    """Full-quality frames (no level of detail): the moved selection drawn over the scene. With a fixed
-    camera the static scene is prepared once for the whole clip."""
-    from pvfx_mcp.animation.apply import DEFAULT_BATCH
-    from pvfx_mcp.animation.motion import Motion, RestPose
-    from pvfx_mcp.view import moved_layer
-
-    rest = RestPose(scene.cloud, mask)
-    sv = view_for(scene)
-    fixed = all(c is cams[0] for c in cams)
-    static = sv.static_pass(cams[0], rest.idx, cache=False) if fixed else None
-    for b in range(0, len(times), DEFAULT_BATCH):
-        motion = Motion(rest, program, executor, times[b:b + DEFAULT_BATCH], duration, seed)
-        for j, (fields, J) in enumerate(zip(motion.frames, motion.covariance_maps())):
-            yield sv.image(cams[b + j], [moved_layer(rest, fields, J, motion.fits[j])], static=static, cache=False)
-
-
 OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip", "html": ".html"}
 
 
@@ -80,6 +64,11 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
     if format == "ply_frames" and len(times) > MAX_PLY_FRAMES:
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
     executor = studio.executor
+    ray_frames = getattr(studio, "ray_frames", None) if format in ("mp4", "gif") else None
+    rendered_on = "in-process"
+    if ray_frames is not None:  # joined (or started) now: a wrong address fails the call, not the job
+        res = ray_frames.resources()
+        rendered_on = f"ray {ray_frames.address} ({res['nodes']} node(s), {res['cpus']} CPU(s), {res['gpus']} GPU(s))"
     snapshot = anim.model_copy(deep=True)
     owner = studio.registry.animation_owner(anim.id) or "local"
     scene_ref = studio.scene_entry(anim.scene_id, owner).record()
@@ -114,13 +103,17 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
             return {"files": [str(paths[0].parent)], "frames": len(paths)}
         bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        images = _video_frames(scene, mask, program, executor, times, duration, seed, cams)
+        clip = make_clip(program, mask, times, duration, seed, cams)
+        if ray_frames is not None:
+            images = ray_frames.frames(scene, clip, executor)
+        else:
+            images = render_frames(scene, clip, range(clip.n_frames), executor)
         if format == "mp4":
             path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)
         else:
             path = write_gif(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)
-        return {"files": [str(path)], "frames": len(times), "fps": fps}
+        return {"files": [str(path)], "frames": len(times), "fps": fps, "rendered_on": rendered_on}
 
     return job
