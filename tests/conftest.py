@@ -42,3 +42,25 @@ def corpus_dir() -> Path:
 @pytest.fixture
 def anyio_backend():
     return "asyncio"
+
+
+def _require_ray():
+    """Skip where ray is absent (it comes with the test extra), unless PVFX_REQUIRE_RAY=1 (CI)."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        if os.environ.get("PVFX_REQUIRE_RAY") == "1":
+            pytest.fail("ray is not installed but PVFX_REQUIRE_RAY=1 (pip install -e '.[test]' installs it)")
+        pytest.skip("ray is not installed (pip install 'pvfx[ray]'; the test extra has it)")
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """One local Ray instance (2 CPUs) for the whole session, as a RayFrames; starting Ray costs seconds."""
+    _require_ray()
+    from pvfx_mcp.export.ray_frames import RayFrames
+
+    rf = RayFrames("local", num_cpus=2, chunk_frames=2)
+    rf.connect()
+    yield rf
+    rf.shutdown()

@@ -389,10 +389,19 @@ def build_server(studio_factory) -> MCPServer:
                                   fps=fps, width=width, height=height, camera=camera, view=view,
                                   owner=owner_of(ctx))
 
-    @tool("Export job status", READ)
-    async def job_status(ctx: Context, job_id: str) -> dict[str, Any]:
-        """State (queued/running/done/failed/cancelled), progress and result paths of an export job."""
-        return studio_of(ctx).job_status(job_id, owner_of(ctx))
+    @tool("Export job status", WRITE)
+    async def job_status(
+        ctx: Context, job_id: str,
+        wait_s: Annotated[float, Field(ge=0, le=50, description="wait up to this long for it to finish, "
+                                                                "with progress notifications")] = 0,
+        cancel: Annotated[bool, Field(description="stop the job (no file is written)")] = False,
+    ) -> dict[str, Any]:
+        """State (queued/running/done/failed/cancelled), progress and result paths of an export job; wait_s
+        waits for it (reporting progress), cancel stops it."""
+        if wait_s <= 0:
+            return studio_of(ctx).job_status(job_id, owner_of(ctx), cancel=cancel)
+        return await run_blocking(ctx, studio_of(ctx).job_status, job_id, owner_of(ctx), wait_s=wait_s,
+                                  cancel=cancel, progress=None)
 
     @tool("Import a bundle", WRITE)
     async def import_bundle(ctx: Context, path: Annotated[str, Field(max_length=4096)]) -> dict[str, Any]:

@@ -10,6 +10,9 @@ from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER
 
+MAX_JOB_WAIT_S = 50.0  # below the ~60 s after which clients give up on a tool call
+JOB_POLL_S = 0.1
+
 
 class ExportOps:
     """Mixed into Studio: uses its registry, jobs, workspace and lookups."""
@@ -33,11 +36,32 @@ class ExportOps:
         return {"job_id": job_id, "format": format, "hypothesis": hyp.name, "version": ver.number,
                 "output_dir": str(out_dir), "next": f"job_status(job_id='{job_id}') until state is 'done'"}
 
-    def job_status(self, job_id: str, owner: str = LOCAL_OWNER) -> dict:
+    def job_status(self, job_id: str, owner: str = LOCAL_OWNER, wait_s: float = 0.0, cancel: bool = False,
+                   progress=None, should_stop=None) -> dict:
+        """The job's status; ``cancel`` asks it to stop first; ``wait_s`` waits up to that long for it to
+        finish, reporting ``progress(done, total, message)`` as frames complete (MCP progress notifications)."""
+        import time
+
+        from pvfx_mcp.export.jobs import FINISHED
+
         meta = self.jobs.meta(job_id) if isinstance(job_id, str) else None
         if meta is None or meta.get("owner") != owner:
             raise NotFoundError(f"unknown job_id {job_id!r}: give a job_id that export_animation returned")
-        return self.jobs.status(job_id)
+        if not (0.0 <= float(wait_s) <= MAX_JOB_WAIT_S):
+            raise InvalidArgument(f"wait_s must be from 0 to {MAX_JOB_WAIT_S:g} s, got {wait_s}")
+        if cancel:
+            self.jobs.cancel(job_id)
+        deadline = time.monotonic() + float(wait_s)
+        last = None
+        while True:
+            st = self.jobs.status(job_id)
+            seen = (st["done"], st["total"])
+            if progress is not None and seen != last and st["total"]:
+                progress(st["done"], st["total"], st["message"])
+                last = seen
+            if st["state"] in FINISHED or time.monotonic() >= deadline or (should_stop and should_stop()):
+                return st
+            time.sleep(JOB_POLL_S)
 
     def _finished_outputs(self, record: dict) -> list[str]:
         """Complete files an interrupted export left: its output file, or the finished frames in its

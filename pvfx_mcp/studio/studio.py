@@ -39,10 +39,12 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
     """
 
     def __init__(self, workspace: Workspace, policy: AllowedRoots | None = None,
-                 executor: FieldExecutor | None = None, field_timeout_s: float = 2.0, ray_frames=None):
+                 executor: FieldExecutor | None = None, field_timeout_s: float = 2.0, ray_frames=None,
+                 close_ray_frames: bool = True):
         self.workspace = workspace
         # Where export_animation renders MP4/GIF frames: None in-process, else an export.ray_frames.RayFrames.
         self.ray_frames = ray_frames
+        self._close_ray_frames = close_ray_frames  # False: the caller's Ray connection outlives this Studio
         self.policy = policy or AllowedRoots.configure(workspace=workspace.root)
         self.executor = executor or FieldExecutor(timeout_s=field_timeout_s)
         self.registry = Registry(workspace)
@@ -122,6 +124,6 @@ class Studio(SceneOps, SelectionOps, AnimationOps, ExportOps, LayoutOps):
     def close(self) -> None:
         self.jobs.shutdown()
         self.executor.close()
-        if self.ray_frames is not None:
+        if self.ray_frames is not None and self._close_ray_frames:
             self.ray_frames.shutdown()
 

@@ -1,6 +1,6 @@
 """Export frames as Ray tasks on a local Ray instance: the same bits as in-process, retries, failures, cancel.
 
-One module-scoped Ray instance (2 CPUs; starting it and its workers costs seconds); small frames of the real
+One Ray instance for the session (tests/conftest.py: local_ray) (2 CPUs; starting it and its workers costs seconds); small frames of the real
 plant capture. Ray is in the test extra: where it is absent these tests skip, unless PVFX_REQUIRE_RAY=1 (CI).
 """
 
@@ -19,12 +19,7 @@ from pvfx_mcp.executor import FieldExecutor, compile_field
 from pvfx_mcp.export.clip import make_clip, render_frames
 from pvfx_mcp.view import orbit_framing, orbit_path, view_camera
 
-if os.environ.get("PVFX_REQUIRE_RAY") == "1":
-    import ray  # noqa: F401 - must be there
-else:
-    pytest.importorskip("ray", reason="ray is not installed (pip install 'pvfx[ray]'; the test extra has it)")
-
-from pvfx_mcp.export.ray_frames import RayFrames, RayTaskFailed  # noqa: E402
+from pvfx_mcp.export.ray_frames import RayTaskFailed
 
 # Per-Gaussian motion (a bend: no affine fit, full Jacobians and the tear test), seeded noise, colour and opacity.
 BEND_SHAKE_GLOW = """\
@@ -81,11 +76,8 @@ def executor():
 
 
 @pytest.fixture(scope="module")
-def on_ray():
-    rf = RayFrames("local", num_cpus=2, chunk_frames=2)
-    rf.connect()
-    yield rf
-    rf.shutdown()
+def on_ray(local_ray):
+    return local_ray
 
 
 def _clip(plant, mask, source, n=6, size=72, camera="fixed"):

@@ -45,6 +45,7 @@ LIMITS = {
     # PLY frames write the whole scene per frame (27 MB each here): covered by the export tests instead.
     "export_animation": {"format": st.sampled_from(["mp4", "gif", "bundle"]), "fps": st.integers(1, 2),
                          "width": st.integers(64, 96), "height": st.integers(64, 96)},
+    "job_status": {"wait_s": st.floats(0, 0.3)},
 }
 EXAMPLES = {"find_objects": 3, "render_snapshots": 10, "refine": 6, "set_field": 15, "export_animation": 8,
             "load_scene": 10, "select_gaussians": 15, "refine_selection": 12, "import_bundle": 10,

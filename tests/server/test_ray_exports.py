@@ -1,0 +1,79 @@
+"""export_animation on Ray through a real MCP client: the same video as in-process, progress, cancel.
+
+The server's Studio renders MP4/GIF frames on the session's local Ray instance (tests/conftest.py:
+local_ray); job_status(wait_s=...) reports progress notifications while it waits.
+"""
+
+from __future__ import annotations
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from mcp import Client
+
+from pvfx_mcp.server import build_server
+from pvfx_mcp.studio import Studio
+from pvfx_mcp.workspace import AllowedRoots, Workspace
+from tests.server.common import RISE_AND_FADE, result_json, start_animation
+
+
+@pytest.fixture
+def ray_server(workspace_dir, local_ray):
+    studios = []
+
+    def factory():
+        ws = Workspace(workspace_dir)
+        studio = Studio(ws, policy=AllowedRoots.of([ws.root]), ray_frames=local_ray, close_ray_frames=False)
+        studios.append(studio)
+        return studio
+
+    return build_server(factory), studios
+
+
+async def _export(c, anim, **kw):
+    seen = []
+
+    async def on_progress(progress, total, message):
+        seen.append((progress, total, message))
+
+    job = result_json(await c.call_tool("export_animation", {"animation_id": anim, **kw}))
+    st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 50},
+                                       progress_callback=on_progress))
+    return st, seen
+
+
+@pytest.mark.anyio
+async def test_export_on_ray_is_the_in_process_video(ray_server):
+    server, studios = ray_server
+    async with Client(server) as c:
+        _, _, anim = await start_animation(c, "ball")
+        assert not (await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})).is_error
+        kw = {"format": "mp4", "fps": 3, "width": 96, "height": 64, "camera": "orbit"}
+        on_ray, seen = await _export(c, anim, **kw)
+        assert on_ray["state"] == "done", on_ray
+        assert on_ray["result"]["rendered_on"].startswith("ray local (1 node(s), 2 CPU(s)")
+        assert seen and seen[-1][0] == seen[-1][1] == 13  # progress notifications up to the last frame
+        assert [p for p, _, _ in seen] == sorted(p for p, _, _ in seen)
+
+        studios[0].ray_frames = None  # the same export, in-process
+        here, _ = await _export(c, anim, **kw)
+        assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
+    a, b = iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+    assert a.shape == b.shape == (13, 64, 96, 3)
+    assert np.array_equal(a, b)  # the same frames went into the same encoder
+    assert np.abs(a[0].astype(int) - a[6]).mean() > 1  # the ball rises while the camera orbits
+
+
+@pytest.mark.anyio
+async def test_cancelling_an_export_on_ray(ray_server):
+    server, _ = ray_server
+    async with Client(server) as c:
+        _, _, anim = await start_animation(c, "ball")
+        await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "mp4", "fps": 24,
+                                                                 "width": 128, "height": 128}))
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 0.5}))
+        assert st["state"] in ("queued", "running")
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "cancel": True, "wait_s": 50}))
+        assert st["state"] == "cancelled", st
+        assert st["done"] < 97 and st["result"] is None
