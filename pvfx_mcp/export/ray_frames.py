@@ -57,6 +57,23 @@ class ChunkStats:
     seconds: float  # inside the task
 
 
+def _check_reachable(address: str, timeout_s: float = 3.0) -> None:
+    """A quick TCP connect to "host:port" / "ray://host:port" first: ray.init waits minutes on a wrong one."""
+    import socket
+
+    rest = address.split("://", 1)[-1]
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit():
+        return  # "auto" and the like: ray.init finds the cluster itself
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise RayUnavailable(f"no Ray head answers at {address!r} ({exc.strerror or exc}); start one (ray start "
+                             "--head) or fix --ray / PVFX_RAY_ADDRESS; unset it to export in-process") from None
+
+
 def _local_cpus() -> int:
     env = os.environ.get(ENV_LOCAL_CPUS, "").strip()
     if env.isdigit() and int(env) > 0:
@@ -106,8 +123,11 @@ class RayFrames:
                                  namespace="pvfx")
                         self._started_local = True
                     else:
+                        _check_reachable(self.address)
                         ray.init(address=self.address, log_to_driver=False, configure_logging=False,
                                  namespace="pvfx")
+            except RayUnavailable:
+                raise
             except Exception as exc:  # noqa: BLE001 - any connection failure is one clear error
                 raise RayUnavailable(f"cannot use Ray at {self.address!r}: {type(exc).__name__}: {exc}; "
                                      "check the address (ray status on the head) or unset PVFX_RAY_ADDRESS "

@@ -184,3 +184,34 @@ def test_gpu_task_renders_the_cpu_image(plant, upper):
         mse = float((diff.astype(float) ** 2).mean())
         psnr = 10 * np.log10(255.0 ** 2 / max(mse, 1e-12))
         assert psnr > 45 and diff.max() <= 8, (psnr, diff.max())
+
+
+def test_nothing_imports_ray_unless_configured():
+    import subprocess
+    import sys
+
+    code = ("import sys; import pvfx_mcp.server, pvfx_mcp.studio, pvfx_mcp.studio.exports, pvfx_mcp.export.ray_frames; "
+            "from pvfx_mcp.commands import serve; from pvfx_mcp.export.ray_frames import from_environment; "
+            "assert from_environment('') is None; print('ray' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k != "PVFX_RAY_ADDRESS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+
+
+def test_ray_configured_but_missing_or_unreachable_is_one_clear_error(monkeypatch):
+    import sys
+
+    from pvfx_mcp.export.ray_frames import RayFrames, RayUnavailable
+
+    with pytest.raises(RayUnavailable, match="the Ray address is empty"):
+        RayFrames("  ")
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+        with pytest.raises(RayUnavailable, match=r"not installed: pip install 'pvfx\[ray\]'"):
+            RayFrames("local").connect()
+    pytest.importorskip("ray")
+    t0 = time.monotonic()
+    with pytest.raises(RayUnavailable, match="no Ray head answers at '127.0.0.1:1'"):
+        RayFrames("127.0.0.1:1").connect()
+    assert time.monotonic() - t0 < 30  # not ray.init's minutes of retrying

@@ -77,3 +77,54 @@ async def test_cancelling_an_export_on_ray(ray_server):
         st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "cancel": True, "wait_s": 50}))
         assert st["state"] == "cancelled", st
         assert st["done"] < 97 and st["result"] is None
+
+
+@pytest.mark.anyio
+async def test_an_unreachable_ray_address_fails_the_export_call_and_changes_nothing(workspace_dir):
+    from pvfx_mcp.export.ray_frames import RayFrames
+
+    def factory():
+        ws = Workspace(workspace_dir)
+        return Studio(ws, policy=AllowedRoots.of([ws.root]), ray_frames=RayFrames("127.0.0.1:1"))
+
+    async with Client(build_server(factory)) as c:
+        _, _, anim = await start_animation(c, "ball")
+        await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
+        r = await c.call_tool("export_animation", {"animation_id": anim, "format": "mp4", "fps": 2})
+        assert r.is_error
+        text = r.content[0].text
+        assert "Ray" in text and ("127.0.0.1:1" in text or "not installed" in text), text
+        assert "internal error" not in text
+        # bundles need no frames: they still export
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "bundle"}))
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 30}))
+        assert st["state"] == "done"
+
+
+@pytest.mark.anyio
+async def test_serve_with_ray_local_over_stdio(workspace_dir):
+    """`pvfx-mcp serve --ray local`: Ray starts at the first export (off the event loop), stdout stays the wire."""
+    import os
+    import sys
+
+    from mcp import StdioServerParameters
+
+    from tests.server.common import serve_args
+
+    pytest.importorskip("ray")
+    params = StdioServerParameters(command=sys.executable, args=serve_args(workspace_dir, None, "--ray", "local"),
+                                   env={**os.environ, "PVFX_RAY_CPUS": "1"})
+    async with Client(params) as c:
+        _, _, anim = await start_animation(c, "ball")
+        await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "gif", "fps": 1,
+                                                                 "width": 64, "height": 64}))
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 50}))
+        for _ in range(3):
+            if st["state"] not in ("queued", "running"):
+                break
+            st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 50}))
+        assert st["state"] == "done", st
+        assert st["result"]["rendered_on"].startswith("ray local (1 node(s), 1 CPU(s)")
+        assert st["result"]["frames"] == 5  # 4 s at 1 fps, both ends (the GIF merges the last, faded-out pair)
+        assert iio.imread(st["result"]["files"][0], index=None).shape[1:] == (64, 64, 3)
