@@ -60,7 +60,10 @@ def local_ray():
     _require_ray()
     from pvfx_mcp.export.ray_frames import RayFrames
 
-    rf = RayFrames("local", num_cpus=2, chunk_frames=2)
+    # Each worker installs the test track kind that adds Gaussians (tests/export/track_kind_sparks.py).
+    rf = RayFrames("local", num_cpus=2, chunk_frames=2,
+                   runtime_env={"worker_process_setup_hook": "tests.export.track_kind_sparks.register",
+                                "env_vars": {"PYTHONPATH": str(ROOT)}})
     rf.connect()
     yield rf
     rf.shutdown()

@@ -1,13 +1,20 @@
 """A video clip as plain data, and the one function that draws its frames.
 
-``Clip`` says everything a frame needs besides the scene: the field program's
-source, the selection, the frame times, duration, seed and one camera per
-frame. It is small and picklable, so the same description drives the
-in-process export and the frames rendered as Ray tasks (``export.ray_frames``):
-both call ``render_frames`` with the same renderer, so their RGB arrays are
-the same bits. A field's result depends only on (source, t, seed, inputs)
-(``executor.runtime``), so how the frames are split into batches or tasks
-does not change them.
+``Clip`` says everything a frame needs besides the scene: each track of the
+animation's timeline (its model, the version's code for it, its selection's
+indices, its window), the frame times, duration, seed and one camera per frame.
+It is small and picklable, so the same description drives the in-process export
+and the frames rendered as Ray tasks (``export.ray_frames``): both rebuild the
+``animation.timeline.Timeline`` from it (field code compiled, so validated, and
+run in the executor they are given) and call ``render_frames``, with the same
+renderer, so their RGB arrays are the same bits. A field's result depends only
+on (source, t, seed, inputs) (``executor.runtime``), so how the frames are split
+into batches or tasks does not change them.
+
+A frame is the timeline's composition: the static scene (what no track drives,
+prepared once for a fixed camera) with one layer over it, the driven Gaussians
+in their moved state and the Gaussians tracks add at that time (the count may
+vary from frame to frame).
 """
 
 from __future__ import annotations
@@ -21,9 +28,17 @@ from pvfx_mcp.renderer import Camera
 
 
 @dataclass(frozen=True)
+class TrackPart:
+    """One track of a clip: what ``animation.timeline.TrackEnv`` needs, as plain data."""
+    track: object  # animation.model.Track (pydantic: pickles)
+    code: str  # the version's code for it ('' = at rest)
+    source: np.ndarray | None  # int64 scene indices of its selection
+    window: tuple[float, float]
+
+
+@dataclass(frozen=True)
 class Clip:
-    source: str  # field code; compiled (validated) where it runs, evaluated only in the executor
-    selection: np.ndarray  # (M,) int64 scene ids that move
+    tracks: tuple[TrackPart, ...]
     times: tuple[float, ...]
     duration: float
     seed: int
@@ -45,37 +60,70 @@ class Clip:
         return all(_camera_key(c) == k0 for c in self.cameras)
 
 
-def make_clip(program, mask, times: Sequence[float], duration: float, seed: int, cameras: Sequence[Camera]) -> Clip:
-    from pvfx_mcp.animation.apply import selection_index
+def one_track(code: str, mask, duration: float, track_id: str = "main") -> TrackPart:
+    """A single selection track over the whole clip (tests, benchmarks, callers without an Animation)."""
+    from pvfx_mcp.animation.model import Track
 
-    idx = selection_index(mask, len(mask)) if np.asarray(mask).dtype == bool else np.asarray(mask, np.int64)
-    return Clip(program.source, np.asarray(idx, np.int64), tuple(float(t) for t in times), float(duration),
-                int(seed), tuple(cameras))
+    m = np.asarray(mask)
+    idx = np.flatnonzero(m) if m.dtype == bool else m
+    return TrackPart(Track(id=track_id, kind="selection", selection_id="clip", selection_count=int(idx.size)), code,
+                     np.asarray(idx, np.int64), (0.0, float(duration)))
+
+
+def animation_tracks(studio, anim, version, owner: str) -> tuple[TrackPart, ...]:
+    """Every track of ``anim`` at ``version`` (the Studio's lookups; used where the export is submitted)."""
+    windows = anim.windows()
+    return tuple(TrackPart(t, anim.code_of(version, t.id), studio.track_index(anim, t, owner), windows[t.id])
+                 for t in anim.tracks)
+
+
+def make_clip(tracks: Sequence[TrackPart], times: Sequence[float], duration: float, seed: int,
+              cameras: Sequence[Camera]) -> Clip:
+    return Clip(tuple(tracks), tuple(float(t) for t in times), float(duration), int(seed), tuple(cameras))
+
+
+def timeline_of(scene, tracks: Sequence[TrackPart], seed: int, executor, faithful: bool = True,
+                extras: dict | None = None):
+    """The ``Timeline`` of these tracks over ``scene``, its field code run in ``executor``."""
+    from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source
+
+    sources = [build_source(TrackEnv(track=p.track, code=p.code, cloud=scene.cloud, source=p.source,
+                                     executor=executor, window=p.window, seed=seed, faithful=faithful,
+                                     extras=dict(extras or {})))
+               for p in tracks]
+    return Timeline(scene.cloud, sources)
+
+
+def frame_layer(timeline, frames):
+    """One composed frame's moving part as a layer: the driven Gaussians (scene ids) and the added ones
+    (ids from the scene's size on)."""
+    from pvfx_mcp.view.layer import cloud_layer
+
+    part = timeline.dynamic(frames)
+    n, d = timeline.cloud.n, len(timeline.driven)
+    ids = np.concatenate([timeline.driven, n + np.arange(part.n - d, dtype=np.int64)])
+    return cloud_layer(part, ids, replaces=True)
 
 
 def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: int | None = None,
-                  static_cache: bool = False) -> Iterator[np.ndarray]:
-    """(H, W, 3) uint8 for the clip's frames ``indices`` (in that order), at full quality (no level of detail):
-    the moved selection drawn over the scene. With a fixed camera the static scene is prepared once.
+                  static_cache: bool = False, extras: dict | None = None) -> Iterator[np.ndarray]:
+    """(H, W, 3) uint8 for the clip's frames ``indices`` (in that order), at full quality (no level of
+    detail). With a fixed camera the static scene is prepared once.
 
     ``static_cache``: keep that static pass in the scene view's cache (a Ray worker drawing many chunks of
     one clip); the in-process export draws it once per job and keeps it out of the shared cache."""
     from pvfx_mcp.animation.apply import DEFAULT_BATCH
-    from pvfx_mcp.animation.motion import Motion, RestPose
-    from pvfx_mcp.executor import compile_field
-    from pvfx_mcp.view import moved_layer, view_for
+    from pvfx_mcp.view import view_for
 
-    program = compile_field(clip.source)
-    mask = np.zeros(scene.cloud.n, dtype=bool)
-    mask[clip.selection] = True
-    rest = RestPose(scene.cloud, mask)
+    tl = timeline_of(scene, clip.tracks, clip.seed, executor, extras=extras)
     sv = view_for(scene)
     idx = [int(i) for i in indices]
-    static = sv.static_pass(clip.cameras[0], rest.idx, cache=static_cache) if clip.fixed_camera and idx else None
+    static = sv.static_pass(clip.cameras[0], tl.driven, cache=static_cache) if clip.fixed_camera and idx else None
     step = batch or DEFAULT_BATCH
     for b in range(0, len(idx), step):
         chunk = idx[b:b + step]
-        motion = Motion(rest, program, executor, [clip.times[i] for i in chunk], clip.duration, clip.seed)
-        for j, (fields, J) in enumerate(zip(motion.frames, motion.covariance_maps())):
-            yield sv.image(clip.cameras[chunk[j]], [moved_layer(rest, fields, J, motion.fits[j])],
-                           static=static, cache=False)
+        per_source = tl.track_frames([clip.times[i] for i in chunk])
+        for j, i in enumerate(chunk):
+            layer = frame_layer(tl, [fs[j] for fs in per_source])
+            yield sv.image(clip.cameras[i], [layer] if layer.n else [], static=static if layer.n else None,
+                           cache=False)

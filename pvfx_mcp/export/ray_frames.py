@@ -88,7 +88,9 @@ class RayFrames:
     """Renders clips' frames on a Ray cluster (or a local instance). Thread-safe; one per Studio."""
 
     def __init__(self, address: str, num_cpus: int | None = None, chunk_frames: int = CHUNK_FRAMES,
-                 max_retries: int = MAX_RETRIES):
+                 max_retries: int = MAX_RETRIES, runtime_env: dict | None = None):
+        """``runtime_env``: Ray's, for the workers (e.g. a ``worker_process_setup_hook`` that registers a
+        track kind, ``pip`` for a cluster without pvfx installed)."""
         self.address = str(address).strip()
         if not self.address:
             raise RayUnavailable("the Ray address is empty: give 'local' or a cluster address such as "
@@ -96,6 +98,7 @@ class RayFrames:
         self.num_cpus = num_cpus
         self.chunk_frames = max(1, int(chunk_frames))
         self.max_retries = int(max_retries)
+        self.runtime_env = dict(runtime_env or {})
         self._lock = threading.Lock()
         self._ray = None
         self._task = None
@@ -120,12 +123,12 @@ class RayFrames:
                         self._temp_dir = tempfile.mkdtemp(prefix="pvfx-ray-")
                         ray.init(num_cpus=self.num_cpus or _local_cpus(), include_dashboard=False,
                                  _temp_dir=self._temp_dir, log_to_driver=False, configure_logging=False,
-                                 namespace="pvfx")
+                                 namespace="pvfx", runtime_env=self.runtime_env or None)
                         self._started_local = True
                     else:
                         _check_reachable(self.address)
                         ray.init(address=self.address, log_to_driver=False, configure_logging=False,
-                                 namespace="pvfx")
+                                 namespace="pvfx", runtime_env=self.runtime_env or None)
             except RayUnavailable:
                 raise
             except Exception as exc:  # noqa: BLE001 - any connection failure is one clear error

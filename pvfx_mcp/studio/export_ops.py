@@ -28,7 +28,10 @@ class ExportOps:
         hyp, ver, program = self._program_for(anim, hypothesis, None)
         scene, mask = self._evaluation_inputs(anim, owner)
         out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
-        job = exports.make_job(self, anim, hyp.name, ver.number, program, scene, mask, format=format, fps=fps,
+        from pvfx_mcp.export.clip import animation_tracks
+
+        tracks = animation_tracks(self, anim, ver, owner)  # every track of the timeline, at this version
+        job = exports.make_job(self, anim, hyp.name, ver.number, tracks, scene, mask, format=format, fps=fps,
                                width=width, height=height, camera=camera, view=view, out_dir=out_dir)
         output = exports.output_path(out_dir, animation_id, hyp.name, ver.number, format)
         job_id = self.jobs.submit(f"export {format}", job, meta={"owner": owner, "output": str(output),

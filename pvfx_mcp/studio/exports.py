@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pvfx_mcp.animation import iter_frames
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
-from pvfx_mcp.export.clip import make_clip, render_frames
+from pvfx_mcp.export.clip import make_clip, render_frames, timeline_of
 from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera
 
 MAX_FRAMES = 1200
@@ -37,12 +36,14 @@ def _cameras(frames_bounds, camera: str, view: str, width: int, height: int, n: 
     return orbit_path(centre, distance, el, n, start_azimuth_deg=az0, width=width, height=height)
 
 
-def _motion_bounds(scene, mask, program, executor, duration: float, seed: int):
-    """Where the selection goes over the clip (a few samples), so the camera keeps it in frame."""
+def _motion_bounds(scene, tracks, executor, duration: float, seed: int):
+    """Where the moving Gaussians go over the clip (a few samples of the composed frames' moving part), so
+    the camera keeps them in frame."""
     probe = np.linspace(0.0, duration, 9).tolist()
-    pts = [f.means[mask] for f in iter_frames(scene.cloud, mask, program, executor, probe, duration, seed,
-                                             faithful=False)]
-    return motion_bounds(scene.cloud.means[mask], pts)
+    tl = timeline_of(scene, tracks, seed, executor, faithful=False)
+    pts = [f.means for f in tl.iter_frames(probe, dynamic_only=True) if f.n]
+    rest = scene.cloud.means[tl.driven] if len(tl.driven) else scene.cloud.means
+    return motion_bounds(rest, pts)
 
 
 OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip", "html": ".html"}
@@ -53,8 +54,10 @@ def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, form
     return out_dir / f"{anim_id}_{hypothesis}_v{version}{OUTPUT_SUFFIX[format]}"
 
 
-def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, *, format: str, fps: int,
+def make_job(studio, anim, hypothesis: str, version: int, tracks, scene, mask, *, format: str, fps: int,
              width: int, height: int, camera: str, view: str, out_dir: Path):
+    """``tracks``: the clip's ``export.clip.TrackPart``s (every track of the animation at this version);
+    ``mask``: the first track's selection (what a bundle keeps)."""
     duration, seed = anim.duration, anim.seed
     if format not in OUTPUT_SUFFIX:
         raise InvalidArgument(f"unknown format {format!r}: {', '.join(OUTPUT_SUFFIX)}")
@@ -97,13 +100,13 @@ def make_job(studio, anim, hypothesis: str, version: int, program, scene, mask, 
             return {"files": [str(path)], "frames": int(round(duration * min(fps, 30))) + 1,
                     "opens": "in any current browser, from disk"}
         if format == "ply_frames":
-            frames = iter_frames(scene.cloud, mask, program, executor, times, duration, seed)
+            frames = timeline_of(scene, tracks, seed, executor).iter_frames(times)
             paths = write_ply_frames(frames, out, to_file=scene.frame.to_file,
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
             return {"files": [str(paths[0].parent)], "frames": len(paths)}
-        bounds = _motion_bounds(scene, mask, program, executor, duration, seed)
+        bounds = _motion_bounds(scene, tracks, executor, duration, seed)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        clip = make_clip(program, mask, times, duration, seed, cams)
+        clip = make_clip(tracks, times, duration, seed, cams)
         if ray_frames is not None:
             images = ray_frames.frames(scene, clip, executor)
         else:

@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from pvfx_mcp.executor import FieldExecutor, compile_field
-from pvfx_mcp.export.clip import make_clip, render_frames
+from pvfx_mcp.executor import FieldExecutor
+from pvfx_mcp.export.clip import make_clip, one_track, render_frames
 from pvfx_mcp.view import orbit_framing, orbit_path, view_camera
 
 from pvfx_mcp.export.ray_frames import RayTaskFailed
@@ -87,7 +87,7 @@ def _clip(plant, mask, source, n=6, size=72, camera="fixed"):
     else:
         centre, dist, el, az0 = orbit_framing(lo, hi, "front")
         cams = orbit_path(centre, dist, el, n, start_azimuth_deg=az0, width=size, height=size)
-    return make_clip(compile_field(source), mask, [i / (n - 1) for i in range(n)], 1.0, 7, cams)
+    return make_clip([one_track(source, mask, 1.0)], [i / (n - 1) for i in range(n)], 1.0, 7, cams)
 
 
 @pytest.mark.shared_data
@@ -105,6 +105,65 @@ def test_frames_on_ray_are_the_in_process_bits(on_ray, plant, upper, executor, c
     assert here[0].std() > 20 and np.abs(here[-1].astype(int) - here[0]).mean() > 3
     assert sorted(i for c in chunks for i in c.indices) == list(range(clip.n_frames))
     assert all(c.device == "cpu" for c in chunks)
+
+
+SPIN = """\
+def centers(t, xyz, ctx):
+    a = 2.0 * np.pi * ease_in_out(t / ctx.duration)
+    d = xyz - ctx.center
+    out = xyz.copy()
+    out[:, 0] = ctx.center[0] + np.cos(a) * d[:, 0] - np.sin(a) * d[:, 1]
+    out[:, 1] = ctx.center[1] + np.sin(a) * d[:, 0] + np.cos(a) * d[:, 1]
+    return out
+"""
+
+
+@pytest.fixture
+def sparks_kind():
+    """The test kind that adds Gaussians, installed here as on the Ray workers; removed afterwards."""
+    from pvfx_mcp.animation import timeline
+    from tests.export import track_kind_sparks
+
+    before = timeline._BUILDERS.get(track_kind_sparks.KIND)
+    track_kind_sparks.register()
+    yield track_kind_sparks
+    if before is None:
+        timeline._BUILDERS.pop(track_kind_sparks.KIND, None)
+    else:
+        timeline._BUILDERS[track_kind_sparks.KIND] = before
+
+
+@pytest.mark.shared_data
+def test_several_tracks_and_varying_counts_on_ray_are_the_in_process_bits(on_ray, plant, upper, executor,
+                                                                          sparks_kind, tmp_path):
+    from dataclasses import replace
+
+    from pvfx_mcp.animation.model import Track
+    from pvfx_mcp.export.clip import TrackPart, timeline_of
+
+    lower = ~upper & (plant.cloud.means[:, 0] > np.median(plant.cloud.means[:, 0]))
+    bend = one_track(BEND_SHAKE_GLOW, upper, 1.0, track_id="top")
+    bend = replace(bend, window=(0.0, 0.6))
+    spin = replace(one_track(SPIN, lower, 1.0, track_id="pot"), window=(0.3, 1.0))
+    sparks = TrackPart(Track(id="sparks", kind=sparks_kind.KIND), "", None, (0.2, 1.0))
+    clip = _clip(plant, upper, BEND_SHAKE_GLOW, n=6, size=128, camera="orbit")
+    clip = replace(clip, tracks=(bend, spin, sparks))
+    tl = timeline_of(plant, clip.tracks, clip.seed, executor)
+    counts = [f.n for f in tl.iter_frames(clip.times)]
+    # the sparks start at 0.2 s (frames at 0 and 0.2 s hold their first state), then grow every frame
+    assert counts == sorted(counts) and len(set(counts)) == clip.n_frames - 1
+    assert counts[0] == plant.cloud.n + 40
+
+    here = list(render_frames(plant, clip, range(clip.n_frames), executor))
+    there = list(on_ray.frames(plant, clip, executor, encoding="png"))
+    for i, (a, b) in enumerate(zip(here, there)):
+        assert np.array_equal(a, b), f"frame {i}: {int((a != b).any(axis=2).sum())} pixels differ"
+    # the sparks show (blue: nothing in the plant is), more of them as Gaussians are added
+    blue = [int(((f[..., 2] > 170) & (f[..., 0] < 120) & (f[..., 2] > f[..., 1] + 40)).sum()) for f in here]
+    assert blue[0] > 0 and blue[-1] > 2 * blue[0], blue
+    from PIL import Image
+
+    Image.fromarray(np.concatenate(there, axis=1)).save(tmp_path / "tracks_on_ray.png")
 
 
 @pytest.mark.shared_data
