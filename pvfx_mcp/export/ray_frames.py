@@ -117,7 +117,10 @@ class RayFrames:
             except ImportError:
                 raise RayUnavailable("Ray is configured (--ray / PVFX_RAY_ADDRESS) but not installed: "
                                      "pip install 'pvfx[ray]'") from None
+            if self.address != LOCAL:
+                _check_reachable(self.address)
             try:
+                # One Ray connection per process: one already made (by this process) is used as it is.
                 if not ray.is_initialized():
                     if self.address == LOCAL:
                         self._temp_dir = tempfile.mkdtemp(prefix="pvfx-ray-")
@@ -126,7 +129,6 @@ class RayFrames:
                                  namespace="pvfx", runtime_env=self.runtime_env or None)
                         self._started_local = True
                     else:
-                        _check_reachable(self.address)
                         ray.init(address=self.address, log_to_driver=False, configure_logging=False,
                                  namespace="pvfx", runtime_env=self.runtime_env or None)
             except RayUnavailable:
