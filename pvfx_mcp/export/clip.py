@@ -11,10 +11,10 @@ renderer, so their RGB arrays are the same bits. A field's result depends only
 on (source, t, seed, inputs) (``executor.runtime``), so how the frames are split
 into batches or tasks does not change them.
 
-A frame is the timeline's composition: the static scene (what no track drives,
-prepared once for a fixed camera) with one layer over it, the driven Gaussians
-in their moved state and the Gaussians tracks add at that time (the count may
-vary from frame to frame).
+A frame is the timeline's composition as render layers (``view.track_layers``):
+the static scene (what no track drives, prepared once for a fixed camera) with
+each track's moved and added Gaussians over it (the count may vary from frame
+to frame).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class TrackPart:
     code: str  # the version's code for it ('' = at rest)
     source: np.ndarray | None  # int64 scene indices of its selection
     window: tuple[float, float]
+    ctx_extra: dict | None = None  # the extra ctx fields its code reads (scale; the paths of tracks it reads)
 
 
 @dataclass(frozen=True)
@@ -70,11 +71,10 @@ def one_track(code: str, mask, duration: float, track_id: str = "main") -> Track
                      np.asarray(idx, np.int64), (0.0, float(duration)))
 
 
-def animation_tracks(studio, anim, version, owner: str) -> tuple[TrackPart, ...]:
-    """Every track of ``anim`` at ``version`` (the Studio's lookups; used where the export is submitted)."""
-    windows = anim.windows()
-    return tuple(TrackPart(t, anim.code_of(version, t.id), studio.track_index(anim, t, owner), windows[t.id])
-                 for t in anim.tracks)
+def parts_of(envs) -> tuple[TrackPart, ...]:
+    """TrackParts from the ``TrackEnv``s a Studio built a timeline with (``studio.timeline(..., envs=)``): the
+    cross-track ctx the server evaluated travels as data, so a worker rebuilds the same tracks."""
+    return tuple(TrackPart(e.track, e.code, e.source, tuple(e.window), dict(e.ctx_extra or {})) for e in envs)
 
 
 def make_clip(tracks: Sequence[TrackPart], times: Sequence[float], duration: float, seed: int,
@@ -89,41 +89,35 @@ def timeline_of(scene, tracks: Sequence[TrackPart], seed: int, executor, faithfu
 
     sources = [build_source(TrackEnv(track=p.track, code=p.code, cloud=scene.cloud, source=p.source,
                                      executor=executor, window=p.window, seed=seed, faithful=faithful,
-                                     extras=dict(extras or {})))
+                                     ctx_extra=dict(p.ctx_extra or {}), extras=dict(extras or {"rests": {}})))
                for p in tracks]
     return Timeline(scene.cloud, sources)
 
 
-def frame_layer(timeline, frames):
-    """One composed frame's moving part as a layer: the driven Gaussians (scene ids) and the added ones
-    (ids from the scene's size on)."""
-    from pvfx_mcp.view.layer import cloud_layer
-
-    part = timeline.dynamic(frames)
-    n, d = timeline.cloud.n, len(timeline.driven)
-    ids = np.concatenate([timeline.driven, n + np.arange(part.n - d, dtype=np.int64)])
-    return cloud_layer(part, ids, replaces=True)
-
-
 def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: int | None = None,
-                  static_cache: bool = False, extras: dict | None = None) -> Iterator[np.ndarray]:
+                  static_cache: bool = False, timeline=None) -> Iterator[np.ndarray]:
     """(H, W, 3) uint8 for the clip's frames ``indices`` (in that order), at full quality (no level of
-    detail). With a fixed camera the static scene is prepared once.
+    detail): every track's layers (``view.track_layers``) over the scene. With a fixed camera the static
+    scene (less every driven Gaussian) is prepared once.
 
-    ``static_cache``: keep that static pass in the scene view's cache (a Ray worker drawing many chunks of
-    one clip); the in-process export draws it once per job and keeps it out of the shared cache."""
+    ``timeline``: one already built from these tracks (the server's); else it is rebuilt from the clip
+    (a Ray worker). ``static_cache``: keep the static pass in the scene view's cache (a worker drawing
+    many chunks of one clip); the in-process export draws it once per job and keeps it out of the cache."""
     from pvfx_mcp.animation.apply import DEFAULT_BATCH
     from pvfx_mcp.view import view_for
+    from pvfx_mcp.view.track_layers import timeline_layers
 
-    tl = timeline_of(scene, clip.tracks, clip.seed, executor, extras=extras)
+    tl = timeline if timeline is not None else timeline_of(scene, clip.tracks, clip.seed, executor)
     sv = view_for(scene)
     idx = [int(i) for i in indices]
-    static = sv.static_pass(clip.cameras[0], tl.driven, cache=static_cache) if clip.fixed_camera and idx else None
+    fixed = clip.fixed_camera
+    static = None
     step = batch or DEFAULT_BATCH
     for b in range(0, len(idx), step):
         chunk = idx[b:b + step]
-        per_source = tl.track_frames([clip.times[i] for i in chunk])
+        layers_at = timeline_layers(tl, [clip.times[i] for i in chunk])
         for j, i in enumerate(chunk):
-            layer = frame_layer(tl, [fs[j] for fs in per_source])
-            yield sv.image(clip.cameras[i], [layer] if layer.n else [], static=static if layer.n else None,
-                           cache=False)
+            layers = layers_at.layers(j)
+            if fixed and static is None:  # every frame hides the same Gaussians (each track's, always)
+                static = sv.static_pass(clip.cameras[0], sv.hidden(layers), cache=static_cache)
+            yield sv.image(clip.cameras[i], layers, static=static if fixed else None, cache=False)

@@ -8,9 +8,11 @@ import numpy as np
 
 from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
+from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
+from pvfx_mcp.selection.completeness import completeness
 from pvfx_mcp.executor.budget import FieldBudgetExceeded
 from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
@@ -66,13 +68,13 @@ class AnimationOps:
                        selection_id: str | None = None, animation_id: str | None = None,
                        seed: int = 7, track: str | None = None, track_kind: str = "selection",
                        start: float | None = None, after: str | None = None, track_duration: float | None = None,
-                       owner: str = LOCAL_OWNER) -> dict:
+                       reads: list[str] | None = None, owner: str = LOCAL_OWNER) -> dict:
         """Start an animation (scene_id) or revise one (animation_id). ``track`` names a track: on a new
         animation its first (default ``main``); on an existing one it adds or edits that track (selection,
         kind, timing: ``start`` seconds, ``after`` another track, ``track_duration``) before the plan."""
         if animation_id is not None and track is not None:
             self.put_track(animation_id, track, selection_id=selection_id, kind=track_kind, start=start,
-                           after=after, duration=track_duration, owner=owner)
+                           after=after, duration=track_duration, reads=reads, owner=owner)
             anim = self.animation(animation_id, owner)
             t = anim.track(track)
             if not phases:
@@ -82,14 +84,25 @@ class AnimationOps:
                                     "or call propose_phases again with `phases` for the whole timeline"})
                 return out
             selection_id = anim.selection_id
+        reselect = None
         if animation_id is not None:
             anim = self.animation(animation_id, owner)
-            scene_id, selection_id = anim.scene_id, anim.selection_id
+            if scene_id is not None and scene_id != anim.scene_id:
+                raise InvalidArgument(f"animation {animation_id} animates scene {anim.scene_id}, not {scene_id}: "
+                                      "start a new animation (omit animation_id) for another scene")
+            if track is None and selection_id is not None and \
+                    self.selection_ref(selection_id, owner, anim.scene_id).id != anim.selection_id:
+                reselect = self.selection_ref(selection_id, owner, anim.scene_id)  # applied with the new plan
+            scene_id, selection_id = anim.scene_id, reselect.id if reselect else anim.selection_id
         elif scene_id is None:
             raise InvalidArgument("give scene_id (to start an animation) or animation_id (to update one)")
         self.scene_entry(scene_id, owner)
         if not phases:
-            return self.design_instructions(scene_id, selection_id, description, owner)
+            out = self.design_instructions(scene_id, selection_id, description, owner)
+            if reselect is not None:
+                out["selection_change"] = (f"the animation still moves {anim.selection_id}; it moves {reselect.id} "
+                                           "once you call again with `phases` (and this selection_id)")
+            return out
         if duration is None:
             duration = anim.duration if animation_id is not None else 4.0
         plan = parse_plan({"description": description or (anim.description if animation_id else "animation"),
@@ -109,19 +122,31 @@ class AnimationOps:
                                      tracks=[_first_track(track, selection_id, int(mask.sum()))],
                                      description=plan.description, duration=plan.duration, seed=seed), plan), owner)
         else:
+            if reselect is not None:  # a new object for the first selection track (overlaps refused there);
+                first = next(t for t in anim.tracks if t.kind == "selection")  # the new plan revision
+                self.put_track(animation_id, first.id, selection_id=selection_id, owner=owner)  # then
+                # invalidates the diagnostics made for the old one
             anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        if reselect is not None:
+            out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
+                                       "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        left = completeness(self.scene(scene_id, owner).cloud, mask)
+        if left.inside_share > 0.02:  # the object is about to move: what its selection would leave standing
+            out["left_behind"] = left.summary()
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")
         return out
 
     def _evaluation_inputs(self, anim: Animation, owner: str):
+        """The scene and the first selection track's mask (what single-track callers animate)."""
         scene = self.scene(anim.scene_id, owner)
         mask = self.resolve_selection(anim.scene_id, anim.selection_id, owner)
         return scene, mask
 
-    def _diagnose(self, anim: Animation, program, owner: str, track: str | None = None) -> dict:
+    def _diagnose(self, anim: Animation, program, owner: str, track: str | None = None,
+                  ctx_extra: dict | None = None) -> dict:
         """Dry-run the whole selection at the phase boundaries (the shapes and errors renders will meet),
         then the diagnostics (per phase numbers, constraints, flicker). Raises PvfxError on a failing field.
         All of it runs as ``owner`` within one field-time budget; when that runs out the diagnostics are
@@ -140,11 +165,12 @@ class AnimationOps:
         first = t.id == anim.tracks[0].id
         start, end = anim.windows()[t.id]
         duration = anim.duration if first else max(end - start, 1e-3)
-        plan = anim.current_plan if first else None
+        plan = anim.current_plan if first else _track_plan(anim.current_plan, start, end)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
-        dry_times = self.default_times(anim) if first else \
+        dry_times = self.dry_run_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
-        with self.field_scope(anim.scene_id, owner, FIELD_CALL_BUDGET_S) as scope:
+        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
                 self.executor.evaluate(program, xyz, rgb, alpha, dry_times, duration, anim.seed)
@@ -169,6 +195,8 @@ class AnimationOps:
         if not first or len(anim.tracks) > 1:
             out["track"] = t.id
             out["window"] = [round(start, 3), round(end, 3)]
+            if report is not None:
+                out["centroid_path"] = self._centroid_path(anim, t, mask, program, (start, end), ctx, owner)
             if not first:
                 out["summary"] = (f"track {t.id!r} ({start:g}-{end:g} s on the shared clock, its own t "
                                   f"0-{duration:g} s): " + out["summary"])
@@ -176,6 +204,17 @@ class AnimationOps:
         if note:
             out["protections"] = note
         return out
+
+    def _centroid_path(self, anim: Animation, track, mask, program, window, ctx: dict, owner: str) -> dict:
+        """A track's centroid at 9 times of the shared clock (what it does on the timeline, in numbers)."""
+        from pvfx_mcp.animation.timeline import SelectionTrack
+
+        times = np.linspace(0.0, anim.duration, 9)
+        src = SelectionTrack(track.id, self.scene(anim.scene_id, owner).cloud, np.flatnonzero(mask), program,
+                             self.executor, window, anim.seed, ctx_extra=ctx)
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S):
+            path = src.centroid_path(times)
+        return {"times": [round(float(x), 3) for x in times], "centroid": [r(p) for p in path]}
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
                   feedback: str | None = None, track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -189,7 +228,13 @@ class AnimationOps:
         if parent_version is not None:
             anim.hypothesis(hyp_name).version(parent_version)  # a clear error before any work
         program = compile_field(code)
-        diagnostics = self._diagnose(anim, program, owner, track=tid)  # slow: outside the registry's lock
+        ctx_extra = None
+        if anim.track(tid).reads:  # what it reads, as this version will hold it
+            trial = anim.model_copy(deep=True)
+            candidate = trial.add_version(hyp_name, program.source, origin="initial", parent=parent_version,
+                                          track=tid)
+            ctx_extra = self.track_ctx_extra(trial, candidate, tid, owner)
+        diagnostics = self._diagnose(anim, program, owner, track=tid, ctx_extra=ctx_extra)  # slow: outside the lock
         origin = "feedback" if feedback else ("auto_refine" if parent_version is not None else "initial")
 
         def store(current: Animation):
@@ -202,6 +247,8 @@ class AnimationOps:
                 parent = current.hypothesis(hyp_name).version(version.parent) if version.parent else None
                 inherited = dict((parent.diagnostics or {}) if parent else {})
                 others = dict(inherited.pop("tracks", {}) or {})
+                for stale in _readers_of(current, tid):  # their ctx changed with this track: recomputed later
+                    others.pop(stale, None)
                 if first:
                     current.set_diagnostics(hyp_name, version.number, {**diagnostics, "tracks": others}
                                             if others else diagnostics)
@@ -244,7 +291,9 @@ class AnimationOps:
             raise InvalidArgument(f"animation {anim.id} has no field code yet: call set_field first")
         return best.name
 
-    def default_times(self, anim: Animation, count: int = 5) -> list[float]:
+    @staticmethod
+    def dry_run_times(anim: Animation, count: int = 5) -> list[float]:
+        """The phase bounds (where shapes and errors change), topped up evenly: set_field's dry run."""
         plan = anim.current_plan
         marks = sorted({0.0, plan.duration, *[p.end for p in plan.phases]})
         if len(marks) < count:
@@ -255,12 +304,30 @@ class AnimationOps:
             marks = [marks[i] for i in idx]
         return [round(float(m), 3) for m in marks]
 
+    def default_times(self, anim: Animation, versions: Sequence | None = None, count: int = 5) -> list[float]:
+        """Where the motion is: the rendered versions' key times from their diagnostics (the states most
+        unlike rest and each other, one inside every phase), else times inside the phases."""
+        plan = anim.current_plan
+        if versions is None:
+            versions = [h.current_version() for h in anim.hypotheses.values() if h.versions]
+        lists = []
+        for ver in versions:
+            d = (ver.diagnostics or {}) if ver is not None and ver.plan_revision == anim.plan_revision else {}
+            if d.get("key_times"):
+                lists.append([float(t) for t in d["key_times"]])
+        if lists:
+            return key_times_mod.merged(lists, count)
+        return sorted(key_times_mod.interior_times(plan.duration, plan.phases, count))
+
     def render_snapshots(self, animation_id: str | None = None, scene_id: str | None = None,
                          hypotheses: Sequence[str] | None = None, times: Sequence[float] | None = None,
                          views: Sequence[str] | None = None, size: int = 320, version: int | None = None,
                          selection_id: str | None = None, owner: str = LOCAL_OWNER,
-                         progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
-        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells."""
+                         progress: Progress = nop_progress, should_stop=None,
+                         overlay: str | None = None, margin: float | None = None,
+                         zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
+        """One contact sheet. ``should_stop()`` (the MCP layer's cancellation) is checked between cells.
+        ``overlay``: "difference" (changes from rest tinted) or "onion" (a cell per row with all times)."""
         progress = progress or nop_progress
         should_stop = should_stop or (lambda: False)
         views = list(views or ["front"])
@@ -274,34 +341,40 @@ class AnimationOps:
             image = snapshots.static_sheet(scene, views, size=size, mask=mask, progress=progress,
                                            should_stop=should_stop)
             self._save_render(scene_id, image)
-            return {"scene_id": scene_id, "views": views, "width": image.width, "height": image.height}, [image]
+            return self.shown({"scene_id": scene_id, "views": views, "width": image.width, "height": image.height},
+                              image, scene_id, owner), [image]
         anim = self.animation(animation_id, owner)
         names = list(hypotheses or [h for h, hyp in anim.hypotheses.items() if hyp.versions][:4])
         if not names:
             raise InvalidArgument(f"animation {animation_id} has no field code yet: call set_field first")
         if version is not None and len(names) != 1:
             raise InvalidArgument("`version` needs exactly one hypothesis")
-        programs = []
+        programs = []  # (label, the version's tracks)
         for name in names:
-            hyp, ver, program = self._program_for(anim, name, version)
-            programs.append((f"{hyp.name} v{ver.number}", program))
-        t_list = [float(t) for t in (times if times else self.default_times(anim))]
+            hyp, ver = self._version_of(anim, name, version)
+            programs.append((f"{hyp.name} v{ver.number}", ver))
+        t_list = [float(t) for t in (times if times else self.default_times(anim, [v for _, v in programs]))]
         for t in t_list:
             if not (0.0 <= t <= anim.duration) or not np.isfinite(t):
                 raise InvalidArgument(f"time {t} is outside [0, {anim.duration}] (the animation's duration)")
-        if len(t_list) * len(views) * len(programs) > snapshots.MAX_CELLS:
+        snapshots.framing_margin(margin, zoom)  # a clear error before any work
+        if overlay not in snapshots.OVERLAYS:
+            raise InvalidArgument(f"unknown overlay {overlay!r}; overlays: difference, onion")
+        if (len(t_list) + (overlay == "onion")) * len(views) * len(programs) > snapshots.MAX_CELLS:
             raise InvalidArgument(f"{len(programs)} hypotheses x {len(views)} views x {len(t_list)} times is more than "
                                   f"{snapshots.MAX_CELLS} cells: ask for fewer times or views")
-        scene, mask = self._evaluation_inputs(anim, owner)
-        image, meta = snapshots.animation_sheet(scene, mask, programs, self.executor, t_list, views, size,
-                                                duration=anim.duration, seed=anim.seed, progress=progress,
-                                                title=anim.description, should_stop=should_stop)
+        scene = self.scene(anim.scene_id, owner)
+        rests: dict = {}  # hypotheses share each track's rest pose
+        timelines = [(label, self.timeline(anim, ver, owner, rests=rests)) for label, ver in programs]
+        image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
+                                               title=anim.description, should_stop=should_stop,
+                                               overlay=overlay, margin=margin, zoom=zoom)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
                 "views": views, "width": image.width, "height": image.height, **meta,
                 "next": "score(animation_id, hypothesis, score 0-100, critique) for each hypothesis"}
-        return info, [image]
+        return self.shown(info, image, anim.scene_id, owner), [image]
 
     def score(self, animation_id: str, hypothesis: str, score: int, critique: str = "", by: str = "model",
               version: int | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -325,16 +398,19 @@ class AnimationOps:
 
     def refine(self, animation_id: str, hypothesis: str | None = None, feedback: str | None = None,
                views: Sequence[str] | None = None, size: int = 256, owner: str = LOCAL_OWNER,
-               progress: Progress = nop_progress, should_stop=None) -> tuple[dict, list[ImageOut]]:
+               progress: Progress = nop_progress, should_stop=None, overlay: str | None = None,
+               margin: float | None = None, zoom: float | None = None) -> tuple[dict, list[ImageOut]]:
         anim = self.animation(animation_id, owner)
         hypothesis = hypothesis or self._best_or_first(anim)
-        hyp, ver, _ = self._program_for(anim, hypothesis, None)
+        hyp, ver = self._version_of(anim, hypothesis, None)
         stage = "refine_feedback" if feedback else "refine_auto"
         info, images = self.render_snapshots(animation_id, hypotheses=[hyp.name], views=views or ["front", "left"],
-                                             size=size, owner=owner, progress=progress, should_stop=should_stop)
+                                             size=size, owner=owner, progress=progress, should_stop=should_stop,
+                                             overlay=overlay, margin=margin, zoom=zoom)
         out = {"stage": stage, "animation_id": animation_id, "hypothesis": hyp.name, "version": ver.number,
                "description": anim.description, "plan": anim.current_plan.model_dump(mode="json"),
                "code": ver.code, "diagnostics": (ver.diagnostics or {}).get("summary", ""),
+               **(_per_track(anim, ver) if len(anim.tracks) > 1 else {}),
                "feedback": feedback, "instructions": prompts.load(stage),
                "scores": [s.model_dump(mode="json") for s in hyp.scores if s.version == ver.number],
                "next": (f"set_field(animation_id='{animation_id}', hypothesis='{hyp.name}', "
@@ -377,7 +453,8 @@ class AnimationOps:
         if stored.get("summary") is not None:
             return stored
         _, _, program = self._program_for(anim, hyp.name, ver.number, track_id)
-        return self._diagnose(anim, program, owner, track=track_id)
+        ctx = self.track_ctx_extra(anim, ver, track_id, owner) if anim.track(track_id).reads else None
+        return self._diagnose(anim, program, owner, track=track_id, ctx_extra=ctx)
 
     def diagnose(self, animation_id: str, hypothesis: str = "A", version: int | None = None,
                  track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -414,6 +491,47 @@ class AnimationOps:
                  "hypotheses": list(a.hypotheses)}
                 for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _track_plan(plan, start: float, end: float):
+    """The plan's phases on a track's own clock (shifted by its start, cut to its window; the constraints
+    stay the first track's), or None when no phase falls in the window."""
+    if plan is None:
+        return None
+    from pvfx_mcp.animation.model import Plan
+
+    phases = []
+    for p in plan.phases:
+        a, b = max(p.start, start) - start, min(p.end, end) - start
+        if b - a > 1e-6:
+            phases.append(p.model_copy(update={"start": round(a, 6), "end": round(b, 6)}))
+    if not phases:
+        return None
+    return Plan(description=plan.description, duration=round(end - start, 6), phases=phases)
+
+
+def _per_track(anim: Animation, ver) -> dict:
+    """What refine shows of a multi-track version: each track's timing, code and own diagnostics."""
+    stored = (ver.diagnostics or {}).get("tracks") or {}
+    first = anim.tracks[0].id
+    windows = anim.windows()
+    return {"tracks": [{"track": t.id, "kind": t.kind, "window": [round(x, 3) for x in windows[t.id]],
+                        "reads": list(t.reads), "code": anim.code_of(ver, t.id),
+                        "diagnostics": ((ver.diagnostics or {}) if t.id == first else stored.get(t.id, {}))
+                        .get("summary", "")} for t in anim.tracks],
+            "code_note": "`code` is the first track's; set_field(..., track=<id>) rewrites one track"}
+
+
+def _readers_of(anim: Animation, track_id: str) -> set[str]:
+    """Tracks whose field code reads ``track_id``, directly or through others."""
+    out, todo = set(), [track_id]
+    while todo:
+        tid = todo.pop()
+        for t in anim.tracks:
+            if tid in t.reads and t.id not in out:
+                out.add(t.id)
+                todo.append(t.id)
+    return out
 
 
 def _first_track(track: str | None, selection_id: str, count: int):

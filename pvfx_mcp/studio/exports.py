@@ -14,7 +14,7 @@ import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
-from pvfx_mcp.export.clip import make_clip, render_frames, timeline_of
+from pvfx_mcp.export.clip import make_clip, render_frames
 from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera
 
 MAX_FRAMES = 1200
@@ -36,17 +36,18 @@ def _cameras(frames_bounds, camera: str, view: str, width: int, height: int, n: 
     return orbit_path(centre, distance, el, n, start_azimuth_deg=az0, width=width, height=height)
 
 
-def _motion_bounds(scene, tracks, executor, duration: float, seed: int):
-    """Where the moving Gaussians go over the clip (a few samples of the composed frames' moving part), so
-    the camera keeps them in frame."""
-    probe = np.linspace(0.0, duration, 9).tolist()
-    tl = timeline_of(scene, tracks, seed, executor, faithful=False)
-    pts = [f.means for f in tl.iter_frames(probe, dynamic_only=True) if f.n]
-    rest = scene.cloud.means[tl.driven] if len(tl.driven) else scene.cloud.means
-    return motion_bounds(rest, pts)
+def _motion_bounds(timeline, duration: float):
+    """Where the tracks go over the clip (a few samples), so the camera keeps them in frame."""
+    from pvfx_mcp.view.track_layers import timeline_layers
+
+    probe = timeline_layers(timeline, np.linspace(0.0, duration, 9).tolist())  # centres only: no covariances
+    rest = probe.rest_xyz if len(probe.rest_xyz) else timeline.cloud.means
+    return motion_bounds(rest, probe.moved_points)
 
 
-OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "bundle": ".pvfx.zip", "html": ".html"}
+OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "spz_frames": "_spz", "splat_frames": "_splat",
+                 "bundle": ".pvfx.zip", "html": ".html"}
+FRAME_FORMATS = {"ply_frames": "ply", "spz_frames": "spz", "splat_frames": "splat"}
 
 
 def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, format: str) -> Path:
@@ -54,19 +55,20 @@ def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, form
     return out_dir / f"{anim_id}_{hypothesis}_v{version}{OUTPUT_SUFFIX[format]}"
 
 
-def make_job(studio, anim, hypothesis: str, version: int, tracks, scene, mask, *, format: str, fps: int,
-             width: int, height: int, camera: str, view: str, out_dir: Path):
-    """``tracks``: the clip's ``export.clip.TrackPart``s (every track of the animation at this version);
-    ``mask``: the first track's selection (what a bundle keeps)."""
-    duration, seed = anim.duration, anim.seed
+def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, format: str, fps: int,
+             width: int, height: int, camera: str, view: str, out_dir: Path, selections: dict | None = None,
+             tracks=()):
+    """``timeline``: the version's tracks (``animation.timeline.Timeline``); ``selections``: each
+    track's selection indices (what a bundle carries); ``tracks``: the same tracks as plain data
+    (``export.clip.TrackPart``s), what Ray workers rebuild them from."""
+    duration = anim.duration
     if format not in OUTPUT_SUFFIX:
         raise InvalidArgument(f"unknown format {format!r}: {', '.join(OUTPUT_SUFFIX)}")
     if camera not in ("fixed", "orbit"):
         raise InvalidArgument("camera must be 'fixed' or 'orbit'")
     times = frame_times(duration, fps)
-    if format == "ply_frames" and len(times) > MAX_PLY_FRAMES:
+    if format in FRAME_FORMATS and len(times) > MAX_PLY_FRAMES:
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
-    executor = studio.executor
     ray_frames = getattr(studio, "ray_frames", None) if format in ("mp4", "gif") else None
     rendered_on = "in-process"
     if ray_frames is not None:  # joined (or started) now: a wrong address fails the call, not the job
@@ -87,8 +89,11 @@ def make_job(studio, anim, hypothesis: str, version: int, tracks, scene, mask, *
         out_dir.mkdir(parents=True, exist_ok=True)
         out = output_path(out_dir, anim.id, hypothesis, version, format)
         if format == "bundle":
-            path = write_bundle(out, snapshot, scene_ref, selection=mask,
-                                extras={"hypothesis": hypothesis, "version": version})
+            first = next((t.id for t in snapshot.tracks if t.kind == "selection"), None)
+            others = {k: v for k, v in (selections or {}).items() if k != first}  # selection.npy holds first's
+            path = write_bundle(out, snapshot, scene_ref, selection=(selections or {}).get(first),
+                                extras={"hypothesis": hypothesis, "version": version},
+                                track_selections=others or None)
             ctx.progress(1, 1, "bundle written")
             return {"files": [str(path)]}
         if format == "html":  # the player with its data inlined (pvfx_mcp.player)
@@ -99,18 +104,25 @@ def make_job(studio, anim, hypothesis: str, version: int, tracks, scene, mask, *
                                          should_cancel=ctx.cancelled)
             return {"files": [str(path)], "frames": int(round(duration * min(fps, 30))) + 1,
                     "opens": "in any current browser, from disk"}
-        if format == "ply_frames":
-            frames = timeline_of(scene, tracks, seed, executor).iter_frames(times)
-            paths = write_ply_frames(frames, out, to_file=scene.frame.to_file,
+        if format in FRAME_FORMATS:  # whole-scene frames; the count varies where tracks add Gaussians
+            counts: list[int] = []
+
+            def frames():
+                for f in timeline.iter_frames(times):
+                    counts.append(f.n)
+                    yield f
+
+            paths = write_ply_frames(frames(), out, to_file=scene.frame.to_file, format=FRAME_FORMATS[format],
                                      total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
-            return {"files": [str(paths[0].parent)], "frames": len(paths)}
-        bounds = _motion_bounds(scene, tracks, executor, duration, seed)
+            return {"files": [str(paths[0].parent)], "frames": len(paths),
+                    "gaussians_per_frame": {"min": min(counts), "max": max(counts)}}
+        bounds = _motion_bounds(timeline, duration)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        clip = make_clip(tracks, times, duration, seed, cams)
+        clip = make_clip(tracks, times, duration, anim.seed, cams)
         if ray_frames is not None:
-            images = ray_frames.frames(scene, clip, executor)
+            images = ray_frames.frames(scene, clip, studio.executor)
         else:
-            images = render_frames(scene, clip, range(clip.n_frames), executor)
+            images = render_frames(scene, clip, range(clip.n_frames), studio.executor, timeline=timeline)
         if format == "mp4":
             path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
                              should_cancel=ctx.cancelled)
