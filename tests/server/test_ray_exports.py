@@ -128,3 +128,37 @@ async def test_serve_with_ray_local_over_stdio(workspace_dir):
         assert st["result"]["rendered_on"].startswith("ray local (1 node(s), 1 CPU(s)")
         assert st["result"]["frames"] == 5  # 4 s at 1 fps, both ends (the GIF merges the last, faded-out pair)
         assert iio.imread(st["result"]["files"][0], index=None).shape[1:] == (64, 64, 3)
+
+
+@pytest.mark.anyio
+async def test_two_tracks_reading_each_other_export_the_same_on_ray(ray_server, tmp_path):
+    """Issue 12's ball and mug (the mug's code reads the ball's track through ctx.track_*): the cross-track
+    ctx the server evaluates travels to the workers, and the video is the in-process one."""
+    from tests.server.test_tracks_mcp import PHASES as ROLL_PHASES, ROLL, TIP_WHEN_HIT
+
+    server, studios = ray_server
+    async with Client(server) as c:
+        scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        for name in ("ball", "mug"):
+            await c.call_tool("select_gaussians", {"scene_id": scene, "label": name, "name": name, "preview": False})
+        anim = result_json(await c.call_tool("propose_phases", {
+            "scene_id": scene, "selection_id": "ball", "track": "ball", "duration": 4.0,
+            "description": "the ball rolls into the mug, which tips over", "phases": ROLL_PHASES}))["animation_id"]
+        r = await c.call_tool("propose_phases", {"animation_id": anim, "description": "", "track": "mug",
+                                                 "selection_id": "mug", "reads": ["ball"]})
+        assert not r.is_error, r.content[0].text
+        for track, code in (("ball", ROLL), ("mug", TIP_WHEN_HIT)):
+            r = await c.call_tool("set_field", {"animation_id": anim, "code": code, "track": track})
+            assert not r.is_error, r.content[0].text
+        kw = {"format": "mp4", "fps": 2, "width": 128, "height": 96}
+        on_ray, _ = await _export(c, anim, **kw)
+        assert on_ray["state"] == "done" and on_ray["result"]["rendered_on"].startswith("ray"), on_ray
+        studios[0].ray_frames = None
+        here, _ = await _export(c, anim, **kw)
+        assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
+    a, b = iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+    assert a.shape == b.shape == (9, 96, 128, 3) and np.array_equal(a, b)
+    assert np.abs(a[-1].astype(int) - a[0]).mean() > 1  # the ball rolled and the mug tipped
+    from PIL import Image
+
+    Image.fromarray(np.concatenate(list(a[::2]), axis=1)).save(tmp_path / "ball_and_mug_on_ray.png")
