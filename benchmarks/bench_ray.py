@@ -162,13 +162,17 @@ def main() -> int:
         from pvfx_mcp.export.clip import render_frames
 
         it = render_frames(big, big_clip, range(big_clip.n_frames), executor)
-        next(it)  # the static pass and the first frame: paid once per worker, in the warm-up
+        t0 = time.perf_counter()
+        next(it)  # the static pass and the first frame: the static pass is paid once per worker
+        t_first_big = time.perf_counter() - t0
         t0 = time.perf_counter()
         for _ in it:
             pass
         c_target_in = (time.perf_counter() - t0) / args.target_frames
+        static_big = max(0.0, t_first_big - c_target_in)
+        warmup += static_big * ratio
         how = (f"measured: {args.target_frames} frames of the {big.cloud.n:,}-Gaussian scene at 1080p in-process "
-               f"(loaded in {t_load:.1f} s)")
+               f"(loaded in {t_load:.1f} s; its static pass {static_big:.1f} s, once per worker, in the warm-up)")
     c_target_task = c_target_in * ratio
     tasks = math.ceil(TARGET["frames"] / args.chunk)
     print(f"\n# projection: {TARGET['frames']} frames at {TARGET['width']}x{TARGET['height']}, {TARGET['gaussians']} "
@@ -178,8 +182,8 @@ def main() -> int:
     for w in WORKERS:
         t = warmup + math.ceil(tasks / w) * (args.chunk * c_target_task + overhead)
         print(f"ray, {w:2d} worker(s):        {t / 60:7.1f} min")
-    print(f"({load_average()}; a worker = one CPU of this machine's speed; the 3M scene (~0.7 GB) goes to each "
-          "node's object store once)")
+    print(f"({load_average()}; a worker = one CPU of this machine's speed; not counted: moving the 3M scene "
+          "(~0.7 GB) into each node's object store once)")
     executor.close()
     return 0
 
