@@ -123,12 +123,11 @@ def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, fo
             images = ray_frames.frames(scene, clip, studio.executor)
         else:
             images = render_frames(scene, clip, range(clip.n_frames), studio.executor, timeline=timeline)
-        if format == "mp4":
-            path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
-                             should_cancel=ctx.cancelled)
-        else:
-            path = write_gif(images, out, fps=fps, total=len(times), progress=ctx.progress,
-                             should_cancel=ctx.cancelled)
+        write = write_mp4 if format == "mp4" else write_gif
+        try:
+            path = write(images, out, fps=fps, total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
+        finally:
+            images.close()  # cancelled or failed: Ray's remaining tasks are cancelled now, not when collected
         return {"files": [str(path)], "frames": len(times), "fps": fps, "rendered_on": rendered_on}
 
     return job
