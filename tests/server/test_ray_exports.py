@@ -77,6 +77,15 @@ async def test_cancelling_an_export_on_ray(ray_server):
         st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "cancel": True, "wait_s": 50}))
         assert st["state"] == "cancelled", st
         assert st["done"] < 97 and st["result"] is None
+    # and the export's tasks stopped on the workers (the remaining ones were cancelled)
+    psutil = pytest.importorskip("psutil")
+    import time
+
+    deadline, busy = time.monotonic() + 20, ["?"]
+    while busy and time.monotonic() < deadline:
+        busy = [p.pid for p in psutil.process_iter(["cmdline"]) if "ray::_chunk_task" in " ".join(p.info["cmdline"] or [])]
+        time.sleep(0.2)
+    assert not busy, f"Ray tasks still running after the cancel: {busy}"
 
 
 @pytest.mark.anyio
