@@ -171,3 +171,38 @@ async def test_two_tracks_reading_each_other_export_the_same_on_ray(ray_server, 
     from PIL import Image
 
     Image.fromarray(np.concatenate(list(a[::2]), axis=1)).save(tmp_path / "ball_and_mug_on_ray.png")
+
+
+@pytest.mark.anyio
+async def test_particles_and_several_tracks_export_the_same_on_ray(ray_server, tmp_path):
+    """Issue 13's smoke (an emitter track: the count changes every frame) from the mug while the mug rises
+    and fades and the ball spins (two selection tracks): the video on Ray is the in-process one."""
+    from tests.server.common import SPIN
+    from tests.server.test_emitters import PHASES as SMOKE_PHASES, example
+
+    server, studios = ray_server
+    async with Client(server) as c:
+        scene = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))["scene_id"]
+        for name in ("ball", "mug"):
+            await c.call_tool("select_gaussians", {"scene_id": scene, "label": name, "name": name, "preview": False})
+        anim = result_json(await c.call_tool("propose_phases", {
+            "scene_id": scene, "selection_id": "mug", "description": "the mug steams", "phases": SMOKE_PHASES}))[
+            "animation_id"]
+        for track, kind, sel in (("smoke", "emitter", "mug"), ("ball", "selection", "ball")):
+            r = await c.call_tool("propose_phases", {"animation_id": anim, "description": track, "track": track,
+                                                     "track_kind": kind, "selection_id": sel})
+            assert not r.is_error, r.content[0].text
+        for track, code in ((None, RISE_AND_FADE), ("smoke", example("smoke_mug")), ("ball", SPIN)):
+            r = await c.call_tool("set_field", {"animation_id": anim, "code": code, **({"track": track} if track else {})})
+            assert not r.is_error, r.content[0].text
+        kw = {"format": "mp4", "fps": 2, "width": 128, "height": 96, "camera": "orbit"}
+        on_ray, _ = await _export(c, anim, **kw)
+        assert on_ray["state"] == "done" and on_ray["result"]["rendered_on"].startswith("ray"), on_ray
+        studios[0].ray_frames = None
+        here, _ = await _export(c, anim, **kw)
+        assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
+    a, b = iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+    assert a.shape == b.shape == (9, 96, 128, 3) and np.array_equal(a, b)
+    from PIL import Image
+
+    Image.fromarray(np.concatenate(list(a[::2]), axis=1)).save(tmp_path / "smoke_on_ray.png")
