@@ -100,7 +100,8 @@ class TrackOps:
         return out
 
     def track_sources(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
-                      faithful: bool = True, only: str | None = None, rests: dict | None = None) -> dict:
+                      faithful: bool = True, only: str | None = None, rests: dict | None = None,
+                      envs: dict | None = None) -> dict:
         """``{track_id: TrackSource}`` of ``version`` (None: at rest), built so that each track's ctx
         holds the tracks it reads (``ctx.track_*``: evaluated first); ``only``: that track and what it reads."""
         scene = self.scene(anim.scene_id, owner)
@@ -127,13 +128,16 @@ class TrackOps:
                            ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
                                                   "rests": rests if rests is not None else {}})
             built[t.id] = build_source(env)
+            if envs is not None:  # what each track was built from (an export on Ray rebuilds them from it)
+                envs[t.id] = env
         return built
 
     def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
-                 faithful: bool = True, rests: dict | None = None) -> Timeline:
+                 faithful: bool = True, rests: dict | None = None, envs: dict | None = None) -> Timeline:
         """The tracks of ``version`` (None: every track at rest) as frame sources over the scene.
-        ``rests``: a dict the caller keeps to share each track's rest pose between versions."""
-        built = self.track_sources(anim, version, owner, faithful, rests=rests)
+        ``rests``: a dict the caller keeps to share each track's rest pose between versions; ``envs``: a
+        dict filled with each track's ``TrackEnv``."""
+        built = self.track_sources(anim, version, owner, faithful, rests=rests, envs=envs)
         return Timeline(self.scene(anim.scene_id, owner).cloud, [built[t.id] for t in anim.tracks])
 
     def track_ctx_extra(self, anim: Animation, version: Version, track_id: str, owner: str = LOCAL_OWNER) -> dict:
