@@ -20,11 +20,11 @@ ROOT = Path(__file__).resolve().parents[2]
 STILL = "def centers(t, xyz, ctx):\n    return xyz.copy()\n"
 # name: (label of the source, the example for the first track (None: at rest), the emitter's example, views)
 SHEETS = {
-    "smoke_mug": ("mug", None, "smoke_mug", ["front_left"]),
+    "smoke_mug": ("mug", None, "smoke_mug", ["front-right"]),
     "sparks_bulldozer": ("bulldozer", None, "sparks_bulldozer", ["left"]),
     "fire_vase": ("vase", None, "fire_vase", ["front"]),
     "snow_plant": ("plant", None, "snow_plant", ["front"]),
-    "powder_keg": ("mug", "powder_keg_debris", "powder_keg_smoke", ["front_left"]),
+    "powder_keg": ("mug", "powder_keg_debris", "powder_keg_smoke", ["front-left"]),
 }
 TIMES = [0.0, 0.8, 1.4, 2.2, 3.0, 4.0]
 

@@ -181,8 +181,9 @@ CLIP_PROBES = 9  # times the framing samples over the whole clip
 CLIP_POINTS = 20_000  # of a selection track's Gaussians (a fixed subsample)
 
 
-def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.ndarray]:
-    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock)."""
+def clip_path(rest, program, executor, duration: float, seed: int, ctx_extra: dict | None = None) -> list[np.ndarray]:
+    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock);
+    ``ctx_extra``: the track's ctx fields (its code may land on the supports, read other tracks)."""
     from pvfx_mcp.animation.apply import frozen_inputs
     from pvfx_mcp.animation.sampling import subsample_index
 
@@ -192,7 +193,8 @@ def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.nd
     xyz, rgb, alpha = frozen_inputs(rest.rest.subset(keep)) if len(keep) < rest.n else (rest.xyz, rest.rgb,
                                                                                         rest.alpha)
     probes = np.linspace(0.0, float(duration), CLIP_PROBES).tolist()
-    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"})
+    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"},
+                               ctx_extra=ctx_extra or None)
     return [f["centers"] for f in frames if "centers" in f]
 
 
@@ -203,7 +205,7 @@ def timeline_clip_points(tl) -> list[np.ndarray]:
     out: list[np.ndarray] = []
     for src in tl.sources:
         if isinstance(src, SelectionTrack):
-            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed)
+            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed, src.ctx_extra)
     return out
 
 

@@ -36,7 +36,7 @@ def keg(studio, scene_id: str, select: dict):
     anim = studio.propose_phases(scene_id, "the powder keg explodes", phases=PHASES, selection_id=sel,
                                  duration=4.0)["animation_id"]
     debris = studio.set_field(anim, example("powder_keg_debris"))
-    studio.put_track(anim, "smoke", selection_id=sel, kind="emitter")
+    studio.propose_phases(None, "smoke", animation_id=anim, track="smoke", track_kind="emitter", selection_id=sel)
     smoke = studio.set_field(anim, example("powder_keg_smoke"), track="smoke")
     return sel, anim, debris, smoke
 
@@ -95,6 +95,17 @@ def test_powder_keg_lands_bounces_rests_and_smokes_on_the_builtin_scene(studio):
     assert frames[0].n == n and frames[1].n > n + 10_000 and n < frames[2].n < frames[1].n  # live particles only
     end = frames[2].means[:n][studio.resolve_selection(scene_id, sel)]
     assert (np.abs(end[:, 2] - 0.75) < 0.02).mean() > 0.2 and (end[:, 2] < 0.02).mean() > 0.05
+
+
+def test_smoke_from_the_mug_rises_and_thins(studio):
+    scene_id = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    sel = studio.select(scene_id, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene_id, "the mug steams", phases=PHASES, selection_id=sel,
+                                 duration=4.0)["animation_id"]
+    studio.propose_phases(None, "smoke", animation_id=anim, track="smoke", track_kind="emitter", selection_id=sel)
+    smoke = studio.set_field(anim, example("smoke_mug"), track="smoke")
+    mug = studio.scene(scene_id).cloud.means[studio.resolve_selection(scene_id, sel)]
+    smoke_checks(smoke, float(mug[:, 2].max() - mug[:, 2].min()))
 
 
 def test_a_sinking_object_is_reported_below_the_support(studio):
