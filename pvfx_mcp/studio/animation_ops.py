@@ -59,10 +59,12 @@ class AnimationOps:
         """The scene's extra ctx fields for field code (``unit_m`` where its real size was stated)."""
         return {k: v for k, v in units_for(self.scene_entry(scene_id, owner)).items() if v is not None}
 
-    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None):
+    def field_scope(self, scene_id: str, owner: str, budget_s: float | None = None, code: str = ""):
         """The executor scope every field evaluation of a tool call runs in: the caller as owner (fair
-        scheduling), one field-time budget, and the scene's extra ctx fields."""
-        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=self.field_ctx_extra(scene_id, owner))
+        scheduling), one field-time budget, and the scene's extra ctx fields (with the support maps
+        where ``code`` lands on supports)."""
+        extra = {**self.field_ctx_extra(scene_id, owner), **self.support_ctx_extra(scene_id, code, owner)}
+        return self.executor.scope(owner, budget_s=budget_s, ctx_extra=extra)
 
     def propose_phases(self, scene_id: str | None, description: str, duration: float | None = None,
                        phases: list[dict] | None = None, constraints: list[dict] | None = None,
@@ -84,6 +86,10 @@ class AnimationOps:
                 out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
                             "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
                                     "or call propose_phases again with `phases` for the whole timeline"})
+                if t.kind == "emitter":  # what an emitter's code looks like, with worked examples
+                    out["particles"] = prompts.load("particles")
+                    out["next"] = (f"write this emitter's code (PARTICLES = K and particle_centers/colors/opacities"
+                                   f"(t, ctx)): set_field(animation_id, code, track='{t.id}')")
                 return out
             selection_id = anim.selection_id
         reselect = None
@@ -161,6 +167,13 @@ class AnimationOps:
         track's (on the shared clock), so that track's numbers are its own motion."""
         t = anim.track(track)
         scene = self.scene(anim.scene_id, owner)
+        if t.kind == "emitter":
+            from pvfx_mcp.studio.emitter_diagnostics import diagnose_emitter
+
+            return diagnose_emitter(self, anim, t, program, owner, ctx_extra)
+        if program.is_emitter:
+            raise InvalidArgument(f"this code declares PARTICLES (an emitter) but track {t.id!r} is a {t.kind} track: "
+                                  "add an emitter track for it (its selection is the source) and set_field(track=...)")
         if t.kind != "selection":
             return {"ok": None, "track": t.id, "kind": t.kind, "constraints": [], "flicker": {},
                     "summary": f"track {t.id!r} ({t.kind}): no diagnostics for this kind here yet",
@@ -169,11 +182,12 @@ class AnimationOps:
         first = t.id == anim.tracks[0].id
         start, end = anim.windows()[t.id]
         duration = anim.duration if first else max(end - start, 1e-3)
-        plan = anim.current_plan if first else None
+        plan = anim.current_plan if first else _track_plan(anim.current_plan, start, end)
         xyz, rgb, alpha = frozen_inputs(scene.cloud.subset(mask))
         dry_times = self.dry_run_times(anim) if first else \
             [round(float(x), 3) for x in np.linspace(0.0, duration, 5)]
-        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **(ctx_extra or {})}
+        ctx = {**self.field_ctx_extra(anim.scene_id, owner), **self.support_ctx_extra(anim.scene_id, program.source,
+                                                                                     owner), **(ctx_extra or {})}
         with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S, ctx_extra=ctx) as scope:
             # FieldRefused/FieldFailure are PvfxErrors: their message (rule, line, t) reaches the model as is.
             try:
@@ -183,7 +197,8 @@ class AnimationOps:
                 dry_missing = e.times_missing
             report = None if dry_missing else compute_diagnostics(scene.cloud, mask, program, self.executor,
                                                                   plan, anim.seed, duration=duration,
-                                                                  context=self.constraint_context(anim, mask, owner))
+                                                                  context=self.constraint_context(anim, mask, owner,
+                                                                                                  program.source))
         budget = scope.budget.report()
         if report is not None:
             out = report.to_dict()
@@ -199,6 +214,8 @@ class AnimationOps:
         if not first or len(anim.tracks) > 1:
             out["track"] = t.id
             out["window"] = [round(start, 3), round(end, 3)]
+            if report is not None:
+                out["centroid_path"] = self._centroid_path(anim, t, mask, program, (start, end), ctx, owner)
             if not first:
                 out["summary"] = (f"track {t.id!r} ({start:g}-{end:g} s on the shared clock, its own t "
                                   f"0-{duration:g} s): " + out["summary"])
@@ -206,6 +223,17 @@ class AnimationOps:
         if note:
             out["protections"] = note
         return out
+
+    def _centroid_path(self, anim: Animation, track, mask, program, window, ctx: dict, owner: str) -> dict:
+        """A track's centroid at 9 times of the shared clock (what it does on the timeline, in numbers)."""
+        from pvfx_mcp.animation.timeline import SelectionTrack
+
+        times = np.linspace(0.0, anim.duration, 9)
+        src = SelectionTrack(track.id, self.scene(anim.scene_id, owner).cloud, np.flatnonzero(mask), program,
+                             self.executor, window, anim.seed, ctx_extra=ctx)
+        with self.executor.scope(owner, budget_s=FIELD_CALL_BUDGET_S):
+            path = src.centroid_path(times)
+        return {"times": [round(float(x), 3) for x in times], "centroid": [r(p) for p in path]}
 
     def set_field(self, animation_id: str, code: str, hypothesis: str = "A", parent_version: int | None = None,
                   feedback: str | None = None, track: str | None = None, owner: str = LOCAL_OWNER) -> dict:
@@ -258,6 +286,11 @@ class AnimationOps:
                        "diagnose(...) has every number"}
         if background:
             out["background"] = background
+        if len(anim.tracks) > 1:
+            out["window"] = diagnostics.get("window")  # the track's start and end on the shared clock
+        for key in ("particles", "contact"):  # an emitter's numbers over time; contact with the supports
+            if diagnostics.get(key):
+                out[key] = diagnostics[key]
         if diagnostics.get("protections"):
             out["protections"] = diagnostics["protections"]
         return out
@@ -479,8 +512,13 @@ class AnimationOps:
         anim = self.animation(animation_id, owner)
         hyp = anim.hypothesis(_hypothesis_name(hypothesis))
         va, vb = hyp.version(a), hyp.version(b)
+        if len(anim.tracks) == 1:
+            diff = version_diff(va.code, vb.code, f"v{a}", f"v{b}")
+        else:  # one diff per track, labelled with it
+            diff = "".join(version_diff(anim.code_of(va, t.id), anim.code_of(vb, t.id), f"v{a} track {t.id}",
+                                        f"v{b} track {t.id}") for t in anim.tracks)
         return {"animation_id": animation_id, "hypothesis": hyp.name, "a": a, "b": b,
-                "diff": version_diff(va.code, vb.code, f"v{a}", f"v{b}") or "(identical code)",
+                "diff": diff or "(identical code)",
                 "diagnostics": {f"v{a}": (va.diagnostics or {}).get("summary", ""),
                                 f"v{b}": (vb.diagnostics or {}).get("summary", "")}}
 
@@ -539,6 +577,23 @@ class AnimationOps:
                  "hypotheses": list(a.hypotheses)}
                 for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _track_plan(plan, start: float, end: float):
+    """The plan's phases on a track's own clock (shifted by its start, cut to its window; the constraints
+    stay the first track's), or None when no phase falls in the window."""
+    if plan is None:
+        return None
+    from pvfx_mcp.animation.model import Plan
+
+    phases = []
+    for p in plan.phases:
+        a, b = max(p.start, start) - start, min(p.end, end) - start
+        if b - a > 1e-6:
+            phases.append(p.model_copy(update={"start": round(a, 6), "end": round(b, 6)}))
+    if not phases:
+        return None
+    return Plan(description=plan.description, duration=round(end - start, 6), phases=phases)
 
 
 def _per_track(anim: Animation, ver) -> dict:
