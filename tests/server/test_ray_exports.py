@@ -37,8 +37,11 @@ async def _export(c, anim, **kw):
         seen.append((progress, total, message))
 
     job = result_json(await c.call_tool("export_animation", {"animation_id": anim, **kw}))
-    st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 50},
-                                       progress_callback=on_progress))
+    for _ in range(8):  # 50 s a call (below clients' tool timeout); the machine may be loaded
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "wait_s": 50},
+                                           progress_callback=on_progress))
+        if st["state"] not in ("queued", "running"):
+            break
     return st, seen
 
 
