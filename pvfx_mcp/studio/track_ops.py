@@ -7,7 +7,7 @@ import numpy as np
 
 from pvfx_mcp.animation import Animation
 from pvfx_mcp.animation.model import Track, Version, evaluation_order
-from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx, kind_available
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.studio.entries import LOCAL_OWNER
 
@@ -50,6 +50,8 @@ class TrackOps:
         existing = next((t for t in anim.tracks if t.id == track_id), None)
         if kind not in ("selection", "emitter", "generated"):
             raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+        if not kind_available(kind):
+            raise InvalidArgument(f"{kind} tracks are not available in this pvfx yet; use a selection track")
         if existing is not None and existing.kind != kind:
             raise InvalidArgument(f"track {track_id!r} is a {existing.kind} track; give a new id for a {kind} track")
         sel_id = selection_id if selection_id is not None else (existing.selection_id if existing else None)
@@ -117,9 +119,9 @@ class TrackOps:
         built: dict = {}
         for t in order:
             ctx = dict(units)
-            if t.reads:
-                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             code = anim.code_of(version, t.id) if version is not None else ""
+            if t.reads and code.strip():  # the paths it reads cost field time: only for code that runs
+                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             ctx.update(self.support_ctx_extra(anim.scene_id, code, owner))  # code that lands on supports
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
