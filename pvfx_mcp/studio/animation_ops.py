@@ -306,8 +306,9 @@ class AnimationOps:
         scene = self.scene(anim.scene_id, owner)
         rests: dict = {}  # hypotheses share each track's rest pose
         timelines = [(label, self.timeline(anim, ver, owner, rests=rests)) for label, ver in programs]
-        image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
-                                               title=anim.description, should_stop=should_stop)
+        with self.field_scope(anim.scene_id, owner):  # the caller's session as owner: fair between sessions
+            image, meta = snapshots.timeline_sheet(scene, timelines, t_list, views, size, progress=progress,
+                                                   title=anim.description, should_stop=should_stop)
         progress(meta["cells"], meta["cells"], "done")
         self._save_render(animation_id, image)
         info = {"animation_id": animation_id, "hypotheses": [p[0] for p in programs], "times": t_list,
