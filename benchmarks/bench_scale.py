@@ -151,7 +151,7 @@ def _server_pid() -> int | None:
 
 # ---- one session through the official client -------------------------------------------------------------------
 
-async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -> dict:
+async def session(scene_path: Path, label: str, repeats: int, workspace: Path, kinds=("sway", "bend")) -> dict:
     from mcp import Client, StdioServerParameters
 
     params = StdioServerParameters(command=sys.executable,
@@ -180,7 +180,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
             _, res["scene_sheet_s"] = await call("render_snapshots", {"scene_id": sid,
                                                                       "views": ["front", "left", "top"]},
                                                  "render_snapshots scene")
-            for kind, src in (("sway", SWAY), ("bend", BEND)):
+            for kind, src in [k for k in (("sway", SWAY), ("bend", BEND)) if k[0] in kinds]:
                 anim, _ = await call("propose_phases", {"scene_id": sid, "selection_id": sel["selection_id"],
                                                         "description": f"the whole capture: {kind}",
                                                         "phases": PHASES})
@@ -457,6 +457,8 @@ def main() -> int:
     ap.add_argument("--skip-stages", action="store_true")
     ap.add_argument("--skip-concurrency", action="store_true")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of the concurrency measurements")
+    ap.add_argument("--kinds", default="sway,bend", help="whole-capture motions to time (sway: rigid, bend: "
+                    "per-Gaussian Jacobians)")
     args = ap.parse_args()
     if not SCENES.exists():
         print(f"{SCENES} absent: the benchmark needs ../shared beside the project")
@@ -479,12 +481,13 @@ def main() -> int:
                       flush=True)
             if not args.skip_session:
                 with tempfile.TemporaryDirectory() as ws:
-                    results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
+                    results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws",
+                                              tuple(args.kinds.split(",")))
                 r = results[name]
                 print(f"[{name}] session done ({load_average()}): load {r['load_s']:.1f}, select all "
                       f"{r['select_all_s']:.1f}, find_objects {r['find_objects_s']:.1f}, scene sheet "
                       f"{r['scene_sheet_s']:.1f}, sheet sway {r['sheet_sway_s']:.2f} (first {r['sheet_sway_first_s']:.2f})"
-                      f", bend {r['sheet_bend_s']:.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
+                      f", bend {r.get('sheet_bend_s', float('nan')):.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
                       f"calls: " + ", ".join(f"{k} {v:.1f}" for k, v in r["calls"]), flush=True)
         conc = None
         if not args.skip_concurrency:
@@ -516,7 +519,7 @@ def main() -> int:
             tgt = SHEET_TARGET.get(name, 0.0)
             ok = r["sheet_sway_s"] <= tgt and worst[1] <= CALL_LIMIT_S
             print(f"{name:6s} {r['count']:9d} {r['load_s']:6.1f} {r['select_all_s']:7.1f} {r['find_objects_s']:7.1f} "
-                  f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r['sheet_bend_s']:6.2f} {r['sheet_one_s']:6.2f} "
+                  f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r.get('sheet_bend_s', float('nan')):6.2f} {r['sheet_one_s']:6.2f} "
                   f"{r['sheet_sway_first_s']:6.2f} {worst[1]:8.1f} {r['peak_gb']:8.2f}  {'ok' if ok else 'MISSED'}")
             print(f"        slowest call: {worst[0]} {worst[1]:.1f} s; cold start: first sheet "
                   f"{r['sheet_sway_first_s']:.2f} s = {r['sheet_sway_first_s'] / r['sheet_sway_s']:.2f}x a warm one "
