@@ -390,9 +390,13 @@ def build_server(studio_factory) -> MCPServer:
                                   owner=owner_of(ctx))
 
     @tool("Export job status", READ)
-    async def job_status(ctx: Context, job_id: str) -> dict[str, Any]:
-        """State (queued/running/done/failed/cancelled), progress and result paths of an export job."""
-        return studio_of(ctx).job_status(job_id, owner_of(ctx))
+    async def job_status(ctx: Context, job_id: str,
+                         cancel: Annotated[bool, Field(description="stop the job (a queued one never starts, a "
+                                                                   "running one stops between frames)")] = False,
+                         ) -> dict[str, Any]:
+        """State (queued/running/done/failed/cancelled), progress and result paths of an export job; `cancel`
+        stops it."""
+        return studio_of(ctx).job_status(job_id, owner_of(ctx), cancel=cancel)
 
     @tool("Import a bundle", WRITE)
     async def import_bundle(ctx: Context, path: Annotated[str, Field(max_length=4096)]) -> dict[str, Any]:

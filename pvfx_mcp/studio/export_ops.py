@@ -36,10 +36,12 @@ class ExportOps:
         return {"job_id": job_id, "format": format, "hypothesis": hyp.name, "version": ver.number,
                 "output_dir": str(out_dir), "next": f"job_status(job_id='{job_id}') until state is 'done'"}
 
-    def job_status(self, job_id: str, owner: str = LOCAL_OWNER) -> dict:
+    def job_status(self, job_id: str, owner: str = LOCAL_OWNER, cancel: bool = False) -> dict:
         meta = self.jobs.meta(job_id) if isinstance(job_id, str) else None
         if meta is None or meta.get("owner") != owner:
             raise NotFoundError(f"unknown job_id {job_id!r}: give a job_id that export_animation returned")
+        if cancel:
+            self.jobs.cancel(job_id)
         return self.jobs.status(job_id)
 
     def _finished_outputs(self, record: dict) -> list[str]:

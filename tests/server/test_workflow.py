@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+from pathlib import Path
 import json
 import io
 
@@ -150,6 +151,28 @@ async def _wait(c, job_id):
             return st
         await anyio.sleep(0.1)
     raise AssertionError(f"job {job_id} did not finish")
+
+
+@pytest.mark.anyio
+async def test_a_running_export_is_cancelled_through_job_status(make_server):
+    import anyio
+
+    async with Client(make_server()) as c:
+        scene, sel, anim = await start_animation(c, "ball")
+        assert not (await c.call_tool("set_field", {"animation_id": anim, "code": RISE_AND_FADE})).is_error
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "mp4", "fps": 30,
+                                                                  "width": 256, "height": 256}))
+        for _ in range(600):
+            st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"]}))
+            if st["state"] == "running" and st["done"] >= 2:
+                break
+            await anyio.sleep(0.05)
+        assert st["state"] == "running" and st["done"] < st["total"], st
+        st = result_json(await c.call_tool("job_status", {"job_id": job["job_id"], "cancel": True}))
+        assert st["state"] in ("running", "cancelled"), st
+        st = await _wait(c, job["job_id"])
+        assert st["state"] == "cancelled" and st["done"] < st["total"], st
+        assert not [p for p in Path(job["output_dir"]).iterdir() if p.suffix == ".mp4"]  # nothing half-written
 
 
 @pytest.mark.anyio
