@@ -106,6 +106,19 @@ def _pss_kb(pid: int) -> int:
     return 0
 
 
+def tree_cpu_s(pids: list[int]) -> float:
+    """User + system CPU seconds of these live processes (workers stay alive, so they are counted here)."""
+    total = 0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 class TreeMemory:
     """Samples the summed PSS of a process and all its descendants (psutil is not a dependency here)."""
 
@@ -161,16 +174,20 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path, k
     res: dict = {"calls": calls}
 
     async with Client(params) as c:
+        mem = TreeMemory(_server_pid() or os.getpid())
+        cpu = res["cpu"] = {}  # CPU seconds of the server and its workers per call: the machine's load aside
+
         async def call(name, args, key=None):
+            c0 = tree_cpu_s(mem._tree())
             t0 = time.perf_counter()
             r = await c.call_tool(name, args)
             dt = time.perf_counter() - t0
             if r.is_error:
                 raise RuntimeError(f"{name}: {r.content[0].text}")
             calls.append((key or name, dt))
+            cpu.setdefault(key or name, []).append(tree_cpu_s(mem._tree()) - c0)
             return json.loads(r.content[0].text), dt
 
-        mem = TreeMemory(_server_pid() or os.getpid())
         with mem:
             scene, res["load_s"] = await call("load_scene", {"path": str(scene_path)})
             sid = scene["scene_id"]
@@ -521,6 +538,9 @@ def main() -> int:
             print(f"{name:6s} {r['count']:9d} {r['load_s']:6.1f} {r['select_all_s']:7.1f} {r['find_objects_s']:7.1f} "
                   f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r.get('sheet_bend_s', float('nan')):6.2f} {r['sheet_one_s']:6.2f} "
                   f"{r['sheet_sway_first_s']:6.2f} {worst[1]:8.1f} {r['peak_gb']:8.2f}  {'ok' if ok else 'MISSED'}")
+            cpu = {k: statistics.median(v) for k, v in r["cpu"].items()}
+            print("        CPU seconds (server + workers, median per call): "
+                  + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()))
             print(f"        slowest call: {worst[0]} {worst[1]:.1f} s; cold start: first sheet "
                   f"{r['sheet_sway_first_s']:.2f} s = {r['sheet_sway_first_s'] / r['sheet_sway_s']:.2f}x a warm one "
                   f"(target <= 2x); simplified: {json.dumps(r.get('simplified'))}")
