@@ -167,6 +167,7 @@ class Motion:
         self.ctx_extra = ctx_extra or None  # the track's own ctx fields (other tracks' paths), on top of the scope's
         self.frames: list[dict] = executor.evaluate(program, rest.xyz, rest.rgb, rest.alpha, self.times,
                                                     self.duration, self.seed,
+                                                    functions=program.functions,
                                                     ctx_extra=self.ctx_extra) if self.times else []
         self._maps: list | None = None
         self.kinds: list[str] = []  # per frame: "rest", "affine" or "per-gaussian"

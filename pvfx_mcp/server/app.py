@@ -153,6 +153,8 @@ def build_server(studio_factory) -> MCPServer:
         sphere_center: Vec3 | None = None,
         sphere_radius: Annotated[float | None, Field(gt=0)] = None,
         ids: Annotated[list[int] | None, Field(max_length=2_000_000, description="Gaussian ids")] = None,
+        selection: Annotated[str | None, Field(max_length=80, description="a stored selection (id or name), e.g. "
+                                                                     "to subtract it from `base`")] = None,
         op: Annotated[Literal["new", "union", "intersect", "subtract"],
                       Field(description="combine with `base`: union/intersect/subtract; 'new' ignores base")] = "new",
         base: Annotated[str | None, Field(description="an earlier selection_id (or name) for op")] = None,
@@ -163,15 +165,16 @@ def build_server(studio_factory) -> MCPServer:
         preview: bool = True,
     ) -> ImageResult:
         """Select Gaussians: all, by label, by find_objects candidate or support, by box or sphere (canonical frame:
-        +z up), or by ids; combine with an earlier selection (union / intersect / subtract).
+        +z up), by ids or a stored selection; combine with an earlier selection (union / intersect / subtract).
 
-        Returns the selection_id, count, bounding box, centre and a preview with the selection highlighted and
-        the rest dimmed. Boxes may leave a coordinate open by using a very large number. A name persists with the
+        Returns the selection_id, count, bounding box, centre, a preview with the selection highlighted and
+        the rest dimmed, and `left_behind`: the unselected Gaussians inside / just around it that would stay
+        behind if it moved (visible weight shares; a preview of them when over 2%). Boxes may leave a coordinate open by using a very large number. A name persists with the
         scene and names the object for place_object, constraints and describe_scene(layout=true)."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).select, scene_id, all=all, label=label, candidate=candidate, box_min=box_min,
             box_max=box_max, sphere_center=sphere_center, sphere_radius=sphere_radius, ids=ids, op=op, base=base,
-            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward)
+            name=name, preview=preview, owner=owner_of(ctx), support=support, forward=forward, selection=selection)
         return content_blocks(info, images)
 
     @tool("Place an object", READ)
@@ -215,7 +218,7 @@ def build_server(studio_factory) -> MCPServer:
         ctx: Context,
         selection_id: Annotated[str, Field(max_length=80, description="the selection's id or name")],
         action: Annotated[Literal["grow", "shrink", "drop_outliers", "largest_part", "add_box", "remove_box",
-                                  "add_similar_color", "remove_similar_color", "pick_pixel"],
+                                  "add_similar_color", "remove_similar_color", "pick_pixel", "complete"],
                           Field(description="how to change the selection")],
         distance: Annotated[float | None, Field(gt=0, description="grow/shrink distance (scene units)")] = None,
         box_min: Vec3 | None = None,
@@ -224,18 +227,24 @@ def build_server(studio_factory) -> MCPServer:
         tolerance: Annotated[float | None, Field(gt=0, le=1, description="colour distance (0-1)")] = None,
         view: ViewName | None = None,
         pixel: Annotated[list[float] | None, Field(min_length=2, max_length=2,
-                                                   description="[u, v] in a render_snapshots image of this "
-                                                               "scene from `view` at `size`")] = None,
+                                                   description="pick_pixel: [x, y] in the image you were shown "
+                                                               "(`sheet`); with `cell`, from that cell's top-left")] = None,
+        sheet: Annotated[str | None, Field(max_length=40, description="pick_pixel: the sheet_id of that image (a "
+                                                                      "render or selection preview)")] = None,
+        cell: Annotated[int | None, Field(ge=0, le=64, description="pick_pixel: a cell of the sheet (0-based, "
+                                                                   "in reading order)")] = None,
         size: Annotated[int, Field(ge=64, le=1024)] = 320,
         name: Annotated[str | None, Field(max_length=80)] = None,
     ) -> ImageResult:
         """Refine a selection into a new one: grow/shrink by distance, drop outliers, keep the largest connected
-        part, add/remove a box, add/remove Gaussians of a similar colour, or add what is under a pixel picked on a
-        rendered view. Returns the new selection with a preview."""
+        part, add/remove a box, add/remove Gaussians of a similar colour, add what is under a pixel of an image
+        you were shown (pick_pixel with its sheet_id; without `sheet`, [u, v] of a bare `view` render at `size`),
+        or complete it (add the unselected Gaussians inside its volume, which `left_behind` reports). Returns the
+        new selection with a preview; `removed` says how much visible weight a shrinking action took away."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).refine_selection, selection_id, action, distance=distance, box_min=box_min,
             box_max=box_max, gaussian_id=gaussian_id, tolerance=tolerance, view=view, pixel=pixel, size=size,
-            name=name, owner=owner_of(ctx))
+            name=name, owner=owner_of(ctx), sheet=sheet, cell=cell)
         return content_blocks(info, images)
 
     # ------------------------------------------------------------------ animation
@@ -254,18 +263,32 @@ def build_server(studio_factory) -> MCPServer:
             "hidden_at_end, and for placements ends_at (position), stays_on (support name), no_overlap (others "
             "names, default everything); place_object suggests the last three")] = None,
         animation_id: Annotated[str | None, Field(description="update this animation's plan")] = None,
+        track: Annotated[str | None, Field(max_length=32, description="a track name ('ball'): names the first "
+                                           "track of a new animation; with animation_id adds or edits that track "
+                                           "(with selection_id and the timing below)")] = None,
+        track_kind: Literal["selection", "emitter", "generated"] = "selection",
+        start: Annotated[float | None, Field(ge=0, le=60, description="track start, seconds (after `after` "
+                                                                       "ends, when given)")] = None,
+        after: Annotated[str | None, Field(max_length=32, description="the track starts when this track "
+                                                                      "ends")] = None,
+        track_duration: Annotated[float | None, Field(gt=0, le=60, description="track length, seconds "
+                                                                               "(default: to the end)")] = None,
+        reads: Annotated[list[str] | None, Field(max_length=4, description="tracks this track's code reads "
+                                                 "(ctx.track_*, track_at, track_reaches)")] = None,
     ) -> dict[str, Any]:
-        """Start or update an animation with a timed phase plan.
+        """Start or update an animation with a timed phase plan; add or edit its tracks (several objects on one clock).
 
         Without `phases`: returns the design-stage instructions and the object's facts (size, bounds, floor, up
         axis, views) so you can write the phases. With `phases` (ordered, non-overlapping, inside [0, duration]):
         validates and stores the plan and returns the animation_id plus how to write the field code (the
-        contract, this selection's ctx values, the helpers)."""
+        contract, this selection's ctx values, the helpers). With animation_id + track: adds/edits that track;
+        a selection overlapping another track's is refused with the overlap count."""
         out = await run_blocking(
             ctx, studio_of(ctx).propose_phases, scene_id, description, duration=duration,
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,
             constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
-            selection_id=selection_id, animation_id=animation_id, owner=owner_of(ctx))
+            selection_id=selection_id, animation_id=animation_id, track=track, track_kind=track_kind,
+            start=start, after=after, track_duration=track_duration, reads=reads, owner=owner_of(ctx))
         return out
 
     @tool("Set field code", WRITE)
@@ -276,14 +299,18 @@ def build_server(studio_factory) -> MCPServer:
         hypothesis: Annotated[str, Field(max_length=32, description="variant name, e.g. 'A', 'B'")] = "A",
         parent_version: Annotated[int | None, Field(ge=1, description="the version this refines")] = None,
         feedback: Annotated[str | None, Field(max_length=4000, description="the user's feedback it answers")] = None,
+        track: Annotated[str | None, Field(max_length=32, description="the track this code drives (default: "
+                                           "the first); other tracks keep their code")] = None,
     ) -> dict[str, Any]:
         """Validate field code, dry-run it at the phase boundaries, and store it as a new version of a hypothesis.
 
         Returns what each function does in numbers per phase (centroid path and speed, bounding box, how far points
         moved, mean colour and opacity, share still visible, points below the floor), the plan's constraint checks
-        and a flicker check — or an error naming the rule and line to fix."""
+        and a flicker check — or an error naming the rule and line to fix. A track's code runs on its own clock
+        (t from 0 when the track starts); its diagnostics are its own motion."""
         out = await run_blocking(ctx, studio_of(ctx).set_field, animation_id, code, hypothesis=hypothesis,
-                                 parent_version=parent_version, feedback=feedback, owner=owner_of(ctx))
+                                 parent_version=parent_version, feedback=feedback, track=track,
+                                 owner=owner_of(ctx))
         return out
 
     @tool("Render snapshots", READ)
@@ -292,19 +319,27 @@ def build_server(studio_factory) -> MCPServer:
         animation_id: str | None = None,
         scene_id: Annotated[str | None, Field(description="render a scene (no animation)")] = None,
         hypotheses: Annotated[list[str] | None, Field(max_length=8, description="default: all (up to 4)")] = None,
-        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: phase bounds")] = None,
+        times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: where it moves "
+                                                   "most (the diagnostics' key times, one inside every phase)")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
         size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
         version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,
         selection_id: Annotated[str | None, Field(description="with scene_id: highlight this selection (id or "
                                                                 "name)")] = None,
+        overlay: Annotated[Literal["difference", "onion"] | None, Field(
+            description="difference: tint what changed from the rest pose (small motions); onion: add a cell per "
+                        "row with all times ghosted")] = None,
+        margin: Annotated[float | None, Field(ge=0, le=4, description="room around where the object goes over the "
+                                                                      "clip, a fraction of it (default 0.2)")] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
-        sheet (JPEG, rows = hypothesis x view, columns = time). Look at it, then score each hypothesis."""
+        sheet (JPEG, rows = hypothesis x view, columns = time). Each view frames where the object goes over the
+        whole clip, the same for every cell of a row. Look at it, then score each hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
-            owner=owner_of(ctx), progress=None)
+            owner=owner_of(ctx), progress=None, overlay=overlay, margin=margin, zoom=zoom)
         return content_blocks(info, images)
 
     @tool("Score a hypothesis", WRITE)
@@ -327,20 +362,25 @@ def build_server(studio_factory) -> MCPServer:
         feedback: Annotated[str | None, Field(max_length=4000, description="the user's words, for "
                                                                            "conversational refinement")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=4)] = None,
+        zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
         """Everything needed to improve a hypothesis: description, plan, current code, diagnostics, fresh frames
         and the refinement instructions (automatic, or following the user's `feedback`). Submit the rewrite with
         set_field(..., parent_version=N) so it becomes a child version."""
         out, images = await run_blocking(ctx, studio_of(ctx).refine, animation_id, hypothesis=hypothesis,
-                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None)
+                                         feedback=feedback, views=views, owner=owner_of(ctx), progress=None,
+                                         zoom=zoom)
         return content_blocks(out, images)
 
     @tool("Diagnose a version", READ)
     async def diagnose(ctx: Context, animation_id: str, hypothesis: str = "A",
-                       version: Annotated[int | None, Field(ge=1)] = None) -> dict[str, Any]:
-        """The diagnostics of a version: per phase numbers, constraint checks, flicker."""
+                       version: Annotated[int | None, Field(ge=1)] = None,
+                       track: Annotated[str | None, Field(max_length=32, description="one track (default: "
+                                                                                   "each with code)")] = None,
+                       ) -> dict[str, Any]:
+        """The diagnostics of a version: per phase numbers, constraint checks, flicker; per track with several."""
         return await run_blocking(ctx, studio_of(ctx).diagnose, animation_id, hypothesis,
-                                               version=version, owner=owner_of(ctx))
+                                               version=version, track=track, owner=owner_of(ctx))
 
     @tool("List animations", READ)
     async def list_animations(ctx: Context) -> dict[str, Any]:
@@ -349,7 +389,7 @@ def build_server(studio_factory) -> MCPServer:
 
     @tool("Describe an animation", READ)
     async def describe_animation(ctx: Context, animation_id: str) -> dict[str, Any]:
-        """An animation's plan, hypotheses (versions, latest scores) and ranking."""
+        """An animation's tracks (kind, selection, timing), plan, hypotheses (versions, latest scores) and ranking."""
         return studio_of(ctx).describe_animation(animation_id, owner_of(ctx))
 
     @tool("List versions", READ)
@@ -373,7 +413,7 @@ def build_server(studio_factory) -> MCPServer:
     @tool("Export an animation", WRITE)
     async def export_animation(
         ctx: Context, animation_id: str,
-        format: Literal["mp4", "gif", "ply_frames", "bundle", "html"] = "mp4",
+        format: Literal["mp4", "gif", "ply_frames", "spz_frames", "splat_frames", "bundle", "html"] = "mp4",
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
         fps: Annotated[int, Field(ge=1, le=60)] = 24,
         width: Annotated[int, Field(ge=64, le=1920)] = 512,
@@ -381,7 +421,7 @@ def build_server(studio_factory) -> MCPServer:
         camera: Annotated[Literal["fixed", "orbit"], Field(description="fixed view or one orbit")] = "fixed",
         view: ViewName = "front",
     ) -> dict[str, Any]:
-        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY per frame (in the file's own frame),
+        """Export an animation as MP4 or GIF (fixed view or orbit), a PLY/.spz/.splat per frame (file's own frame),
         a bundle (plan, code, scores, diagnostics as JSON, loadable with import_bundle), or html (the interactive
         3D player as one self-contained file that opens from disk; fps up to 30). Runs as a background job:
         returns a job_id at once; poll job_status."""

@@ -8,7 +8,11 @@ from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SelectionEntry
+from pvfx_mcp.selection.completeness import completeness, removed_weight
 from pvfx_mcp.studio.facts import selection_facts
+
+LEFT_BEHIND_SHOWN = 0.02  # above this share of visible weight left behind, results show a preview of it
+REMOVED_WARNING = 0.05  # a shrinking operation removing more than this share of visible weight warns
 
 
 class SelectionOps:
@@ -76,13 +80,25 @@ class SelectionOps:
         info = self._selection_summary(sel, scene)
         if info["count"] == 0:
             info["warning"] = "the selection is empty: widen the box, check the label, or use find_objects"
-        images = [snapshots.selection_preview(scene, sel.mask(scene.cloud.n), size=size)] if preview and info["count"] else []
+        mask = sel.mask(scene.cloud.n)
+        images = [snapshots.selection_preview(scene, mask, size=size)] if preview and info["count"] else []
+        for img in images:
+            self.shown(info, img, sel.scene_id, owner)
+        if 0 < info["count"] < scene.cloud.n:
+            left = completeness(scene.cloud, mask)
+            info["left_behind"] = {**left.to_dict(), "summary": left.summary()}
+            if preview and (left.inside_share > LEFT_BEHIND_SHOWN or left.around_share > LEFT_BEHIND_SHOWN):
+                shot = snapshots.selection_preview(scene, left.inside | left.around, size=min(size, 256))
+                shot.caption = "left behind if it moves: unselected Gaussians inside and just around it"
+                info["left_behind"]["preview_sheet_id"] = self.sheets.remember(owner, sel.scene_id, shot.sheet_map)
+                images.append(shot)
         return info, images
 
     def select(self, scene_id: str, *, all: bool = False, label: str | None = None, candidate: int | None = None,
                box_min=None, box_max=None, sphere_center=None, sphere_radius=None, ids=None, op: str = "new",
                base: str | None = None, name: str | None = None, preview: bool = True, size: int = 320,
-               owner: str = LOCAL_OWNER, support: int | None = None, forward=None) -> tuple[dict, list[ImageOut]]:
+               owner: str = LOCAL_OWNER, support: int | None = None, forward=None,
+               selection: str | None = None) -> tuple[dict, list[ImageOut]]:
         from pvfx_mcp import selection as S
 
         scene = self.scene(scene_id, owner)
@@ -91,10 +107,10 @@ class SelectionOps:
                                 ("support", support is not None or None),
                                 ("box", box_min is not None or box_max is not None),
                                 ("sphere", sphere_center is not None or sphere_radius is not None),
-                                ("ids", ids)) if v]
+                                ("ids", ids), ("selection", selection)) if v]
         if len(given) != 1:
             raise InvalidArgument("give exactly one criterion: all, label, candidate, support, box_min/box_max, "
-                                  f"sphere_center+sphere_radius, or ids (got {', '.join(given) or 'none'})")
+                                  f"sphere_center+sphere_radius, ids or selection (got {', '.join(given) or 'none'})")
         kind = given[0]
         cloud = scene.cloud
         if kind == "all":
@@ -111,6 +127,9 @@ class SelectionOps:
             mask = np.zeros(cloud.n, dtype=bool)
             mask[found[candidate]] = True
             recipe = f"candidate {candidate}"
+        elif kind == "selection":  # a stored selection, e.g. to subtract it from `base`
+            other = self.selection_ref(selection, owner, scene_id=scene_id)
+            mask, recipe = self.resolve_selection(scene_id, other.id, owner), f"selection {other.name}"
         elif kind == "support":
             mask, recipe = self.support_mask(scene_id, support, owner), f"support {support}"
         elif kind == "box":
@@ -164,10 +183,12 @@ class SelectionOps:
 
     def refine_selection(self, selection_id: str, action: str, *, distance=None, box_min=None, box_max=None,
                          gaussian_id=None, tolerance=None, view=None, pixel=None, size: int = 320,
-                         name: str | None = None, owner: str = LOCAL_OWNER) -> tuple[dict, list[ImageOut]]:
+                         name: str | None = None, owner: str = LOCAL_OWNER, sheet: str | None = None,
+                         cell: int | None = None) -> tuple[dict, list[ImageOut]]:
         from pvfx_mcp import selection as S
         from pvfx_mcp.selection import refine as R
 
+        picked = None
         sel = self.selection_ref(selection_id, owner)
         scene = self.scene(sel.scene_id, owner)
         cloud = scene.cloud
@@ -184,6 +205,8 @@ class SelectionOps:
             new = R.shrink(cloud, mask, need(distance, "distance"))
         elif action == "drop_outliers":
             new = R.drop_outliers(cloud, mask)
+        elif action == "complete":  # what would be left behind inside its volume (see left_behind)
+            new = mask | completeness(cloud, mask).inside
         elif action == "largest_part":
             new = R.keep_largest_part(cloud, mask)
         elif action in ("add_box", "remove_box"):
@@ -194,11 +217,21 @@ class SelectionOps:
             new = mask | similar if action == "add_similar_color" else mask & ~similar
         elif action == "pick_pixel":
             need(pixel, "pixel")
-            v = view or "front"
-            snapshots.check_view(v)
-            lo, hi = snapshots.robust_bounds(cloud.means)
-            camera = snapshots.view_camera(v, lo, hi, size)
-            new = mask | R.pick_pixel(cloud, camera, pixel[0], pixel[1], sh_dir_transform=snapshots.sh_transform(scene))
+            if sheet is not None:  # a pixel of the image the caller saw, through the sheet's layout
+                sheet_scene, camera, u, v, picked = self.sheets.camera_pixel(owner, sheet, pixel, cell)
+                if sheet_scene != sel.scene_id:
+                    raise InvalidArgument(f"{sheet} shows scene {sheet_scene}, not this selection's {sel.scene_id}")
+            elif cell is not None:
+                raise InvalidArgument("`cell` needs `sheet` (the sheet_id of the image you were shown)")
+            else:  # a bare camera image of the scene from `view` at `size`
+                snapshots.check_view(view or "front")
+                lo, hi = snapshots.robust_bounds(cloud.means)
+                camera = snapshots.view_camera(view or "front", lo, hi, size)
+                u, v = pixel[0], pixel[1]
+            hit = R.pick_pixel(cloud, camera, u, v, sh_dir_transform=snapshots.sh_transform(scene))
+            if not hit.any():
+                raise InvalidArgument(f"pixel {list(pixel)} shows only background: pick a pixel on the object")
+            new = mask | hit
         else:
             raise InvalidArgument(f"unknown action {action!r}")
         recipe = f"{sel.name}: {action}"
@@ -206,6 +239,14 @@ class SelectionOps:
                                  forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
+        if (mask & ~new).any():  # a shrinking operation says what it took away, in what shows
+            info["removed"] = removed_weight(cloud, mask, new)
+            if info["removed"]["visible_weight_share"] > REMOVED_WARNING:
+                info["warning"] = (f"this removed {info['removed']['visible_weight_share']:.0%} of the selection's "
+                                   "visible weight (opacity x area): check the preview; the removed Gaussians "
+                                   "would stay behind when it moves")
+        if picked is not None:
+            info["picked"] = {**picked, "gaussians": int(hit.sum())}
         return info, images
 
 

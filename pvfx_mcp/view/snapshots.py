@@ -18,17 +18,19 @@ import numpy as np
 
 from pvfx_mcp.errors import PvfxError
 from pvfx_mcp.imaging import EncodedImage, encode_for_client
+from pvfx_mcp.imaging.highlight import difference_from_rest, onion_skin
 from pvfx_mcp.renderer.timing import stage
 from pvfx_mcp.scene import Scene
 
 from . import lod as lod_mod
 from .canvas import BACKGROUND, view_for
-from .framing import motion_bounds, robust_bounds, view_camera
+from .framing import FRAME_MARGIN, motion_bounds, robust_bounds, view_camera
 from .layer import moved_layer
 from .sheet import SheetMap, view_sheet
 from .words import view_caption
 
 MAX_CELLS = 36
+OVERLAYS = (None, "difference", "onion")
 # A whole tool result stays under ~1 MB of base64 (Claude Desktop's cap).
 RESULT_IMAGE_BUDGET = 700_000
 
@@ -61,9 +63,9 @@ def encode(sheet: np.ndarray, caption: str, sheet_map: SheetMap, budget: int = R
     return SheetImage(caption, enc, sheet_map.shown(enc.width, enc.height))
 
 
-def _sheet(images, labels, cameras, columns, title, caption) -> SheetImage:
+def _sheet(images, labels, cameras, columns, title, caption, frame_times=None) -> SheetImage:
     with stage("encoding"):
-        sheet, smap = view_sheet(images, labels, cameras, columns=columns, title=title)
+        sheet, smap = view_sheet(images, labels, cameras, columns=columns, title=title, frame_times=frame_times)
     return encode(sheet, caption, smap)
 
 
@@ -107,32 +109,51 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
 def animation_sheet(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                     times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                     progress: Progress = _no_progress, title: str = "", should_stop: ShouldStop = _never,
-                    lod: bool = True):
+                    lod: bool = True, overlay: str | None = None, margin: float = FRAME_MARGIN):
     """One selection moved by each program (a one-track timeline per hypothesis): see ``timeline_sheet``."""
     return timeline_sheet(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
-                          views, size, progress=progress, title=title, should_stop=should_stop, lod=lod)
+                          views, size, progress=progress, title=title, should_stop=should_stop, lod=lod,
+                          overlay=overlay, margin=margin)
 
 
 def timeline_sheet(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
                    views: Sequence[str], size: int, progress: Progress = _no_progress, title: str = "",
-                   should_stop: ShouldStop = _never, lod: bool = True):
+                   should_stop: ShouldStop = _never, lod: bool = True, overlay: str | None = None,
+                   margin: float = FRAME_MARGIN):
     """Rows = (hypothesis, view), columns = times. Returns (image, facts about the frames).
 
     ``timelines``: (label, ``animation.timeline.Timeline``) per hypothesis. ``lod``: simplify large scenes
     to this preview's resolution (``view.lod``; the result says what was simplified and the error
-    measured); exports never do.
+    measured); exports never do. ``overlay``: "difference" tints what differs from the rest pose in every
+    cell; "onion" adds a cell per row with all its times ghosted together. ``margin``: the cameras' margin
+    factor around where everything goes over the clip.
     """
-    frames = timeline_frames(scene, timelines, times, views, size, progress, should_stop, lod)
+    if overlay not in OVERLAYS:
+        raise PvfxError(f"unknown overlay {overlay!r}; overlays: {', '.join(o for o in OVERLAYS if o)}")
+    frames = timeline_frames(scene, timelines, times, views, size, progress, should_stop, lod, margin)
     times = [float(t) for t in times]
-    images, labels, cams = [], [], []
+    rest = {v: view_for(scene).image(frames.cameras[v]) for v in views} if overlay == "difference" else {}
+    images, labels, cams, cell_times = [], [], [], []
     for label in frames.labels:
         for v in views:
+            row = [frames.cells[(label, v, j)] for j in range(len(times))]
             for j, t in enumerate(times):
-                images.append(frames.cells[(label, v, j)])
-                labels.append(f"{label} · {v} · t={t:g}s")
+                images.append(difference_from_rest(row[j], rest[v]) if rest else row[j])
+                labels.append(f"{label} · {v} · t={t:g}s" + (" · vs rest" if rest else ""))
                 cams.append(frames.cameras[v])
-    image = _sheet(images, labels, cams, len(times), title[:120], f"{title[:60]}: {len(images)} frames")
-    meta = {"cells": len(images), "layout": "rows = hypothesis x view, columns = time", **frames.facts}
+                cell_times.append(t)
+            if overlay == "onion":
+                images.append(onion_skin(row))
+                labels.append(f"{label} · {v} · all times")
+                cams.append(frames.cameras[v])
+                cell_times.append(times[-1])
+    columns = len(times) + (overlay == "onion")
+    image = _sheet(images, labels, cams, columns, title[:120], f"{title[:60]}: {len(images)} frames", cell_times)
+    layout = "rows = hypothesis x view, columns = time" + (", last column = all times ghosted" if overlay == "onion"
+                                                           else "")
+    meta = {"cells": len(images), "layout": layout, **frames.facts}
+    if overlay == "difference":
+        meta["overlay"] = "magenta = changed from the rest pose (stronger = more), blue outline = where it changed"
     return image, meta
 
 
@@ -156,19 +177,51 @@ def one_track_timelines(scene: Scene, mask: np.ndarray, programs: Sequence[tuple
             for label, program in programs]
 
 
+CLIP_PROBES = 9  # times the framing samples over the whole clip
+CLIP_POINTS = 20_000  # of a selection track's Gaussians (a fixed subsample)
+
+
+def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.ndarray]:
+    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock)."""
+    from pvfx_mcp.animation.apply import frozen_inputs
+    from pvfx_mcp.animation.sampling import subsample_index
+
+    if program is None or "centers" not in getattr(program, "functions", ()):
+        return []
+    keep = subsample_index(rest.n, CLIP_POINTS)
+    xyz, rgb, alpha = frozen_inputs(rest.rest.subset(keep)) if len(keep) < rest.n else (rest.xyz, rest.rgb,
+                                                                                        rest.alpha)
+    probes = np.linspace(0.0, float(duration), CLIP_PROBES).tolist()
+    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"})
+    return [f["centers"] for f in frames if "centers" in f]
+
+
+def timeline_clip_points(tl) -> list[np.ndarray]:
+    """Where every track's Gaussians go over the whole clip: the framing of every cell of a sheet."""
+    from pvfx_mcp.animation.timeline import SelectionTrack
+
+    out: list[np.ndarray] = []
+    for src in tl.sources:
+        if isinstance(src, SelectionTrack):
+            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed)
+    return out
+
+
 def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[str, object]], executor,
                      times: Sequence[float], views: Sequence[str], size: int, duration: float, seed: int,
                      progress: Progress = _no_progress, should_stop: ShouldStop = _never,
-                     lod: bool = True) -> AnimationFrames:
+                     lod: bool = True, margin: float = FRAME_MARGIN) -> AnimationFrames:
     return timeline_frames(scene, one_track_timelines(scene, mask, programs, executor, duration, seed), times,
-                           views, size, progress, should_stop, lod)
+                           views, size, progress, should_stop, lod, margin)
 
 
 def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
                     views: Sequence[str], size: int, progress: Progress = _no_progress,
-                    should_stop: ShouldStop = _never, lod: bool = True) -> AnimationFrames:
+                    should_stop: ShouldStop = _never, lod: bool = True,
+                    margin: float = FRAME_MARGIN) -> AnimationFrames:
     """Every cell of an animation sheet: each hypothesis's tracks evaluated once for all times and views,
-    drawn as layers over one cached static pass per view (the scene less every driven Gaussian)."""
+    drawn as layers over one cached static pass per view (the scene less every driven Gaussian). Every
+    view's camera frames where everything goes over the whole clip (``margin``: its margin factor)."""
     from .track_layers import timeline_layers
 
     times = [float(t) for t in times]
@@ -184,8 +237,10 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         rest_xyz = [ev.rest_xyz for _, ev in evaluated if len(ev.rest_xyz)]
         rest_xyz = np.concatenate(rest_xyz) if rest_xyz else scene.cloud.means
         moved = [m for _, ev in evaluated for m in ev.moved_points]
+        for _, tl in timelines:  # the whole clip, not only the times shown: every cell frames the same
+            moved += timeline_clip_points(tl)
         lo, hi = motion_bounds(rest_xyz, moved)
-        cameras = {v: view_camera(v, lo, hi, size) for v in views}
+        cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
     plan, first = None, None
     cells: dict = {}
