@@ -371,7 +371,15 @@ async def concurrency(scene_path: Path, workspace: Path, rounds: int) -> dict:
 
             # a session whose field takes ~1 s a sample, rendering over and over
             s = await open_session()
-            aid_s = await animated(s, {"A": SLOW_FIELD.format(loops=loops)})
+            for _ in range(4):  # on a loaded machine a sample may pass the 2 s limit: fewer loops then
+                try:
+                    aid_s = await animated(s, {"A": SLOW_FIELD.format(loops=loops)})
+                    break
+                except RuntimeError as exc:
+                    if "TIMEOUT" not in str(exc):
+                        raise
+                    loops, per = max(2, int(loops * 0.6)), per * 0.6
+            res["slow_loops"], res["slow_sample_s"] = loops, per
 
             async def calls_of_a() -> float:
                 t0 = time.perf_counter()
