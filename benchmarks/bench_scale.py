@@ -214,7 +214,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path, k
                     assert info["cells"] == 16
                     times.append(dt)
                     res.setdefault("simplified", info.get("simplified"))
-                res[f"sheet_{kind}_first_s"], res[f"sheet_{kind}_s"] = times[0], statistics.median(times[1:])
+                res[f"sheet_{kind}_first_s"], res[f"sheet_{kind}_s"] = times[0], statistics.median(times[1:] or times)
             # one object: the top third (plant's leaves, the robots), everything else static
             lo, hi = np.array(scene["bbox_min"]), np.array(scene["bbox_max"])
             box_min = [float(lo[0]), float(lo[1]), float(lo[2] + 0.66 * (hi[2] - lo[2]))]
@@ -233,7 +233,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path, k
                 _, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"], "size": 256,
                                                         "times": SHEET_TIMES[k]}, "render_snapshots 16 cells (one part)")
                 times.append(dt)
-            res["sheet_one_s"] = statistics.median(times[1:])
+            res["sheet_one_s"] = statistics.median(times[1:] or times)
             res["one_count"] = one["count"]
             if scene["count"] < 1_000_000:  # cold start: the session's first render (load_scene's overview) again
                 _, res["load_again_s"] = await call("load_scene", {"path": str(scene_path)}, "load_scene again")
@@ -476,7 +476,7 @@ def ensure_tiled() -> Path:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="plant,500k,3m")
-    ap.add_argument("--repeats", type=int, default=2, help="warm sheets per kind (after the first)")
+    ap.add_argument("--repeats", type=int, default=2, help="warm sheets per kind (after the first; 0: the first only)")
     ap.add_argument("--skip-peer", action="store_true")
     ap.add_argument("--skip-session", action="store_true")
     ap.add_argument("--skip-stages", action="store_true")
