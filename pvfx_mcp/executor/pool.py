@@ -29,11 +29,12 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
 READY_TIMEOUT_S = 60.0
 MAX_POOL = 8
 BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
-# Field workers run this many nice steps below the server: what a user waits on (rendering, encoding,
-# I/O) comes first, so a session whose field takes seconds a sample slows another session's renders
-# little (CFS: a nice-5 worker gets about 1/4 of a core's share against a nice-0 render thread).
-# ``PVFX_FIELD_NICE`` overrides it (0: same priority as the server).
-WORKER_NICE = 5
+# Field workers may run nice steps below the server (``PVFX_FIELD_NICE``, e.g. 5): what a user waits
+# on (rendering, encoding) then comes first against another session's slow field. Off by default: the
+# 2 s per-sample limit is wall-clock, and on a machine busy with other programs a niced worker gets a
+# fraction of a core, so fields near the limit would time out (bench_scale did not show the gain
+# outweighing that on the shared 2-core machine).
+WORKER_NICE = 0
 # Tests set this to simulate a machine without some protections (names from contract.PROTECTIONS):
 # workers started afterwards skip them, and the probes report them missing.
 SIMULATE_MISSING: frozenset = frozenset()

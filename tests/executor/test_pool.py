@@ -194,17 +194,17 @@ def test_budgets_can_be_passed_explicitly(pool):
     assert b.samples == 2 and 0 < b.used_s < 30.0 and not b.exhausted
 
 
-def test_workers_run_below_the_server_priority(pool):
-    """Field code yields the CPU to what a user waits on (see pool.WORKER_NICE): a busy worker is niced."""
-    from pvfx_mcp.executor.pool import WORKER_NICE
-
+def test_workers_run_below_the_server_priority_when_asked(monkeypatch):
+    """PVFX_FIELD_NICE=5: field code yields the CPU to what a user waits on (see pool.WORKER_NICE)."""
+    monkeypatch.setenv("PVFX_FIELD_NICE", "5")
     xyz, rgb, alpha = _points()
-    t = threading.Thread(target=lambda: pool.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5], 4.0, 7, owner="nice"))
-    t.start()
-    try:
-        pid = _busy(pool)[0]
-        with open(f"/proc/{pid}/stat") as f:
-            nice = int(f.read().rsplit(")", 1)[1].split()[16])
-        assert nice == os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICE or nice == 19, nice
-    finally:
-        t.join()
+    with FieldExecutor(timeout_s=20.0, workers=1) as ex:
+        t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5], 4.0, 7, owner="nice"))
+        t.start()
+        try:
+            pid = _busy(ex)[0]
+            with open(f"/proc/{pid}/stat") as f:
+                nice = int(f.read().rsplit(")", 1)[1].split()[16])
+            assert nice == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5), nice
+        finally:
+            t.join()
