@@ -7,8 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument, NotFoundError
+from pvfx_mcp.export.clip import parts_of
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER
+
+MAX_JOB_WAIT_S = 50.0  # below the ~60 s after which clients give up on a tool call
+JOB_POLL_S = 0.1
 
 
 class ExportOps:
@@ -23,26 +27,46 @@ class ExportOps:
         hypothesis = hypothesis or self._best_or_first(anim)
         snapshots.check_view(view)
         hyp, ver = self._version_of(anim, hypothesis, None)
-        timeline = self.timeline(anim, ver, owner)  # compiles every track's code: a bad one fails here
+        envs: dict = {}
+        timeline = self.timeline(anim, ver, owner, envs=envs)  # compiles every track's code: a bad one fails here
         scene = self.scene(anim.scene_id, owner)
         selections = {t.id: idx for t in anim.tracks if (idx := self.track_index(anim, t, owner)) is not None}
         out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
         job = exports.make_job(self, anim, hyp.name, ver.number, timeline, scene, format=format, fps=fps,
                                width=width, height=height, camera=camera, view=view, out_dir=out_dir,
-                               selections=selections)
+                               selections=selections, tracks=parts_of(envs[t.id] for t in anim.tracks))
         output = exports.output_path(out_dir, animation_id, hyp.name, ver.number, format)
         job_id = self.jobs.submit(f"export {format}", job, meta={"owner": owner, "output": str(output),
                                                                  "animation_id": animation_id, "format": format})
         return {"job_id": job_id, "format": format, "hypothesis": hyp.name, "version": ver.number,
                 "output_dir": str(out_dir), "next": f"job_status(job_id='{job_id}') until state is 'done'"}
 
-    def job_status(self, job_id: str, owner: str = LOCAL_OWNER, cancel: bool = False) -> dict:
+    def job_status(self, job_id: str, owner: str = LOCAL_OWNER, wait_s: float = 0.0, cancel: bool = False,
+                   progress=None, should_stop=None) -> dict:
+        """The job's status; ``cancel`` asks it to stop first; ``wait_s`` waits up to that long for it to
+        finish, reporting ``progress(done, total, message)`` as frames complete (MCP progress notifications)."""
+        import time
+
+        from pvfx_mcp.export.jobs import FINISHED
+
         meta = self.jobs.meta(job_id) if isinstance(job_id, str) else None
         if meta is None or meta.get("owner") != owner:
             raise NotFoundError(f"unknown job_id {job_id!r}: give a job_id that export_animation returned")
+        if not (0.0 <= float(wait_s) <= MAX_JOB_WAIT_S):
+            raise InvalidArgument(f"wait_s must be from 0 to {MAX_JOB_WAIT_S:g} s, got {wait_s}")
         if cancel:
             self.jobs.cancel(job_id)
-        return self.jobs.status(job_id)
+        deadline = time.monotonic() + float(wait_s)
+        last = None
+        while True:
+            st = self.jobs.status(job_id)
+            seen = (st["done"], st["total"])
+            if progress is not None and seen != last and st["total"]:
+                progress(st["done"], st["total"], st["message"])
+                last = seen
+            if st["state"] in FINISHED or time.monotonic() >= deadline or (should_stop and should_stop()):
+                return st
+            time.sleep(JOB_POLL_S)
 
     def _finished_outputs(self, record: dict) -> list[str]:
         """Complete files an interrupted export left: its output file, or the finished frames in its

@@ -7,7 +7,7 @@ import numpy as np
 
 from pvfx_mcp.animation import Animation
 from pvfx_mcp.animation.model import Track, Version, evaluation_order
-from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx
+from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx, kind_available
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.studio.entries import LOCAL_OWNER
 
@@ -50,6 +50,8 @@ class TrackOps:
         existing = next((t for t in anim.tracks if t.id == track_id), None)
         if kind not in ("selection", "emitter", "generated"):
             raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+        if not kind_available(kind):
+            raise InvalidArgument(f"{kind} tracks are not available in this pvfx yet; use a selection track")
         if existing is not None and existing.kind != kind:
             raise InvalidArgument(f"track {track_id!r} is a {existing.kind} track; give a new id for a {kind} track")
         sel_id = selection_id if selection_id is not None else (existing.selection_id if existing else None)
@@ -98,7 +100,8 @@ class TrackOps:
         return out
 
     def track_sources(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
-                      faithful: bool = True, only: str | None = None, rests: dict | None = None) -> dict:
+                      faithful: bool = True, only: str | None = None, rests: dict | None = None,
+                      envs: dict | None = None) -> dict:
         """``{track_id: TrackSource}`` of ``version`` (None: at rest), built so that each track's ctx
         holds the tracks it reads (``ctx.track_*``: evaluated first); ``only``: that track and what it reads."""
         scene = self.scene(anim.scene_id, owner)
@@ -116,22 +119,25 @@ class TrackOps:
         built: dict = {}
         for t in order:
             ctx = dict(units)
-            if t.reads:
-                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             code = anim.code_of(version, t.id) if version is not None else ""
+            if t.reads and code.strip():  # the paths it reads cost field time: only for code that runs
+                ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             ctx.update(self.support_ctx_extra(anim.scene_id, code, owner))  # code that lands on supports
             env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
                            ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
                                                   "rests": rests if rests is not None else {}})
             built[t.id] = build_source(env)
+            if envs is not None:  # what each track was built from (an export on Ray rebuilds them from it)
+                envs[t.id] = env
         return built
 
     def timeline(self, anim: Animation, version: Version | None, owner: str = LOCAL_OWNER,
-                 faithful: bool = True, rests: dict | None = None) -> Timeline:
+                 faithful: bool = True, rests: dict | None = None, envs: dict | None = None) -> Timeline:
         """The tracks of ``version`` (None: every track at rest) as frame sources over the scene.
-        ``rests``: a dict the caller keeps to share each track's rest pose between versions."""
-        built = self.track_sources(anim, version, owner, faithful, rests=rests)
+        ``rests``: a dict the caller keeps to share each track's rest pose between versions; ``envs``: a
+        dict filled with each track's ``TrackEnv``."""
+        built = self.track_sources(anim, version, owner, faithful, rests=rests, envs=envs)
         return Timeline(self.scene(anim.scene_id, owner).cloud, [built[t.id] for t in anim.tracks])
 
     def track_ctx_extra(self, anim: Animation, version: Version, track_id: str, owner: str = LOCAL_OWNER) -> dict:

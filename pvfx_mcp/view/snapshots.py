@@ -181,8 +181,9 @@ CLIP_PROBES = 9  # times the framing samples over the whole clip
 CLIP_POINTS = 20_000  # of a selection track's Gaussians (a fixed subsample)
 
 
-def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.ndarray]:
-    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock)."""
+def clip_path(rest, program, executor, duration: float, seed: int, ctx_extra: dict | None = None) -> list[np.ndarray]:
+    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock);
+    ``ctx_extra``: the track's ctx fields (its code may land on the supports, read other tracks)."""
     from pvfx_mcp.animation.apply import frozen_inputs
     from pvfx_mcp.animation.sampling import subsample_index
 
@@ -192,7 +193,8 @@ def clip_path(rest, program, executor, duration: float, seed: int) -> list[np.nd
     xyz, rgb, alpha = frozen_inputs(rest.rest.subset(keep)) if len(keep) < rest.n else (rest.xyz, rest.rgb,
                                                                                         rest.alpha)
     probes = np.linspace(0.0, float(duration), CLIP_PROBES).tolist()
-    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"})
+    frames = executor.evaluate(program, xyz, rgb, alpha, probes, duration, seed, functions={"centers"},
+                               ctx_extra=ctx_extra or None)
     return [f["centers"] for f in frames if "centers" in f]
 
 
@@ -203,7 +205,7 @@ def timeline_clip_points(tl) -> list[np.ndarray]:
     out: list[np.ndarray] = []
     for src in tl.sources:
         if isinstance(src, SelectionTrack):
-            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed)
+            out += clip_path(src.rest, src.program, src.executor, src.duration, src.seed, src.ctx_extra)
     return out
 
 
@@ -250,7 +252,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
             with stage("covariance"):
                 layers = ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
-            single = ev.single_rest is not None and len(layers) == 1
+            single = ev.single_rest is not None  # layers[0] the selection, any others only add
             if lod and single and plan is None and not done:  # checked on the first frame in every view
                 plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
                                                probe=layers[0])
@@ -261,14 +263,18 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                 cam = cameras[v]
                 simplified = isinstance(plan, lod_mod.LodPlan) and single and \
                     np.array_equal(ev.single_rest.idx, plan.rest.idx)
-                if first is not None and done < len(views):
+                if first is not None and done < len(views) and len(layers) == 1:
                     cells[(label, v, j)] = first[k]  # the check's full render of this very cell
                 else:
-                    cells[(label, v, j)] = plan.image(cam, layers[0]) if simplified else sv.image(cam, layers)
+                    cells[(label, v, j)] = plan.image(cam, layers[0], layers[1:]) if simplified \
+                        else sv.image(cam, layers)
                 done += 1
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     if plan is not None:
         facts["simplified"] = plan.report()
+    elif lod and scene.cloud.n >= lod_mod.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
+        facts["simplified"] = {"what": "nothing simplified: level of detail covers one moving track",
+                               "gaussians": int(scene.cloud.n)}
     counts = sorted({ev.count(j) for _, ev in evaluated for j in range(len(times))})
     if counts and (len(counts) > 1 or counts[0] != scene.cloud.n):
         facts["gaussians_per_frame"] = {"min": counts[0], "max": counts[-1]}
