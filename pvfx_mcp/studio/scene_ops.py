@@ -83,6 +83,9 @@ class SceneOps:
         source, scene = self.open_scene(path, up, center, forward)
         unit, note = self._stated_scale(scene, height_m, unit_m)
         earlier = self._earlier_load(source, owner, up, center, forward)
+        if unit is None and earlier is not None and earlier.unit_m is not None:
+            # A reload that states no size keeps the size stated before (state another to change it).
+            unit, note = earlier.unit_m, earlier.scale_note
         entry = self.register_scene(source, scene, up, center, name, owner, forward=forward, unit_m=unit,
                                     scale_note=note)
         reloaded = self._reload_note(entry.id, scene.cloud.n) if earlier else {}

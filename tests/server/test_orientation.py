@@ -45,7 +45,10 @@ async def test_stated_scale_reaches_the_diagnostics_and_survives_a_restart(make_
         # The vase (0.24 m tall) rises by half its height: about 12 cm, printed in both units.
         assert " cm)" in summary and "cm/s" in summary, summary
 
-        plain = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))
+        reloaded = result_json(await c.call_tool("load_scene", {"path": "tabletop"}))
+        assert reloaded["scene_id"] == scene and reloaded["scale"]["unit_m"] == 1.0  # a reload keeps the stated size
+        plain = result_json(await c.call_tool("load_scene", {"path": "tabletop", "center": True}))
+        assert plain["scene_id"] != scene
         assert plain["scale"]["unit_m"] is None and "height_m" in plain["scale"]["note"]
 
         for bad, words in (({"height_m": 0.4, "unit_m": 1.0}, "not both"), ({"height_m": 4e9}, "outside")):
@@ -117,7 +120,7 @@ def test_units_for_is_what_field_code_ctx_will_get(tmp_path):
     studio = Studio(Workspace(tmp_path / "ws"), policy=AllowedRoots.of([tmp_path]))
     try:
         stated, _ = studio.load_scene("tabletop", unit_m=0.5, overview=False)
-        plain, _ = studio.load_scene("tabletop", overview=False)
+        plain, _ = studio.load_scene("tabletop", overview=False, center=True)  # another scene, no size stated
         assert units_for(studio.scene_entry(stated["scene_id"])) == {"unit_m": 0.5}
         assert units_for(studio.scene_entry(plain["scene_id"])) == {"unit_m": None}
     finally:
