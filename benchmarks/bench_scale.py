@@ -106,6 +106,19 @@ def _pss_kb(pid: int) -> int:
     return 0
 
 
+def tree_cpu_s(pids: list[int]) -> float:
+    """User + system CPU seconds of these live processes (workers stay alive, so they are counted here)."""
+    total = 0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 class TreeMemory:
     """Samples the summed PSS of a process and all its descendants (psutil is not a dependency here)."""
 
@@ -151,7 +164,7 @@ def _server_pid() -> int | None:
 
 # ---- one session through the official client -------------------------------------------------------------------
 
-async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -> dict:
+async def session(scene_path: Path, label: str, repeats: int, workspace: Path, kinds=("sway", "bend")) -> dict:
     from mcp import Client, StdioServerParameters
 
     params = StdioServerParameters(command=sys.executable,
@@ -161,16 +174,20 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
     res: dict = {"calls": calls}
 
     async with Client(params) as c:
+        mem = TreeMemory(_server_pid() or os.getpid())
+        cpu = res["cpu"] = {}  # CPU seconds of the server and its workers per call: the machine's load aside
+
         async def call(name, args, key=None):
+            c0 = tree_cpu_s(mem._tree())
             t0 = time.perf_counter()
             r = await c.call_tool(name, args)
             dt = time.perf_counter() - t0
             if r.is_error:
                 raise RuntimeError(f"{name}: {r.content[0].text}")
             calls.append((key or name, dt))
+            cpu.setdefault(key or name, []).append(tree_cpu_s(mem._tree()) - c0)
             return json.loads(r.content[0].text), dt
 
-        mem = TreeMemory(_server_pid() or os.getpid())
         with mem:
             scene, res["load_s"] = await call("load_scene", {"path": str(scene_path)})
             sid = scene["scene_id"]
@@ -180,7 +197,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
             _, res["scene_sheet_s"] = await call("render_snapshots", {"scene_id": sid,
                                                                       "views": ["front", "left", "top"]},
                                                  "render_snapshots scene")
-            for kind, src in (("sway", SWAY), ("bend", BEND)):
+            for kind, src in [k for k in (("sway", SWAY), ("bend", BEND)) if k[0] in kinds]:
                 anim, _ = await call("propose_phases", {"scene_id": sid, "selection_id": sel["selection_id"],
                                                         "description": f"the whole capture: {kind}",
                                                         "phases": PHASES})
@@ -197,7 +214,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
                     assert info["cells"] == 16
                     times.append(dt)
                     res.setdefault("simplified", info.get("simplified"))
-                res[f"sheet_{kind}_first_s"], res[f"sheet_{kind}_s"] = times[0], statistics.median(times[1:])
+                res[f"sheet_{kind}_first_s"], res[f"sheet_{kind}_s"] = times[0], statistics.median(times[1:] or times)
             # one object: the top third (plant's leaves, the robots), everything else static
             lo, hi = np.array(scene["bbox_min"]), np.array(scene["bbox_max"])
             box_min = [float(lo[0]), float(lo[1]), float(lo[2] + 0.66 * (hi[2] - lo[2]))]
@@ -216,7 +233,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path) -
                 _, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"], "size": 256,
                                                         "times": SHEET_TIMES[k]}, "render_snapshots 16 cells (one part)")
                 times.append(dt)
-            res["sheet_one_s"] = statistics.median(times[1:])
+            res["sheet_one_s"] = statistics.median(times[1:] or times)
             res["one_count"] = one["count"]
             if scene["count"] < 1_000_000:  # cold start: the session's first render (load_scene's overview) again
                 _, res["load_again_s"] = await call("load_scene", {"path": str(scene_path)}, "load_scene again")
@@ -354,7 +371,15 @@ async def concurrency(scene_path: Path, workspace: Path, rounds: int) -> dict:
 
             # a session whose field takes ~1 s a sample, rendering over and over
             s = await open_session()
-            aid_s = await animated(s, {"A": SLOW_FIELD.format(loops=loops)})
+            for _ in range(4):  # on a loaded machine a sample may pass the 2 s limit: fewer loops then
+                try:
+                    aid_s = await animated(s, {"A": SLOW_FIELD.format(loops=loops)})
+                    break
+                except RuntimeError as exc:
+                    if "TIMEOUT" not in str(exc):
+                        raise
+                    loops, per = max(2, int(loops * 0.6)), per * 0.6
+            res["slow_loops"], res["slow_sample_s"] = loops, per
 
             async def calls_of_a() -> float:
                 t0 = time.perf_counter()
@@ -451,12 +476,14 @@ def ensure_tiled() -> Path:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="plant,500k,3m")
-    ap.add_argument("--repeats", type=int, default=2, help="warm sheets per kind (after the first)")
+    ap.add_argument("--repeats", type=int, default=2, help="warm sheets per kind (after the first; 0: the first only)")
     ap.add_argument("--skip-peer", action="store_true")
     ap.add_argument("--skip-session", action="store_true")
     ap.add_argument("--skip-stages", action="store_true")
     ap.add_argument("--skip-concurrency", action="store_true")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of the concurrency measurements")
+    ap.add_argument("--kinds", default="sway,bend", help="whole-capture motions to time (sway: rigid, bend: "
+                    "per-Gaussian Jacobians)")
     args = ap.parse_args()
     if not SCENES.exists():
         print(f"{SCENES} absent: the benchmark needs ../shared beside the project")
@@ -479,12 +506,13 @@ def main() -> int:
                       flush=True)
             if not args.skip_session:
                 with tempfile.TemporaryDirectory() as ws:
-                    results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws")
+                    results[name] = anyio.run(session, path, name, args.repeats, Path(ws) / "ws",
+                                              tuple(args.kinds.split(",")))
                 r = results[name]
                 print(f"[{name}] session done ({load_average()}): load {r['load_s']:.1f}, select all "
                       f"{r['select_all_s']:.1f}, find_objects {r['find_objects_s']:.1f}, scene sheet "
                       f"{r['scene_sheet_s']:.1f}, sheet sway {r['sheet_sway_s']:.2f} (first {r['sheet_sway_first_s']:.2f})"
-                      f", bend {r['sheet_bend_s']:.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
+                      f", bend {r.get('sheet_bend_s', float('nan')):.2f}, one part {r['sheet_one_s']:.2f}, peak {r['peak_gb']:.2f} GB; "
                       f"calls: " + ", ".join(f"{k} {v:.1f}" for k, v in r["calls"]), flush=True)
         conc = None
         if not args.skip_concurrency:
@@ -516,8 +544,11 @@ def main() -> int:
             tgt = SHEET_TARGET.get(name, 0.0)
             ok = r["sheet_sway_s"] <= tgt and worst[1] <= CALL_LIMIT_S
             print(f"{name:6s} {r['count']:9d} {r['load_s']:6.1f} {r['select_all_s']:7.1f} {r['find_objects_s']:7.1f} "
-                  f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r['sheet_bend_s']:6.2f} {r['sheet_one_s']:6.2f} "
+                  f"{r['sheet_sway_s']:6.2f} {'<=' + str(tgt):>6s} {r.get('sheet_bend_s', float('nan')):6.2f} {r['sheet_one_s']:6.2f} "
                   f"{r['sheet_sway_first_s']:6.2f} {worst[1]:8.1f} {r['peak_gb']:8.2f}  {'ok' if ok else 'MISSED'}")
+            cpu = {k: statistics.median(v) for k, v in r["cpu"].items()}
+            print("        CPU seconds (server + workers, median per call): "
+                  + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()))
             print(f"        slowest call: {worst[0]} {worst[1]:.1f} s; cold start: first sheet "
                   f"{r['sheet_sway_first_s']:.2f} s = {r['sheet_sway_first_s'] / r['sheet_sway_s']:.2f}x a warm one "
                   f"(target <= 2x); simplified: {json.dumps(r.get('simplified'))}")

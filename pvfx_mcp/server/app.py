@@ -275,6 +275,9 @@ def build_server(studio_factory) -> MCPServer:
                                                                                "(default: to the end)")] = None,
         reads: Annotated[list[str] | None, Field(max_length=4, description="tracks this track's code reads "
                                                  "(ctx.track_*, track_at, track_reaches)")] = None,
+        background: Annotated[Literal["auto", "off"] | None, Field(
+            description="auto (default): when the object leaves its footprint its baked shadow lifts and the "
+                        "hole is filled (a generated track); off: neither")] = None,
     ) -> dict[str, Any]:
         """Start or update an animation with a timed phase plan; add or edit its tracks (several objects on one clock).
 
@@ -288,7 +291,8 @@ def build_server(studio_factory) -> MCPServer:
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,
             constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
             selection_id=selection_id, animation_id=animation_id, track=track, track_kind=track_kind,
-            start=start, after=after, track_duration=track_duration, reads=reads, owner=owner_of(ctx))
+            start=start, after=after, track_duration=track_duration, reads=reads, background=background,
+            owner=owner_of(ctx))
         return out
 
     @tool("Set field code", WRITE)
