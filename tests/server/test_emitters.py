@@ -78,6 +78,17 @@ async def test_emitter_track_renders_exports_and_round_trips(make_server):
         assert counts == [scene["count"] + k for k in live]  # the scene's plus the live particles
         assert len(set(counts)) > 2 and max(live) > 5000
 
+        job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "mp4", "fps": 2,
+                                                                 "width": 96, "height": 96}))
+        st = await _wait(c, job["job_id"])
+        assert st["state"] == "done", st
+        import imageio.v3 as iio
+
+        video = iio.imread(st["result"]["files"][0], index=None)
+        assert video.shape[0] == 9  # 4 s at 2 fps, both ends
+        # smoke in the air above the mug at 2 s, none at 0 s: the frames differ where it rises
+        assert np.abs(video[4].astype(int) - video[0].astype(int)).mean() > 0.5
+
         job = result_json(await c.call_tool("export_animation", {"animation_id": anim, "format": "bundle"}))
         st = await _wait(c, job["job_id"])
         back = result_json(await c.call_tool("import_bundle", {"path": st["result"]["files"][0]}))

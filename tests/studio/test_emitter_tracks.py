@@ -137,3 +137,22 @@ def test_powder_keg_on_a_real_capture(make_studio, scenes_dir, tmp_path):
         smoke_checks(smoke, float(box[:, 2].max() - box[:, 2].min()))
     finally:
         studio.close()
+
+
+def test_emitter_sources_without_a_selection():
+    from pvfx_mcp.animation.track_kinds.emitter import source_points
+    from pvfx_mcp.errors import InvalidArgument
+    from pvfx_mcp.scene import load_default_scene
+
+    cloud = load_default_scene().cloud
+    xyz, rgb = source_points(cloud, None, {"box": [[0.0, 0.0, 1.0], [0.2, 0.1, 1.5]], "color": [1, 0, 0]}, "fx")
+    assert xyz.shape == (512, 3) and (xyz.min(axis=0) >= [0.0, 0.0, 1.0]).all() and (xyz.max(axis=0) <= [0.2, 0.1, 1.5]).all()
+    assert (rgb == [1.0, 0.0, 0.0]).all()
+    again, _ = source_points(cloud, None, {"box": [[0.0, 0.0, 1.0], [0.2, 0.1, 1.5]]}, "fx")
+    np.testing.assert_array_equal(xyz, again)  # the same source every call
+    one, _ = source_points(cloud, None, {"point": [0.1, 0.2, 0.9]}, "fx")
+    assert one.shape == (1, 3)
+    with pytest.raises(InvalidArgument, match="no source"):
+        source_points(cloud, None, {}, "fx")
+    with pytest.raises(InvalidArgument, match=r"point must be \[x, y, z\]"):
+        source_points(cloud, None, {"point": [1, 2]}, "fx")
