@@ -95,7 +95,7 @@ def three_kinds(studio, monkeypatch):
     sel = {name: studio.select(scene, label=name, name=name, preview=False)[0]["selection_id"]
            for name in ("ball", "mug", "table")}
     anim = studio.propose_phases(scene, "ball rises, sparks, a patch", phases=PHASES, selection_id="ball",
-                                 track="ball")["animation_id"]
+                                 track="ball", background="off")["animation_id"]  # exactly these three tracks
     studio.propose_phases(None, "", animation_id=anim, track="sparks", track_kind="emitter", selection_id="mug",
                           start=1.0)
     studio.put_track(anim, "fill", kind="generated", selection_id="table", params={"under": [0.2, 0.03]})
