@@ -124,10 +124,16 @@ class AnimationOps:
         else:
             selection_id = self.selection(selection_id, owner).id if selection_id in self.registry.selections \
                 else self._selection_by_name(scene_id, selection_id, owner).id
+        adds = animation_id is None and track_kind != "selection"  # a new animation that starts with an emitter
         if animation_id is None:
+            # With track_kind="emitter" the selection is the first track (at rest until it gets fields) and the
+            # emitter's source; both are made before anything is stored, so a bad track changes nothing.
+            tracks = [_first_track(None if adds else track, selection_id, int(mask.sum()))]
+            if adds:
+                tracks.append(_added_track(track or track_kind, track_kind, selection_id, int(mask.sum()),
+                                           start, after, track_duration, reads))
             anim = self.registry.add_animation(
-                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id,
-                                     tracks=[_first_track(track, selection_id, int(mask.sum()))],
+                _with_plan(Animation(id=self.workspace.new_id("anim"), scene_id=scene_id, tracks=tracks,
                                      description=plan.description, duration=plan.duration, seed=seed), plan), owner)
         else:
             if reselect is not None:  # a new object for the first selection track (overlaps refused there);
@@ -140,6 +146,13 @@ class AnimationOps:
             out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
                                        "earlier versions' diagnostics were for the old selection: set_field again")
         out.update(self.field_guidance(anim, owner))
+        if adds:
+            t = anim.tracks[-1]
+            out["track"] = self.track_info(anim, t.id)
+            out["tracks_note"] = (f"the selection is track '{anim.tracks[0].id}' (at rest unless you give it fields) "
+                                  f"and the source of the {t.kind} track '{t.id}'")
+            if t.kind == "emitter":
+                out["particles"] = prompts.load("particles")
         if background is not None:
             out["background"] = self.set_background(anim.id, background, owner)
         left = completeness(self.scene(scene_id, owner).cloud, mask)
@@ -147,6 +160,9 @@ class AnimationOps:
             out["left_behind"] = left.summary()
         out["next"] = ("write the fields and call set_field(animation_id, code, hypothesis='A'); "
                        "write a second variant as hypothesis 'B' to compare")
+        if adds:
+            out["next"] = (f"write the {anim.tracks[-1].kind} track's code: set_field(animation_id, code, "
+                           f"track='{anim.tracks[-1].id}')")
         return out
 
     def _evaluation_inputs(self, anim: Animation, owner: str):
@@ -626,6 +642,19 @@ def _first_track(track: str | None, selection_id: str, count: int):
 
     try:
         return Track(id=track or FIRST_TRACK, kind="selection", selection_id=selection_id, selection_count=count)
+    except ValueError as e:
+        raise InvalidArgument(f"invalid track: {e}") from None
+
+
+def _added_track(track_id: str, kind: str, selection_id: str, count: int, start, after, duration, reads):
+    from pvfx_mcp.animation.model import Track
+    from pvfx_mcp.animation.timeline import kind_available
+
+    if kind not in ("emitter", "generated") or not kind_available(kind):
+        raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+    try:
+        return Track(id=track_id, kind=kind, selection_id=selection_id, selection_count=count, start=start or 0.0,
+                     after=after or None, duration=duration, reads=list(reads or []))
     except ValueError as e:
         raise InvalidArgument(f"invalid track: {e}") from None
 

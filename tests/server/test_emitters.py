@@ -112,3 +112,28 @@ async def test_emitter_code_on_a_selection_track_is_refused_clearly(make_server)
         assert "emitter track" in text and "track=" in text
         r = result_json(await c.call_tool("describe_animation", {"animation_id": anim}))
         assert not any(h.get("versions") for h in (r.get("hypotheses") or {}).values())  # nothing stored
+
+
+@pytest.mark.anyio
+async def test_a_new_animation_can_start_with_an_emitter(make_server):
+    """track_kind='emitter' on a new animation: the selection is the first track (at rest) and the emitter's
+    source; the emitter is the second track and takes the particle program at once."""
+    async with Client(make_server()) as c:
+        scene_id = result_json(await c.call_tool("load_scene", {"path": "tabletop", "overview": False}))["scene_id"]
+        sel = result_json(await c.call_tool("select_gaussians", {"scene_id": scene_id, "label": "mug",
+                                                                 "preview": False}))["selection_id"]
+        made = result_json(await c.call_tool("propose_phases", {
+            "scene_id": scene_id, "description": "smoke rises from the mug", "selection_id": sel, "track": "smoke",
+            "track_kind": "emitter", "phases": [{"title": "smoke", "start": 0.0, "end": 4.0}]}))
+        assert made["track"]["kind"] == "emitter" and made["track"]["selection_id"] == sel
+        assert "PARTICLES" in made["particles"] and "track='smoke'" in made["next"]
+        desc = result_json(await c.call_tool("describe_animation", {"animation_id": made["animation_id"]}))
+        assert [(t["track"], t["kind"]) for t in desc["tracks"]] == [("main", "selection"), ("smoke", "emitter")]
+        out = await c.call_tool("set_field", {"animation_id": made["animation_id"], "track": "smoke",
+                                              "code": example("smoke_mug")})
+        assert not out.is_error, out.content[0].text
+        bad = error_text(await c.call_tool("propose_phases", {
+            "scene_id": scene_id, "description": "x", "selection_id": sel, "track": "smoke", "track_kind": "emitter",
+            "after": "nowhere", "phases": [{"title": "smoke", "start": 0.0, "end": 4.0}]}))
+        assert "nowhere" in bad
+        assert len(result_json(await c.call_tool("list_animations", {}))["animations"]) == 1  # nothing stored
