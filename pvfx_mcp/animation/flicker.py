@@ -10,6 +10,11 @@ to second order from the three close samples,
 so its residual |f(t+F) - prediction| is tiny. Noise re-drawn per frame (or
 anything time-hashed) is not: either the jump falls between t and t + F
 (residual = the jump) or inside the close samples (the extrapolation explodes).
+Fast smooth motion leaves a third-order residual (a ball rolling at 10 rad/s:
+F^2 w^2 / 6, about 2% of its step per frame), so a Gaussian's threshold is also
+at least ``STEP_SHARE`` of its predicted step |v| F; re-drawn noise leaves a
+residual of the jump itself with no step (v ~ 0), or several times the step
+(the extrapolation through a jump), and stays above it.
 
 Per attribute and probe time we take the share of Gaussians whose residual is
 above a threshold (centres: 0.2% of the selection's largest extent; colours and
@@ -36,6 +41,7 @@ FLAG_POINT_SHARE = 0.02
 FLAG_SHARE_OF_TIMES = 0.2
 N_PROBES = 16
 RECURRENT_PROBES = 3
+STEP_SHARE = 0.25  # a residual below this share of the predicted step per frame is smooth motion
 
 
 @dataclass
@@ -65,8 +71,20 @@ def residual_norms(f_minus, f0, f_plus, f_frame, delta: float, frame_step: float
     return np.abs(r) if r.ndim == 1 else np.linalg.norm(r, axis=-1)
 
 
-def attribute_flicker(attribute: str, probe_times, residuals: list[np.ndarray], threshold: float) -> AttributeFlicker:
-    over = [r > threshold for r in residuals]
+def step_norms(f_minus, f_plus, delta: float, frame_step: float) -> np.ndarray:
+    """Per-Gaussian |v| F: how far the smooth prediction moves it in one frame."""
+    d = (np.asarray(f_plus, np.float64) - np.asarray(f_minus, np.float64)) * (frame_step / (2 * delta))
+    return np.abs(d) if d.ndim == 1 else np.linalg.norm(d, axis=-1)
+
+
+def attribute_flicker(attribute: str, probe_times, residuals: list[np.ndarray], threshold: float,
+                      steps: list[np.ndarray] | None = None) -> AttributeFlicker:
+    """``steps``: per probe, each Gaussian's predicted step (``step_norms``); its threshold is at least
+    STEP_SHARE of it."""
+    if steps is None:
+        over = [r > threshold for r in residuals]
+    else:
+        over = [r > np.maximum(threshold, STEP_SHARE * st) for r, st in zip(residuals, steps)]
     if over and over[0].size and all(o.shape == over[0].shape for o in over):
         recurrent = np.sum(over, axis=0) >= RECURRENT_PROBES
         over = [o & recurrent for o in over]
@@ -105,9 +123,10 @@ def measure_flicker(
     thresholds = {"centers": CENTERS_THRESHOLD_REL * (extent or 1.0), "colors": VALUE_THRESHOLD, "opacities": VALUE_THRESHOLD}
     out = {}
     for a in attrs:
-        res = []
+        res, steps = [], []
         for p in range(len(probes)):
             quad = [frames[4 * p + k].get(a, rest[a]) for k in range(4)]
             res.append(residual_norms(*quad, delta=delta, frame_step=frame_step))
-        out[a] = attribute_flicker(a, probes, res, thresholds[a])
+            steps.append(step_norms(quad[0], quad[2], delta, frame_step))
+        out[a] = attribute_flicker(a, probes, res, thresholds[a], steps)
     return out

@@ -80,3 +80,28 @@ def test_rainbow_is_stationary_and_returns_to_rest(corpus_dir, plant, executor):
     d2 = compute_diagnostics(plant, mask, program(corpus_dir, "b01_raise_then_fade"), executor, plan2, 7, flicker=False)
     assert [c.passed for c in d2.constraints] == [False, False, True]
     assert d2.phases[1]["opacities"]["visible_share_end"] == 0.0
+
+
+def test_a_fast_rolling_ball_is_smooth_motion_not_flicker(executor):
+    """A small ball rolling at 0.53 units/s (radius 0.055: ~10 rad/s) leaves a third-order residual above the
+    absolute threshold; it is smooth motion (a fraction of each point's step), not flicker. Noise with the
+    same motion on top is still flagged."""
+    from pvfx_mcp.scene import load_default_scene
+
+    scene = load_default_scene()
+    ball = scene.cloud.subset(np.flatnonzero(scene.labels == 5))
+    args = (ball.means, ball.base_rgb(), ball.opacities, 4.0, 7)
+    roll = (
+        "def centers(t, xyz, ctx):\n"
+        "    r = 0.5 * ctx.extent[2]\n"
+        "    a = 0.53 * t / r\n"
+        "    d = xyz - ctx.center\n"
+        "    out = xyz.copy()\n"
+        "    out[:, 0] = ctx.center[0] + 0.53 * t + np.cos(a) * d[:, 0] + np.sin(a) * d[:, 2]\n"
+        "    out[:, 2] = ctx.center[2] - np.sin(a) * d[:, 0] + np.cos(a) * d[:, 2]\n"
+        "    return out\n"
+    )
+    assert not measure_flicker(compile_field(roll), executor, *args)["centers"].flagged
+    shaky = roll.replace("    return out\n", "    rng = seeded_rng(ctx.seed * 1000 + int(t * 24.0))\n"
+                                             "    return out + rng.normal(0.0, 0.01, size=(ctx.n, 3))\n")
+    assert measure_flicker(compile_field(shaky), executor, *args)["centers"].flagged
