@@ -275,6 +275,9 @@ def build_server(studio_factory) -> MCPServer:
                                                                                "(default: to the end)")] = None,
         reads: Annotated[list[str] | None, Field(max_length=4, description="tracks this track's code reads "
                                                  "(ctx.track_*, track_at, track_reaches)")] = None,
+        background: Annotated[Literal["auto", "off"] | None, Field(
+            description="auto (default): when the object leaves its footprint its baked shadow lifts and the "
+                        "hole is filled (a generated track); off: neither")] = None,
     ) -> dict[str, Any]:
         """Start or update an animation with a timed phase plan; add or edit its tracks (several objects on one clock).
 
@@ -288,7 +291,8 @@ def build_server(studio_factory) -> MCPServer:
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,
             constraints=[c.model_dump(mode="json") for c in constraints] if constraints else None,
             selection_id=selection_id, animation_id=animation_id, track=track, track_kind=track_kind,
-            start=start, after=after, track_duration=track_duration, reads=reads, owner=owner_of(ctx))
+            start=start, after=after, track_duration=track_duration, reads=reads, background=background,
+            owner=owner_of(ctx))
         return out
 
     @tool("Set field code", WRITE)
@@ -429,10 +433,19 @@ def build_server(studio_factory) -> MCPServer:
                                   fps=fps, width=width, height=height, camera=camera, view=view,
                                   owner=owner_of(ctx))
 
-    @tool("Export job status", READ)
-    async def job_status(ctx: Context, job_id: str) -> dict[str, Any]:
-        """State (queued/running/done/failed/cancelled), progress and result paths of an export job."""
-        return studio_of(ctx).job_status(job_id, owner_of(ctx))
+    @tool("Export job status", WRITE)
+    async def job_status(
+        ctx: Context, job_id: str,
+        wait_s: Annotated[float, Field(ge=0, le=50, description="wait up to this long for it to finish, "
+                                                                "with progress notifications")] = 0,
+        cancel: Annotated[bool, Field(description="stop the job (no file is written)")] = False,
+    ) -> dict[str, Any]:
+        """State (queued/running/done/failed/cancelled), progress and result paths of an export job; wait_s
+        waits for it (reporting progress), cancel stops it."""
+        if wait_s <= 0:
+            return studio_of(ctx).job_status(job_id, owner_of(ctx), cancel=cancel)
+        return await run_blocking(ctx, studio_of(ctx).job_status, job_id, owner_of(ctx), wait_s=wait_s,
+                                  cancel=cancel, progress=None)
 
     @tool("Import a bundle", WRITE)
     async def import_bundle(ctx: Context, path: Annotated[str, Field(max_length=4096)]) -> dict[str, Any]:

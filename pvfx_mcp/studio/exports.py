@@ -14,7 +14,8 @@ import numpy as np
 
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.export import write_bundle, write_gif, write_mp4, write_ply_frames
-from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera, view_for
+from pvfx_mcp.export.clip import make_clip, render_frames
+from pvfx_mcp.view import motion_bounds, orbit_framing, orbit_path, view_camera
 
 MAX_FRAMES = 1200
 MAX_PLY_FRAMES = 240
@@ -44,24 +45,6 @@ def _motion_bounds(timeline, duration: float):
     return motion_bounds(rest, probe.moved_points)
 
 
-def _video_frames(scene, timeline, times, cams):
-    """Full-quality frames (no level of detail): every track's layers drawn over the scene. With a fixed
-    camera the static scene (less every driven Gaussian) is prepared once for the whole clip."""
-    from pvfx_mcp.animation.apply import DEFAULT_BATCH
-    from pvfx_mcp.view.track_layers import timeline_layers
-
-    sv = view_for(scene)
-    fixed = all(c is cams[0] for c in cams)
-    static = None
-    for b in range(0, len(times), DEFAULT_BATCH):
-        batch = timeline_layers(timeline, times[b:b + DEFAULT_BATCH])
-        for j in range(len(batch.times)):
-            layers = batch.layers(j)
-            if fixed and static is None:  # every frame hides the same Gaussians (each track's, always)
-                static = sv.static_pass(cams[0], sv.hidden(layers), cache=False)
-            yield sv.image(cams[b + j], layers, static=static if fixed else None, cache=False)
-
-
 OUTPUT_SUFFIX = {"mp4": ".mp4", "gif": ".gif", "ply_frames": "_ply", "spz_frames": "_spz", "splat_frames": "_splat",
                  "bundle": ".pvfx.zip", "html": ".html"}
 FRAME_FORMATS = {"ply_frames": "ply", "spz_frames": "spz", "splat_frames": "splat"}
@@ -73,9 +56,11 @@ def output_path(out_dir: Path, anim_id: str, hypothesis: str, version: int, form
 
 
 def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, format: str, fps: int,
-             width: int, height: int, camera: str, view: str, out_dir: Path, selections: dict | None = None):
+             width: int, height: int, camera: str, view: str, out_dir: Path, selections: dict | None = None,
+             tracks=()):
     """``timeline``: the version's tracks (``animation.timeline.Timeline``); ``selections``: each
-    track's selection indices (what a bundle carries)."""
+    track's selection indices (what a bundle carries); ``tracks``: the same tracks as plain data
+    (``export.clip.TrackPart``s), what Ray workers rebuild them from."""
     duration = anim.duration
     if format not in OUTPUT_SUFFIX:
         raise InvalidArgument(f"unknown format {format!r}: {', '.join(OUTPUT_SUFFIX)}")
@@ -84,6 +69,11 @@ def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, fo
     times = frame_times(duration, fps)
     if format in FRAME_FORMATS and len(times) > MAX_PLY_FRAMES:
         raise InvalidArgument(f"{len(times)} PLY frames is more than {MAX_PLY_FRAMES}: lower fps")
+    ray_frames = getattr(studio, "ray_frames", None) if format in ("mp4", "gif") else None
+    rendered_on = "in-process"
+    if ray_frames is not None:  # joined (or started) now: a wrong address fails the call, not the job
+        res = ray_frames.resources()
+        rendered_on = f"ray {ray_frames.address} ({res['nodes']} node(s), {res['cpus']} CPU(s), {res['gpus']} GPU(s))"
     snapshot = anim.model_copy(deep=True)
     owner = studio.registry.animation_owner(anim.id) or "local"
     scene_ref = studio.scene_entry(anim.scene_id, owner).record()
@@ -128,13 +118,16 @@ def make_job(studio, anim, hypothesis: str, version: int, timeline, scene, *, fo
                     "gaussians_per_frame": {"min": min(counts), "max": max(counts)}}
         bounds = _motion_bounds(timeline, duration)
         cams = _cameras(bounds, camera, view, width, height, len(times))
-        images = _video_frames(scene, timeline, times, cams)
-        if format == "mp4":
-            path = write_mp4(images, out, fps=fps, total=len(times), progress=ctx.progress,
-                             should_cancel=ctx.cancelled)
+        clip = make_clip(tracks, times, duration, anim.seed, cams)
+        if ray_frames is not None:
+            images = ray_frames.frames(scene, clip, studio.executor)
         else:
-            path = write_gif(images, out, fps=fps, total=len(times), progress=ctx.progress,
-                             should_cancel=ctx.cancelled)
-        return {"files": [str(path)], "frames": len(times), "fps": fps}
+            images = render_frames(scene, clip, range(clip.n_frames), studio.executor, timeline=timeline)
+        write = write_mp4 if format == "mp4" else write_gif
+        try:
+            path = write(images, out, fps=fps, total=len(times), progress=ctx.progress, should_cancel=ctx.cancelled)
+        finally:
+            images.close()  # cancelled or failed: Ray's remaining tasks are cancelled now, not when collected
+        return {"files": [str(path)], "frames": len(times), "fps": fps, "rendered_on": rendered_on}
 
     return job

@@ -182,8 +182,8 @@ CLIP_POINTS = 20_000  # of a selection track's Gaussians (a fixed subsample)
 
 
 def clip_path(rest, program, executor, duration: float, seed: int, ctx_extra: dict | None = None) -> list[np.ndarray]:
-    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock).
-    ``ctx_extra``: the track's own ctx fields (the tracks it reads, the scene's scale)."""
+    """Where (a subsample of) a selection's centres go at a few times over its whole clip (own clock);
+    ``ctx_extra``: the track's ctx fields (its code may land on the supports, read other tracks)."""
     from pvfx_mcp.animation.apply import frozen_inputs
     from pvfx_mcp.animation.sampling import subsample_index
 

@@ -36,7 +36,7 @@ def keg(studio, scene_id: str, select: dict):
     anim = studio.propose_phases(scene_id, "the powder keg explodes", phases=PHASES, selection_id=sel,
                                  duration=4.0)["animation_id"]
     debris = studio.set_field(anim, example("powder_keg_debris"))
-    studio.put_track(anim, "smoke", selection_id=sel, kind="emitter")
+    studio.propose_phases(None, "smoke", animation_id=anim, track="smoke", track_kind="emitter", selection_id=sel)
     smoke = studio.set_field(anim, example("powder_keg_smoke"), track="smoke")
     return sel, anim, debris, smoke
 
@@ -97,6 +97,17 @@ def test_powder_keg_lands_bounces_rests_and_smokes_on_the_builtin_scene(studio):
     assert (np.abs(end[:, 2] - 0.75) < 0.02).mean() > 0.2 and (end[:, 2] < 0.02).mean() > 0.05
 
 
+def test_smoke_from_the_mug_rises_and_thins(studio):
+    scene_id = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    sel = studio.select(scene_id, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene_id, "the mug steams", phases=PHASES, selection_id=sel,
+                                 duration=4.0)["animation_id"]
+    studio.propose_phases(None, "smoke", animation_id=anim, track="smoke", track_kind="emitter", selection_id=sel)
+    smoke = studio.set_field(anim, example("smoke_mug"), track="smoke")
+    mug = studio.scene(scene_id).cloud.means[studio.resolve_selection(scene_id, sel)]
+    smoke_checks(smoke, float(mug[:, 2].max() - mug[:, 2].min()))
+
+
 def test_a_sinking_object_is_reported_below_the_support(studio):
     scene_id = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
     sel = studio.select(scene_id, label="mug", preview=False)[0]["selection_id"]
@@ -126,3 +137,22 @@ def test_powder_keg_on_a_real_capture(make_studio, scenes_dir, tmp_path):
         smoke_checks(smoke, float(box[:, 2].max() - box[:, 2].min()))
     finally:
         studio.close()
+
+
+def test_emitter_sources_without_a_selection():
+    from pvfx_mcp.animation.track_kinds.emitter import source_points
+    from pvfx_mcp.errors import InvalidArgument
+    from pvfx_mcp.scene import load_default_scene
+
+    cloud = load_default_scene().cloud
+    xyz, rgb = source_points(cloud, None, {"box": [[0.0, 0.0, 1.0], [0.2, 0.1, 1.5]], "color": [1, 0, 0]}, "fx")
+    assert xyz.shape == (512, 3) and (xyz.min(axis=0) >= [0.0, 0.0, 1.0]).all() and (xyz.max(axis=0) <= [0.2, 0.1, 1.5]).all()
+    assert (rgb == [1.0, 0.0, 0.0]).all()
+    again, _ = source_points(cloud, None, {"box": [[0.0, 0.0, 1.0], [0.2, 0.1, 1.5]]}, "fx")
+    np.testing.assert_array_equal(xyz, again)  # the same source every call
+    one, _ = source_points(cloud, None, {"point": [0.1, 0.2, 0.9]}, "fx")
+    assert one.shape == (1, 3)
+    with pytest.raises(InvalidArgument, match="no source"):
+        source_points(cloud, None, {}, "fx")
+    with pytest.raises(InvalidArgument, match=r"point must be \[x, y, z\]"):
+        source_points(cloud, None, {"point": [1, 2]}, "fx")
