@@ -26,11 +26,11 @@ def opacities(t, alpha, ctx):
 """
 
 
-def _animation(studio, label="vase", code=SPIN, duration=4.0):
+def _animation(studio, label="vase", code=SPIN, duration=4.0, background=None):
     info, _ = studio.load_scene("tabletop", overview=False)
     sel, _ = studio.select(info["scene_id"], label=label, preview=False)
     anim = studio.propose_phases(info["scene_id"], "spin", duration=duration, phases=PHASES,
-                                 selection_id=sel["selection_id"])["animation_id"]
+                                 selection_id=sel["selection_id"], background=background)["animation_id"]
     studio.set_field(anim, code)
     return anim
 
@@ -75,8 +75,9 @@ def test_decoded_frames_are_the_servers_frames(studio):
 
 def test_only_what_changes_is_sent(studio):
     # A rise moves the centres only: after the first frame the other channels are never sent again.
+    # (Background completion off: the vase leaving its footprint would add a generated track that recolours.)
     rise = "def centers(t, xyz, ctx):\n    out = xyz.copy()\n    out[:, 2] += 0.1 * t\n    return out\n"
-    anim_id = _animation(studio, code=rise)
+    anim_id = _animation(studio, code=rise, background="off")
     chunks = open_animation(studio, anim_id, fps=6).stream.all_chunks(timeout=120)
     import zlib
     from pvfx_mcp.player.stream import unpack_chunk
