@@ -123,7 +123,12 @@ class TrackOps:
             if t.reads and code.strip():  # the paths it reads cost field time: only for code that runs
                 ctx.update(cross_track_ctx([built[r] for r in t.reads], anim.duration, windows[t.id][0]))
             ctx.update(self.support_ctx_extra(anim.scene_id, code, owner))  # code that lands on supports
-            env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=self.track_index(anim, t, owner),
+            source = self.track_index(anim, t, owner)
+            if t.kind == "selection" and source is not None and not len(source):
+                raise InvalidArgument(f"track {t.id!r}'s selection {t.selection_id} is empty: nothing to animate. "
+                                      "Select the object again (select_gaussians) and give the track that "
+                                      "selection (propose_phases(animation_id=..., track=..., selection_id=...))")
+            env = TrackEnv(track=t, code=code, cloud=scene.cloud, source=source,
                            executor=self.executor, window=windows[t.id], seed=anim.seed, faithful=faithful,
                            ctx_extra=ctx, extras={"studio": self, "owner": owner, "scene_id": anim.scene_id,
                                                   "rests": rests if rests is not None else {},
