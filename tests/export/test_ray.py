@@ -20,6 +20,7 @@ from pvfx_mcp.export.clip import make_clip, one_track, render_frames
 from pvfx_mcp.view import orbit_framing, orbit_path, view_camera
 
 from pvfx_mcp.export.ray_frames import RayTaskFailed
+from tests.server.common import SPIN
 
 # Per-Gaussian motion (a bend: no affine fit, full Jacobians and the tear test), seeded noise, colour and opacity.
 BEND_SHAKE_GLOW = """\
@@ -107,15 +108,6 @@ def test_frames_on_ray_are_the_in_process_bits(on_ray, plant, upper, executor, c
     assert all(c.device == "cpu" for c in chunks)
 
 
-SPIN = """\
-def centers(t, xyz, ctx):
-    a = 2.0 * np.pi * ease_in_out(t / ctx.duration)
-    d = xyz - ctx.center
-    out = xyz.copy()
-    out[:, 0] = ctx.center[0] + np.cos(a) * d[:, 0] - np.sin(a) * d[:, 1]
-    out[:, 1] = ctx.center[1] + np.sin(a) * d[:, 0] + np.cos(a) * d[:, 1]
-    return out
-"""
 
 
 @pytest.fixture
