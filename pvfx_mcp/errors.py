@@ -20,3 +20,7 @@ class NotFoundError(PvfxError):
 
 class InvalidArgument(PvfxError):
     """An argument is out of range or inconsistent."""
+
+
+class RenderCancelled(PvfxError):
+    """The client cancelled the call; the work stopped between two steps (cells, views)."""

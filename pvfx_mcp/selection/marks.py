@@ -120,7 +120,7 @@ def set_of_marks(cloud: GaussianCloud, cands: CandidateSet, views=MARK_VIEWS, si
     """The scene from each view with candidate k tinted in mark colour k and numbered k.
 
     ``progress(i, view)`` before each view; ``should_stop()`` true before a view: ``RenderCancelled``."""
-    from pvfx_mcp.view.snapshots import RenderCancelled
+    from pvfx_mcp.errors import RenderCancelled
 
     size = _size(size)
     colors = mark_colors(len(cands.candidates))

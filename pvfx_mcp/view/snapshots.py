@@ -16,7 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pvfx_mcp.errors import PvfxError
+from pvfx_mcp.errors import PvfxError, RenderCancelled
 from pvfx_mcp.imaging import EncodedImage, encode_for_client
 from pvfx_mcp.imaging.highlight import difference_from_rest, onion_skin
 from pvfx_mcp.renderer.timing import stage
@@ -36,10 +36,6 @@ RESULT_IMAGE_BUDGET = 700_000
 
 Progress = Callable[[float, float, str], None]
 ShouldStop = Callable[[], bool]
-
-
-class RenderCancelled(PvfxError):
-    """The client cancelled the call; the work stopped between two cells."""
 
 
 @dataclass
