@@ -71,7 +71,11 @@ def signature(key: str, d: dict, facts: dict) -> list[tuple[float, int, str]]:
     return []
 
 
-def judge(key: str, diagnostics: dict, facts: dict) -> tuple[int, str]:
+IN_FRAME_MIN = 0.9  # below this share of what moves inside every shown cell, the subject left the frame
+
+
+def judge(key: str, diagnostics: dict, facts: dict, in_frame: float | None = None) -> tuple[int, str]:
+    """``in_frame``: render_snapshots' worst in-frame share for this hypothesis (None: not rendered)."""
     score, notes = 50, []
     for met, pts, what in signature(key, diagnostics, facts):
         score += round(pts * (2 * met - 1))  # fully met: +pts, not at all: -pts
@@ -84,4 +88,7 @@ def judge(key: str, diagnostics: dict, facts: dict) -> tuple[int, str]:
         if fl.get("flagged"):
             score -= 20
             notes.append(f"- flicker in {name}")
+    if in_frame is not None and in_frame < IN_FRAME_MIN:  # never praise what the viewer cannot see
+        score = min(score, 40)
+        notes.append(f"- leaves the frame (only {in_frame:.0%} of it in view in some cells)")
     return max(0, min(100, int(score))), "; ".join(notes)

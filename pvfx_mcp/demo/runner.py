@@ -185,9 +185,11 @@ async def _one_prompt(c: Client, scene_id: str, p: DemoPrompt, table: dict | Non
     r = await _call(c, "render_snapshots", {"animation_id": anim, "views": p.views, "size": 224,
                                             **({"times": p.times} if p.times else {})})
     res.sheet = _save_image(r, out_dir / f"{p.key}_hypotheses.jpg")
+    in_frame = _json(r).get("in_frame") or {}
     step("contact sheet")
     for name in p.hypotheses:
-        score, critique = judge(p.key, diagnostics[name], facts)
+        shown = [v for label, v in in_frame.items() if label.split(" ")[0] == name]
+        score, critique = judge(p.key, diagnostics[name], facts, min(shown) if shown else None)
         res.scores[name], res.critiques[name] = score, critique
         ranking = _json(await _call(c, "score", {"animation_id": anim, "hypothesis": name, "score": score,
                                                  "critique": critique}))

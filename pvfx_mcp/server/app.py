@@ -339,7 +339,9 @@ def build_server(studio_factory) -> MCPServer:
     ) -> ImageResult:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
         sheet (JPEG, rows = hypothesis x view, columns = time). Each view frames where the object goes over the
-        whole clip, the same for every cell of a row. Look at it, then score each hypothesis."""
+        whole clip, the same for every cell of a row; `in_frame` says, per hypothesis, the worst share of what
+        moves that is inside the cells (under 1: part of it leaves the frame). Look at it, then score each
+        hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,

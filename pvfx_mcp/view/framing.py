@@ -64,6 +64,20 @@ def motion_bounds(rest: np.ndarray, moved: list[np.ndarray], q: float = MOTION_Q
     return lo, hi
 
 
+def in_frame_share(points: np.ndarray, cam: Camera, limit: int = BOUNDS_SAMPLE) -> float:
+    """Share of (a sample of) ``points`` in front of ``cam`` and inside its image: 1.0 = all in view."""
+    pts = _sample(np.asarray(points, np.float64), limit)
+    if not len(pts):
+        return 1.0
+    c = pts @ cam.viewmat[:3, :3].T + cam.viewmat[:3, 3]
+    z = c[:, 2]
+    front = z > 1e-6
+    zs = np.where(front, z, 1.0)
+    u, v = cam.fx * c[:, 0] / zs + cam.cx, cam.fy * c[:, 1] / zs + cam.cy
+    inside = front & (u >= 0) & (u <= cam.width) & (v >= 0) & (v <= cam.height)
+    return float(inside.mean())
+
+
 def framing_margin(margin: float | None = None, zoom: float | None = None) -> float:
     """The camera's margin factor from a user's ``margin`` (room around what is framed, as a fraction of it;
     default 0.2) and ``zoom`` (> 1 closer, < 1 farther)."""

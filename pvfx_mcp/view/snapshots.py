@@ -213,6 +213,19 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
                            views, size, progress, should_stop, lod, margin)
 
 
+def in_frame_facts(evaluated, cameras: dict) -> dict:
+    """Per hypothesis, the worst share over the shown times and views of what moves (or is added) that is
+    inside the image: a subject that leaves the frame reads as such, not only in the picture."""
+    from .framing import in_frame_share
+
+    out = {}
+    for label, ev in evaluated:
+        shares = [in_frame_share(m, cam) for m in ev.moved_points for cam in cameras.values() if len(m)]
+        if shares:
+            out[label] = round(min(shares), 3)
+    return out
+
+
 def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times: Sequence[float],
                     views: Sequence[str], size: int, progress: Progress = _no_progress,
                     should_stop: ShouldStop = _never, lod: bool = True,
@@ -266,6 +279,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                         else sv.image(cam, layers)
                 done += 1
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
+    facts["in_frame"] = in_frame_facts(evaluated, cameras)
     if plan is not None:
         facts["simplified"] = plan.report()
     elif lod and scene.cloud.n >= lod_mod.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
