@@ -270,8 +270,8 @@ def particle_sizes(t, ctx):
 ```
 Debris that lands (in centers(), on the selection's own Gaussians): `v0 = (xyz - ctx.center) * 3.0 +
 [0, 0, 1.5]`, then `return ballistic(t, xyz, v0, ctx, t0=1.0, restitution=0.45)`. An emitter runs as its
-own track (kind `emitter`, its selection the source); the `particles` prompt has worked programs (smoke,
-sparks, fire, snow, an explosion's debris and smoke cloud).
+own track (kind `emitter`, its selection the source); propose_phases with `track_kind="emitter"` returns
+worked programs (smoke, sparks, fire, snow, an explosion's debris and smoke cloud), also the `particles` prompt.
 """
 
 

@@ -110,6 +110,10 @@ class AnimationOps:
             if reselect is not None:
                 out["selection_change"] = (f"the animation still moves {anim.selection_id}; it moves {reselect.id} "
                                            "once you call again with `phases` (and this selection_id)")
+            if animation_id is None and track_kind == "emitter":  # what the emitter's code will look like
+                out["particles"] = prompts.load("particles")
+            if animation_id is not None and background is not None:  # a setting: no new plan needed
+                out["background"] = self.set_background(animation_id, background, owner)
             return out
         if duration is None:
             duration = anim.duration if animation_id is not None else 4.0

@@ -46,3 +46,25 @@ def test_the_support_matches_the_scene_without_the_object(name):
     if name == "bulldozer":  # without the background track its shadow stays painted on the table
         left = measure(name, size=256, background="off")
         assert left["mean_de2000"] > 3.0 or left["largest_cluster_px"] > 10, left
+
+
+def test_background_off_without_phases_turns_the_track_off(tmp_path):
+    """propose_phases(animation_id, background='off') with no phases is a setting: it is applied and said."""
+    from pvfx_mcp.studio import Studio
+    from pvfx_mcp.workspace import AllowedRoots, Workspace
+
+    st = Studio(Workspace(tmp_path / "ws"), policy=AllowedRoots.of([tmp_path]))
+    try:
+        scene_id = st.load_scene("tabletop", overview=False)[0]["scene_id"]
+        sel = st.select(scene_id, label="ball", preview=False)[0]["selection_id"]
+        anim = st.propose_phases(scene_id, "the ball leaves", duration=4.0, selection_id=sel,
+                                 phases=[{"title": "away", "start": 0.0, "end": 4.0}])["animation_id"]
+        st.set_field(anim, "def centers(t, xyz, ctx):\n    out = xyz.copy()\n    out[:, 2] += 0.3 * t\n"
+                           "    return out\n")
+        generated = [t for t in st.animation(anim).tracks if t.kind == "generated"]
+        assert generated and generated[0].params.get("enabled", True)
+        out = st.propose_phases(None, "", animation_id=anim, background="off")
+        assert out["background"] == "background completion off"
+        assert not next(t for t in st.animation(anim).tracks if t.kind == "generated").params["enabled"]
+    finally:
+        st.close()
