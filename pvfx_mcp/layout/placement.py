@@ -164,8 +164,10 @@ def place(layout: SceneLayout, entities: list[Entity], obj: Entity, relation: st
     if rel != "at_edge" and target is None:
         raise InvalidArgument(f"relation {rel!r} needs a target (what to put the {obj.name} {rel.replace('_', ' ')})")
     if target is not None and (target.mask & obj.mask).any():
-        raise InvalidArgument(f"{obj.name!r} and {target.name!r} share Gaussians: pick a target that is not "
-                              "part of the object")
+        shared = int((target.mask & obj.mask).sum())
+        raise InvalidArgument(f"{obj.name!r} and {target.name!r} share {shared:,} Gaussians: pick a target that is "
+                              f"not part of the object, or take the object out of it first (select_gaussians with "
+                              f"op='subtract', base=the {target.name} selection, selection=the {obj.name} one)")
     if obj.kind == "support":
         raise InvalidArgument(f"{obj.name!r} is a support surface (a floor or table top); place the objects on it")
     grid = layout.grid
