@@ -601,8 +601,9 @@ class AnimationOps:
 
 
 def _track_plan(plan, start: float, end: float):
-    """The plan's phases on a track's own clock (shifted by its start, cut to its window; the constraints
-    stay the first track's), or None when no phase falls in the window."""
+    """The plan's phases on a track's own clock (shifted by its start, cut to its window), or None when no
+    phase falls in the window. Of the constraints, the floor ones without a time window hold for every track
+    (nothing goes below the support under it); the others are the first track's."""
     if plan is None:
         return None
     from pvfx_mcp.animation.model import Plan
@@ -614,7 +615,8 @@ def _track_plan(plan, start: float, end: float):
             phases.append(p.model_copy(update={"start": round(a, 6), "end": round(b, 6)}))
     if not phases:
         return None
-    return Plan(description=plan.description, duration=round(end - start, 6), phases=phases)
+    floors = [c for c in plan.constraints if c.kind == "floor" and c.start is None and c.end is None]
+    return Plan(description=plan.description, duration=round(end - start, 6), phases=phases, constraints=floors)
 
 
 def _per_track(anim: Animation, ver) -> dict:
