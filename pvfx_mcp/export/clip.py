@@ -85,13 +85,18 @@ def make_clip(tracks: Sequence[TrackPart], times: Sequence[float], duration: flo
 def timeline_of(scene, tracks: Sequence[TrackPart], seed: int, executor, faithful: bool = True,
                 extras: dict | None = None):
     """The ``Timeline`` of these tracks over ``scene``, its field code run in ``executor``."""
+    from pvfx_mcp.animation.model import evaluation_order
     from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source
 
-    sources = [build_source(TrackEnv(track=p.track, code=p.code, cloud=scene.cloud, source=p.source,
-                                     executor=executor, window=p.window, seed=seed, faithful=faithful,
-                                     ctx_extra=dict(p.ctx_extra or {}), extras=dict(extras or {"rests": {}})))
-               for p in tracks]
-    return Timeline(scene.cloud, sources)
+    parts = {p.track.id: p for p in tracks}
+    built: dict = {}
+    for t in evaluation_order([p.track for p in tracks]):  # a track after those it reads (the background
+        p = parts[t.id]                                      # track is built from the object's source)
+        more = {**(extras or {"rests": {}}), "read_sources": {r: built[r] for r in t.reads if r in built}}
+        built[t.id] = build_source(TrackEnv(track=p.track, code=p.code, cloud=scene.cloud, source=p.source,
+                                            executor=executor, window=p.window, seed=seed, faithful=faithful,
+                                            ctx_extra=dict(p.ctx_extra or {}), extras=more))
+    return Timeline(scene.cloud, [built[p.track.id] for p in tracks])
 
 
 def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: int | None = None,
