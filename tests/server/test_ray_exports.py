@@ -45,6 +45,16 @@ async def _export(c, anim, **kw):
     return st, seen
 
 
+async def _on_ray_then_in_process(c, studio, anim, **kw):
+    """The same export on Ray and then in-process (the studio's Ray path turned off): both decoded videos."""
+    on_ray, _ = await _export(c, anim, **kw)
+    assert on_ray["state"] == "done" and on_ray["result"]["rendered_on"].startswith("ray"), on_ray
+    studio.ray_frames = None
+    here, _ = await _export(c, anim, **kw)
+    assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
+    return iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+
+
 @pytest.mark.anyio
 async def test_export_on_ray_is_the_in_process_video(ray_server):
     server, studios = ray_server
@@ -163,12 +173,7 @@ async def test_two_tracks_reading_each_other_export_the_same_on_ray(ray_server, 
             r = await c.call_tool("set_field", {"animation_id": anim, "code": code, "track": track})
             assert not r.is_error, r.content[0].text
         kw = {"format": "mp4", "fps": 2, "width": 128, "height": 96}
-        on_ray, _ = await _export(c, anim, **kw)
-        assert on_ray["state"] == "done" and on_ray["result"]["rendered_on"].startswith("ray"), on_ray
-        studios[0].ray_frames = None
-        here, _ = await _export(c, anim, **kw)
-        assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
-    a, b = iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+        a, b = await _on_ray_then_in_process(c, studios[0], anim, **kw)
     assert a.shape == b.shape == (9, 96, 128, 3) and np.array_equal(a, b)
     assert np.abs(a[-1].astype(int) - a[0]).mean() > 1  # the ball rolled and the mug tipped
     from PIL import Image
@@ -199,12 +204,7 @@ async def test_particles_and_several_tracks_export_the_same_on_ray(ray_server, t
             r = await c.call_tool("set_field", {"animation_id": anim, "code": code, **({"track": track} if track else {})})
             assert not r.is_error, r.content[0].text
         kw = {"format": "mp4", "fps": 2, "width": 128, "height": 96, "camera": "orbit"}
-        on_ray, _ = await _export(c, anim, **kw)
-        assert on_ray["state"] == "done" and on_ray["result"]["rendered_on"].startswith("ray"), on_ray
-        studios[0].ray_frames = None
-        here, _ = await _export(c, anim, **kw)
-        assert here["state"] == "done" and here["result"]["rendered_on"] == "in-process"
-    a, b = iio.imread(on_ray["result"]["files"][0]), iio.imread(here["result"]["files"][0])
+        a, b = await _on_ray_then_in_process(c, studios[0], anim, **kw)
     assert a.shape == b.shape == (9, 96, 128, 3) and np.array_equal(a, b)
     from PIL import Image
 
