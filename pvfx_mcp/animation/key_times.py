@@ -35,14 +35,6 @@ def _states(s: FieldSamples) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate(rest, axis=1).reshape(-1).astype(np.float64))
 
 
-def change_from_rest(s: FieldSamples) -> np.ndarray:
-    """(T,) how far each sampled state is from rest (mean over points and attributes)."""
-    if not len(s.times) or not len(s.rest_xyz):
-        return np.zeros(len(s.times))
-    states, rest = _states(s)
-    return np.abs(states - rest[None]).mean(axis=1)
-
-
 def key_times(s: FieldSamples, phases=(), count: int = DEFAULT_COUNT) -> list[float]:
     """Up to ``count`` sample times, most informative first (see module doc)."""
     T = len(s.times)

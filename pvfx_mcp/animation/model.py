@@ -15,7 +15,7 @@ import ast
 import difflib
 import re
 from datetime import datetime, timezone
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Union, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -397,7 +397,7 @@ def defined_functions(code: str) -> list[str]:
 
 
 TrackKind = Literal["selection", "emitter", "generated"]
-TRACK_KINDS = ("selection", "emitter", "generated")
+TRACK_KINDS: tuple[str, ...] = get_args(TrackKind)
 MAX_TRACKS = 8
 FIRST_TRACK = "main"  # the id of the one track an animation made before tracks (or without a name) has
 
@@ -541,10 +541,6 @@ class Animation(_Model):
         return self
 
     # ---- tracks
-    @property
-    def first_track(self) -> Track:
-        return self.tracks[0]
-
     @property
     def selection_id(self) -> str | None:
         """The first selection track's selection (what single-object animations animate)."""

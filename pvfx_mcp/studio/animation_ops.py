@@ -18,6 +18,7 @@ from pvfx_mcp.executor.contract import CONTRACT_MARKDOWN, DEFAULT_CALL_BUDGET_S
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, Progress, nop_progress, units_for
 from pvfx_mcp.studio.facts import r, selection_facts
+from pvfx_mcp.studio.track_ops import check_kind, new_track
 
 MAX_HYPOTHESES = 8
 BACKGROUND_TRACK = "background"  # the generated track that fills what a leaving object uncovers
@@ -644,25 +645,15 @@ def _readers_of(anim: Animation, track_id: str) -> set[str]:
 
 
 def _first_track(track: str | None, selection_id: str, count: int):
-    from pvfx_mcp.animation.model import FIRST_TRACK, Track
+    from pvfx_mcp.animation.model import FIRST_TRACK
 
-    try:
-        return Track(id=track or FIRST_TRACK, kind="selection", selection_id=selection_id, selection_count=count)
-    except ValueError as e:
-        raise InvalidArgument(f"invalid track: {e}") from None
+    return new_track(id=track or FIRST_TRACK, kind="selection", selection_id=selection_id, selection_count=count)
 
 
 def _added_track(track_id: str, kind: str, selection_id: str, count: int, start, after, duration, reads):
-    from pvfx_mcp.animation.model import Track
-    from pvfx_mcp.animation.timeline import kind_available
-
-    if kind not in ("emitter", "generated") or not kind_available(kind):
-        raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
-    try:
-        return Track(id=track_id, kind=kind, selection_id=selection_id, selection_count=count, start=start or 0.0,
+    check_kind(kind)
+    return new_track(id=track_id, kind=kind, selection_id=selection_id, selection_count=count, start=start or 0.0,
                      after=after or None, duration=duration, reads=list(reads or []))
-    except ValueError as e:
-        raise InvalidArgument(f"invalid track: {e}") from None
 
 
 def _with_plan(anim: Animation, plan) -> Animation:

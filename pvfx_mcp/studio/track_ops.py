@@ -6,10 +6,25 @@ from __future__ import annotations
 import numpy as np
 
 from pvfx_mcp.animation import Animation
-from pvfx_mcp.animation.model import Track, Version, evaluation_order
+from pvfx_mcp.animation.model import TRACK_KINDS, Track, Version, evaluation_order
 from pvfx_mcp.animation.timeline import Timeline, TrackEnv, build_source, cross_track_ctx, kind_available
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.studio.entries import LOCAL_OWNER
+
+
+def check_kind(kind: str) -> None:
+    if kind not in TRACK_KINDS:
+        raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
+    if not kind_available(kind):
+        raise InvalidArgument(f"{kind} tracks are not available in this pvfx yet; use a selection track")
+
+
+def new_track(**fields) -> Track:
+    """A ``Track`` from its fields; what pydantic refuses is an InvalidArgument."""
+    try:
+        return Track(**fields)
+    except ValueError as e:  # pydantic's ValidationError is a ValueError
+        raise InvalidArgument(f"invalid track: {e}") from None
 
 
 class TrackOps:
@@ -48,10 +63,7 @@ class TrackOps:
         selection, bad timing."""
         anim = self.animation(animation_id, owner)
         existing = next((t for t in anim.tracks if t.id == track_id), None)
-        if kind not in ("selection", "emitter", "generated"):
-            raise InvalidArgument(f"track kind {kind!r}: use selection, emitter or generated")
-        if not kind_available(kind):
-            raise InvalidArgument(f"{kind} tracks are not available in this pvfx yet; use a selection track")
+        check_kind(kind)
         if existing is not None and existing.kind != kind:
             raise InvalidArgument(f"track {track_id!r} is a {existing.kind} track; give a new id for a {kind} track")
         sel_id = selection_id if selection_id is not None else (existing.selection_id if existing else None)
@@ -73,10 +85,7 @@ class TrackOps:
                       params=params if params is not None else (existing.params if existing else {}))
         if fields["after"] == "":
             fields["after"] = None
-        try:
-            track = Track(**fields)
-        except ValueError as e:  # pydantic's ValidationError is a ValueError
-            raise InvalidArgument(f"invalid track: {e}") from None
+        track = new_track(**fields)
         if index is not None:
             self.check_track_overlap(anim, track, index, owner)
 
