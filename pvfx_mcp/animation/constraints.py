@@ -79,7 +79,7 @@ def _series_result(c, description, samples: FieldSamples, idx, values, limit, un
     )
 
 
-def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z, context=None):
+def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z, context=None, support_heights=None):
     tol = c.tolerance if c.tolerance is not None else FLOOR_TOL_REL * s.scale
     idx = s.in_window(*c.window(s.duration))
     smap = getattr(context, "support_map", None) if c.height is None else None
@@ -87,7 +87,8 @@ def _check_floor(c: FloorConstraint, s: FieldSamples, floor_z, context=None):
         # the real support under each point (table top, floor...), not one height for the whole scene
         from .contact import support_series
 
-        heights = support_series(s.centers, s.rest_xyz, smap, tol)[idx]
+        known = support_heights is not None and c.tolerance is None  # computed with this very tolerance
+        heights = (support_heights if known else support_series(s.centers, s.rest_xyz, smap, tol))[idx]
         z = s.centers[idx, :, 2]
         share = (z < heights - tol).mean(axis=1)
         r = _series_result(c, c.describe(), s, idx, share, c.max_share, "share",
@@ -294,13 +295,15 @@ _SCENE_CHECKS = {"stays_on": _check_stays_on, "no_overlap": _check_no_overlap}
 
 
 def check_constraints(constraints, samples: FieldSamples, floor_z: float | None = None,
-                      context=None) -> list[ConstraintResult]:
+                      context=None, support_heights=None) -> list[ConstraintResult]:
     """One result per constraint. ``floor_z``: the scene's support height for floor constraints without one;
-    ``context``: the scene's layout for the constraints that name other things (see the module doc)."""
+    ``context``: the scene's layout for the constraints that name other things (see the module doc);
+    ``support_heights``: the support under each point at each sample at the default floor tolerance, where
+    the caller already has it."""
     out = []
     for c in constraints:
         if c.kind == "floor":
-            out.append(_check_floor(c, samples, floor_z, context))
+            out.append(_check_floor(c, samples, floor_z, context, support_heights))
         elif c.kind in _SCENE_CHECKS:
             out.append(_SCENE_CHECKS[c.kind](c, samples, context))
         else:

@@ -29,13 +29,16 @@ def support_series(centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: f
     return out
 
 
-def contact_report(times, centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: float) -> dict:
+def contact_report(times, centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: float,
+                   heights: np.ndarray | None = None) -> dict:
     """How much of the selection (or of the live particles) is below the support under it, per sampled
-    time: the worst share, when, how deep, and where (the support and the xy box of those points)."""
+    time: the worst share, when, how deep, and where (the support and the xy box of those points).
+    ``heights``: ``support_series`` of these inputs, where the caller already has it."""
     centers = np.asarray(centers, np.float64)
     if smap is None or centers.size == 0:
         return {"checked": False, "why": "no supports found in this scene" if smap is None else "no points"}
-    heights = support_series(centers, rest_xyz, smap, tolerance)
+    if heights is None:
+        heights = support_series(centers, rest_xyz, smap, tolerance)
     depth = heights - centers[:, :, 2]
     below = depth > tolerance
     share = below.mean(axis=1)
@@ -60,8 +63,8 @@ def contact_line(report: dict, unit: str = "units") -> str:
     if report["below_share_max"] <= 0:
         return f"contact: nothing passes through a support ({', '.join(report['supports'])})"
     where = report.get("where", {})
-    return (f"contact: {report['below_share_max']:.1%} of the points below the support under them at "
-            f"t={report['worst_time']:.2f} s (under {where.get('support', '?')}, xy {where.get('xy_min')} to "
+    return (f"contact: {report['below_share_max']:.1%} of the {report.get('of', 'points')} below the support "
+            f"under them at t={report['worst_time']:.2f} s (under {where.get('support', '?')}, xy {where.get('xy_min')} to "
             f"{where.get('xy_max')}; deepest {report['deepest']:.4g} {unit}); {report['below_share_end']:.1%} at the end")
 
 

@@ -219,24 +219,24 @@ def summarise_samples(s: FieldSamples, plan=None, floor_z: float | None = None, 
     floor = float(floor_z) if floor_z is not None else (float(s.rest_xyz[:, 2].min()) if len(s.rest_xyz) else 0.0)
     tol = FLOOR_TOL_REL * s.scale
     smap = getattr(context, "support_map", None)
-    under = floor
+    under, heights = floor, None
     if smap is not None and len(s.times) and s.centers.size:  # "below floor" = below the support under each point
         from .contact import support_series
 
-        under = support_series(s.centers, s.rest_xyz, smap, tol)
+        under = heights = support_series(s.centers, s.rest_xyz, smap, tol)  # shared by the checks below
     phases = []
     if plan is not None:
         for i, p in enumerate(plan.phases, 1):
             phases.append({"index": i, "start": p.start, "end": p.end, "title": p.title,
                            **window_stats(s, s.in_window(p.start, p.end), under, tol)})
     overall = window_stats(s, np.arange(len(s.times)), under, tol)
-    results = (check_constraints(plan.constraints, s, floor_z=floor_z, context=context)
+    results = (check_constraints(plan.constraints, s, floor_z=floor_z, context=context, support_heights=heights)
                if plan is not None and len(s.times) else [])
     contact = {}
     if smap is not None and "centers" in s.changed and len(s.times):
         from .contact import contact_report
 
-        contact = contact_report(s.times, s.centers, s.rest_xyz, smap, tol)
+        contact = contact_report(s.times, s.centers, s.rest_xyz, smap, tol, heights=heights)
     return Diagnostics(
         duration=s.duration, n_points=len(s.rest_xyz), n_selected=len(s.rest_xyz) if n_selected is None else n_selected,
         floor_z=floor, changed=s.changed, overall=overall, phases=phases, constraints=results, flicker=flicker or {},

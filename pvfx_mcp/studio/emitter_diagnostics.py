@@ -38,8 +38,9 @@ def diagnose_emitter(studio, anim, track, program, owner: str, ctx_extra: dict |
     contact = particle_contact(done, frames, smap, CONTACT_TOL_OF_DIAGONAL * scene_diagonal(scene.cloud))
     lines = [f"track {track.id!r} (emitter, {start:g}-{end:g} s on the shared clock, its own t 0-{duration:g} s): "
              f"{program.particles:,} particles from {len(xyz):,} source points", stats_line(stats)]
-    if contact_line(contact):
-        lines.append(contact_line(contact).replace("of the points", "of the live particles"))
+    line = contact_line(contact)
+    if line:
+        lines.append(line)
     if skipped:
         lines.append(f"PARTIAL: the field-time budget ran out; {len(skipped)} of {len(times)} sample times not evaluated")
     out = {"ok": (contact.get("below_share_max", 0.0) == 0.0) if contact.get("checked") else None,

@@ -30,7 +30,8 @@ class ExportOps:
         envs: dict = {}
         timeline = self.timeline(anim, ver, owner, envs=envs)  # compiles every track's code: a bad one fails here
         scene = self.scene(anim.scene_id, owner)
-        selections = {t.id: idx for t in anim.tracks if (idx := self.track_index(anim, t, owner)) is not None}
+        # each track's selection, as timeline() resolved it
+        selections = {t.id: envs[t.id].source for t in anim.tracks if envs[t.id].source is not None}
         out_dir = self.workspace.export_dir() / f"{animation_id}_{hyp.name}_v{ver.number}"
         job = exports.make_job(self, anim, hyp.name, ver.number, timeline, scene, format=format, fps=fps,
                                width=width, height=height, camera=camera, view=view, out_dir=out_dir,

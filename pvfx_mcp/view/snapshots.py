@@ -265,13 +265,13 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
             if lod and single and plan is None and not done:  # checked on the first frame in every view
                 plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
                                                probe=layers[0])
+            simplified = isinstance(plan, lod_mod.LodPlan) and single and \
+                np.array_equal(ev.single_rest.idx, plan.rest.idx)
             for k, v in enumerate(views):
                 if should_stop():
                     raise RenderCancelled(f"cancelled after {done} of {total} cells")
                 progress(done, total, f"{label} {v} t={times[j]:g}s")
                 cam = cameras[v]
-                simplified = isinstance(plan, lod_mod.LodPlan) and single and \
-                    np.array_equal(ev.single_rest.idx, plan.rest.idx)
                 if first is not None and done < len(views) and len(layers) == 1:
                     cells[(label, v, j)] = first[k]  # the check's full render of this very cell
                 else:
