@@ -97,8 +97,11 @@ def _per_sample_s(ex, prog) -> float:
 
 def test_a_call_stops_at_its_budget_with_the_partial_result(pool):
     xyz, rgb, alpha = _points()
-    times = [0.5 * i for i in range(9)]
-    budget = max(0.5, 3.5 * _per_sample_s(pool, SLOW))  # room for about three of the nine samples
+    per_sample = _per_sample_s(pool, SLOW)
+    budget = max(0.5, 3.5 * per_sample)  # room for about three samples (more where a sample is quick)
+    # asks for five budgets' worth, so the call cannot finish inside its budget even if the machine
+    # gets several times quicker between the probe and the call (a fixed count did, on a quiet CI machine)
+    times = [0.5 * i for i in range(max(9, int(5 * budget / per_sample) + 1))]
     with pool.scope("budget-test", budget_s=budget) as scope:
         t0 = time.monotonic()
         with pytest.raises(FieldBudgetExceeded) as info:
