@@ -25,22 +25,21 @@ import warnings
 import torch
 import torch.nn.functional as F
 
-from .binning import TILE, Bins
+from .binning import Bins
 
 T_EPS = 1e-4
 MIN_ALPHA = 1.0 / 255.0
 LOG_MAX_ALPHA = math.log(0.99)
-PIX = TILE * TILE
 # Target number of (Gaussian, pixel) evaluations per kernel call.
 _GROUP_EVALS = 1 << 20
 # Chunk length per round: short first (most tiles stop early), longer later.
 _K_SCHEDULE = (16, 32, 64, 128)
 
 
-def _pixel_features(device) -> torch.Tensor:
-    i = torch.arange(PIX, device=device)
-    u = (i % TILE).float() + 0.5 - TILE / 2
-    v = (i // TILE).float() + 0.5 - TILE / 2
+def _pixel_features(device, tile: int) -> torch.Tensor:
+    i = torch.arange(tile * tile, device=device)
+    u = (i % tile).float() + 0.5 - tile / 2
+    v = (i // tile).float() + 0.5 - tile / 2
     return torch.stack([u * u, u * v, v * v, u, v, torch.ones_like(u)])  # (6, PIX)
 
 
@@ -112,19 +111,21 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     """
     device = means2d.device
     n_tiles = bins.tiles_x * bins.tiles_y
-    feats = _pixel_features(device).T.contiguous()  # (PIX, 6)
-    trans = torch.ones(n_tiles, PIX, device=device)
-    done = torch.zeros(n_tiles, PIX, dtype=torch.bool, device=device)
-    acc = torch.zeros(n_tiles, PIX, 5, device=device)  # rgb, depth, and an unused weight sum (contiguous adds)
-    best_w = torch.zeros(n_tiles, PIX, device=device)
-    best_id = torch.full((n_tiles, PIX), -1, dtype=torch.long, device=device)
+    tile = bins.tile
+    pix = tile * tile
+    feats = _pixel_features(device, tile).T.contiguous()  # (pix, 6)
+    trans = torch.ones(n_tiles, pix, device=device)
+    done = torch.zeros(n_tiles, pix, dtype=torch.bool, device=device)
+    acc = torch.zeros(n_tiles, pix, 5, device=device)  # rgb, depth, and an unused weight sum (contiguous adds)
+    best_w = torch.zeros(n_tiles, pix, device=device)
+    best_id = torch.full((n_tiles, pix), -1, dtype=torch.long, device=device)
 
     # Pixels beyond the image edge count as done so edge tiles can finish.
     tile_ids = torch.arange(n_tiles, device=device)
     tx_all, ty_all = tile_ids % bins.tiles_x, tile_ids // bins.tiles_x
-    pu = torch.arange(PIX, device=device) % TILE
-    pv = torch.arange(PIX, device=device) // TILE
-    done |= (tx_all[:, None] * TILE + pu[None] >= width) | (ty_all[:, None] * TILE + pv[None] >= height)
+    pu = torch.arange(pix, device=device) % tile
+    pv = torch.arange(pix, device=device) // tile
+    done |= (tx_all[:, None] * tile + pu[None] >= width) | (ty_all[:, None] * tile + pv[None] >= height)
 
     # Per-Gaussian rows, gathered per chunk through pair_gauss: colour + depth + 1 (col5) and
     # mean / conic / log-opacity (geo). Gathering per chunk touches only the pairs composited before
@@ -139,7 +140,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     rnd = 0
     while active.numel():
         k = _K_SCHEDULE[min(rnd, len(_K_SCHEDULE) - 1)]
-        group = max(1, _GROUP_EVALS // (k * PIX))
+        group = max(1, _GROUP_EVALS // (k * pix))
         ar = torch.arange(k, device=device)
         for g0 in range(0, active.numel(), group):
             tiles = active[g0:g0 + group]
@@ -154,8 +155,8 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             rows = pg.index_select(0, idx.reshape(-1))
             gg = geo_g.index_select(0, rows).view(*idx.shape, 6)  # (G, K, 6); index_select: ~5x faster than [idx]
             # Gaussian offsets from the tile centre; the constant term in float64 (it cancels).
-            cx = ((tiles_k % bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
-            cy = ((tiles_k // bins.tiles_x) * TILE + TILE / 2).to(gg.dtype)
+            cx = ((tiles_k % bins.tiles_x) * tile + tile / 2).to(gg.dtype)
+            cy = ((tiles_k // bins.tiles_x) * tile + tile / 2).to(gg.dtype)
             dx = gg[..., 0] - cx[:, None]
             dy = gg[..., 1] - cy[:, None]
             a, b, c = gg[..., 2], gg[..., 3], gg[..., 4]
@@ -179,7 +180,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
                 idx = idx[:n_g]
             # Tiles of a group are distinct: index_add_/index_copy_ (advanced-index writes are ~5x slower);
             # on 2-D views, where index_add_ takes a fast path (3-D ones fall back to a scatter).
-            acc.view(n_tiles, PIX * 5).index_add_(0, tiles, sums.reshape(n_g, PIX * 5))
+            acc.view(n_tiles, pix * 5).index_add_(0, tiles, sums.reshape(n_g, pix * 5))
             # Done pixels had t_in = 0 and get no weight: their stored T is kept.
             trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[..., 4]).clamp_min(0.0)))
             done.index_copy_(0, tiles, d_old | stopped)
@@ -197,8 +198,8 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
 
     def to_image(x):
         shape = x.shape[2:]
-        x = x.reshape(bins.tiles_y, bins.tiles_x, TILE, TILE, *shape).transpose(1, 2)
-        return x.reshape(bins.tiles_y * TILE, bins.tiles_x * TILE, *shape)[:height, :width]
+        x = x.reshape(bins.tiles_y, bins.tiles_x, tile, tile, *shape).transpose(1, 2)
+        return x.reshape(bins.tiles_y * tile, bins.tiles_x * tile, *shape)[:height, :width]
 
     acc_img = to_image(acc)
     return acc_img[..., :3], to_image(trans), acc_img[..., 3], to_image(best_id)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .binning import TILE, Bins, bin_splats
+from .binning import Bins, bin_splats, tile_grid
 from .camera import Camera
 from .composite import composite
 from .render import RenderOutput, composite_splats, finish
@@ -41,6 +41,7 @@ class StaticPass:
     depth_sum: torch.Tensor  # (H, W)
     top_ids: torch.Tensor  # (H, W) caller ids, -1 where none
     has_top: bool
+    tile: int  # tile edge of the pair lists (a moving set is binned on the same grid)
 
     @property
     def width(self) -> int:
@@ -58,15 +59,17 @@ class StaticPass:
         return sum(t.numel() * t.element_size() for t in tensors)
 
 
-def _n_tiles(width: int, height: int) -> int:
-    return ((width + TILE - 1) // TILE) * ((height + TILE - 1) // TILE)
+def _n_tiles(width: int, height: int, tile: int) -> int:
+    tx, ty = tile_grid(width, height, tile)
+    return tx * ty
 
 
-def _lists(splats: Splats, width: int, height: int):
-    """(tile (M,) int32, splat (M,) int64) sorted by tile, front to back within."""
+def _lists(splats: Splats, width: int, height: int, tile: int | None = None):
+    """(tile (M,) int32, splat (M,) int64) sorted by tile, front to back within, and the tile edge
+    (``tile`` None: chosen for these splats)."""
     with stage("binning"):
-        bins = bin_splats(splats, width, height)
-        return bins.pair_tiles().int(), bins.pair_gauss
+        bins = bin_splats(splats, width, height, tile)
+        return bins.pair_tiles().int(), bins.pair_gauss, bins.tile
 
 
 def _ranges(bucket: torch.Tensor, n_buckets: int):
@@ -75,11 +78,10 @@ def _ranges(bucket: torch.Tensor, n_buckets: int):
     return end - counts, end
 
 
-def _composite(splats: Splats, bucket, splat, width, height, need_top):
-    tiles_x = (width + TILE - 1) // TILE
-    tiles_y = (height + TILE - 1) // TILE
+def _composite(splats: Splats, bucket, splat, width, height, need_top, tile: int):
+    tiles_x, tiles_y = tile_grid(width, height, tile)
     start, end = _ranges(bucket, tiles_x * tiles_y)
-    bins = Bins(tiles_x, tiles_y, splat.long(), start, end)
+    bins = Bins(tiles_x, tiles_y, splat.long(), start, end, tile)
     with stage("compositing"):
         return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
                          height, need_top=need_top)
@@ -94,11 +96,12 @@ def static_pass(g: GaussianInputs, camera: Camera, sh_dir_transform=None, ids: t
         splats = prepare(g, camera, sh_dir_transform)
         ids_all = ids.to(device) if ids is not None else torch.arange(g.n, device=device)
         splat_ids = ids_all.index_select(0, splats.index)
-        bucket, splat = _lists(splats, W, H)
-        start, end = _ranges(bucket, _n_tiles(W, H))
-        rgb, t_final, depth_sum, top = _composite(splats, bucket, splat, W, H, need_top)
+        bucket, splat, tile = _lists(splats, W, H)
+        start, end = _ranges(bucket, _n_tiles(W, H, tile))
+        rgb, t_final, depth_sum, top = _composite(splats, bucket, splat, W, H, need_top, tile)
         top_ids = torch.where(top >= 0, splat_ids[top.clamp_min(0)], -1) if splat_ids.numel() else top
-    return StaticPass(camera, splats, splat_ids, bucket, splat, start, end, rgb, t_final, depth_sum, top_ids, need_top)
+    return StaticPass(camera, splats, splat_ids, bucket, splat, start, end, rgb, t_final, depth_sum, top_ids, need_top,
+                      tile)
 
 
 def _expand_ranges(start: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
@@ -176,13 +179,13 @@ def render_over(static: StaticPass, moving, background=(0.0, 0.0, 0.0), sh_dir_t
         if static.splats.n == 0:  # everything moves: a plain render of the moving splats
             rgb, t_final, depth_sum, top = composite_splats(ms, W, H, need_top=need_top)
             return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
-        m_bucket, m_splat = _lists(ms, W, H)
+        m_bucket, m_splat, _ = _lists(ms, W, H, static.tile)
         if m_bucket.numel() == 0:
             return _finish_static(static, background)
         with stage("binning"):
             dirty, table, table_ids, bucket, splat = _merge(static, ms, m_ids, m_bucket, m_splat)
-        rgb, t_final, depth_sum, top = _composite(table, bucket, splat, W, H, need_top)
-        mask = _dirty_pixels(dirty, W, H)
+        rgb, t_final, depth_sum, top = _composite(table, bucket, splat, W, H, need_top, static.tile)
+        mask = _dirty_pixels(dirty, W, H, static.tile)
         rgb = torch.where(mask[..., None], rgb, static.rgb)
         t_final = torch.where(mask, t_final, static.t_final)
         depth_sum = torch.where(mask, depth_sum, static.depth_sum)
@@ -235,11 +238,10 @@ def _cat(*parts: Splats) -> Splats:
     return Splats(*(torch.cat([getattr(p, f) for p in parts]) for f in fields))
 
 
-def _dirty_pixels(dirty: torch.Tensor, width: int, height: int) -> torch.Tensor:
+def _dirty_pixels(dirty: torch.Tensor, width: int, height: int, tile: int) -> torch.Tensor:
     """(H, W) bool: the pixels of the recomposited tiles."""
-    tiles_x = (width + TILE - 1) // TILE
-    tiles_y = (height + TILE - 1) // TILE
+    tiles_x, tiles_y = tile_grid(width, height, tile)
     t = torch.zeros(tiles_x * tiles_y, dtype=torch.bool, device=dirty.device)
     t[dirty] = True
-    full = t.reshape(tiles_y, 1, tiles_x, 1).expand(tiles_y, TILE, tiles_x, TILE).reshape(tiles_y * TILE, tiles_x * TILE)
+    full = t.reshape(tiles_y, 1, tiles_x, 1).expand(tiles_y, tile, tiles_x, tile).reshape(tiles_y * tile, tiles_x * tile)
     return full[:height, :width]

@@ -17,7 +17,8 @@ except ImportError:
 from pvfx_mcp.renderer import Camera, look_at, orbit_camera, render, to_uint8
 from pvfx_mcp.renderer.projection import project, quat_scale_to_covar
 from pvfx_mcp.renderer.sh import sh_to_rgb
-from pvfx_mcp.renderer.binning import bin_gaussians
+from pvfx_mcp.renderer import binning
+from pvfx_mcp.renderer.binning import TILES, bin_gaussians, choose_tile
 
 SCENES = ["plant.ply", "academic_tarot_cards.ply", "extra/playbot_lod2.ply"]
 
@@ -103,8 +104,10 @@ def test_bad_shapes_raise():
 # --- brute-force oracle on real captures ---------------------------------------------------------------------
 
 @pytest.mark.shared_data
+@pytest.mark.parametrize("tile", TILES)
 @pytest.mark.parametrize("name", SCENES)
-def test_matches_brute_force_on_real_captures(scenes_dir, name):
+def test_matches_brute_force_on_real_captures(scenes_dir, name, tile, monkeypatch):
+    monkeypatch.setattr(binning, "choose_tile", lambda *a, **k: tile)  # each tile edge against the oracle
     cloud = _subset(_load(scenes_dir, name))
     cam = _test_camera(cloud, 30, 20, 64)
     bg = (0.3, 0.5, 0.7)
@@ -169,6 +172,15 @@ def test_projection_matches_gsplat(scenes_dir, name):
     binned = i[torch.unique(bins.pair_gauss)]
     assert bool((radii[binned] > 0).all(-1).all())
     assert binned.numel() > 0.3 * cloud.n
+
+
+def test_tile_edge_follows_the_splat_size():
+    """Sub-tile splats (a large scene at preview size) get 4-px tiles, big ones 8-px tiles."""
+    q_max = torch.full((1000,), 2.0 * math.log(255.0))
+    px = lambda edge: torch.full((1000, 3), (edge / 2) ** 2 / float(q_max[0])) * torch.tensor([1.0, 0.0, 1.0])  # noqa: E731
+    assert choose_tile(px(3.0), q_max) == 4
+    assert choose_tile(px(16.0), q_max) == 8
+    assert choose_tile(torch.zeros(0, 3), torch.zeros(0)) in TILES
 
 
 @pytest.mark.parametrize("degree", [0, 1, 2, 3])
