@@ -12,6 +12,9 @@ import os
 # do not. numpy's BLAS only ever sees tall, thin products here (N x 3 by 3 x 3), which one thread
 # does fastest: its spinning pool took a 113k x 3 product from 10 ms to 360 ms on a busy machine.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# One thread per torch op: renders run side by side on their own threads instead
+# (``pvfx_mcp.view.parallel``), which keeps the cores busier than splitting each small op.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 __version__ = "0.1.0"

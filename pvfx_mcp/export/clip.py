@@ -110,6 +110,7 @@ def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: in
     many chunks of one clip); the in-process export draws it once per job and keeps it out of the cache."""
     from pvfx_mcp.animation.apply import DEFAULT_BATCH
     from pvfx_mcp.view import view_for
+    from pvfx_mcp.view.parallel import render_each
     from pvfx_mcp.view.track_layers import timeline_layers
 
     tl = timeline if timeline is not None else timeline_of(scene, clip.tracks, clip.seed, executor)
@@ -121,8 +122,9 @@ def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: in
     for b in range(0, len(idx), step):
         chunk = idx[b:b + step]
         layers_at = timeline_layers(tl, [clip.times[i] for i in chunk])
-        for j, i in enumerate(chunk):
-            layers = layers_at.layers(j)
-            if fixed and static is None:  # every frame hides the same Gaussians (each track's, always)
-                static = sv.static_pass(clip.cameras[0], sv.hidden(layers), cache=static_cache)
-            yield sv.image(clip.cameras[i], layers, static=static if fixed else None, cache=False)
+        frames = [(i, layers_at.layers(j)) for j, i in enumerate(chunk)]
+        if fixed and static is None:  # every frame hides the same Gaussians (each track's, always)
+            static = sv.static_pass(clip.cameras[0], sv.hidden(frames[0][1]), cache=static_cache)
+        # the chunk's frames side by side (one render thread per core), yielded in order
+        yield from render_each(lambda f: sv.image(clip.cameras[f[0]], f[1], static=static if fixed else None,
+                                                  cache=False), frames)

@@ -92,6 +92,7 @@ def render_chunk(scene, clip, indices, *, encoding: str, threads: int, timeout_s
     from pvfx_mcp.renderer.splats import use_device
 
     t0 = time.perf_counter()
+    os.environ["PVFX_RENDER_THREADS"] = "1"  # the task's frames one after another, on its own threads
     torch.set_num_threads(max(1, int(threads)))
     dev = device or render_device()
     try:

@@ -35,6 +35,7 @@ from pvfx_mcp.scene.model import GaussianCloud
 
 from .canvas import SceneView
 from .layer import Layer, _rest_factors
+from .parallel import render_each
 
 MIN_GAUSSIANS = 400_000  # smaller scenes draw every Gaussian
 MIN_PSNR_DB = 35.0
@@ -299,7 +300,7 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
     from .layer import moved_layer
 
     layer = probe if probe is not None else moved_layer(rest, {}, None)
-    fulls = [sv.image(cam, [layer]) for cam in cameras]
+    fulls = render_each(lambda cam: sv.image(cam, [layer]), cameras)
     chosen, tried = None, []
     for level in LEVELS:
         plan = LodPlan(sv, rest, level * q, level)
@@ -307,7 +308,8 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
             tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
             break  # finer levels keep even more
         with stage("lod"):
-            db = min(_psnr(plan.image(cam, layer), full) for cam, full in zip(cameras, fulls))
+            db = min(_psnr(img, full) for img, full in zip(render_each(lambda cam: plan.image(cam, layer), cameras),
+                                                            fulls))
         tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
         if db >= MIN_PSNR_DB:
             cam = cameras[0]

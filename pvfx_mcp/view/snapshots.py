@@ -26,6 +26,7 @@ from . import lod as lod_mod
 from .canvas import BACKGROUND, view_for
 from .framing import FRAME_MARGIN, motion_bounds, robust_bounds, view_camera
 from .layer import moved_layer
+from .parallel import render_each
 from .sheet import SheetMap, view_sheet
 from .words import view_caption
 
@@ -70,7 +71,7 @@ def scene_overview(scene: Scene, size: int = 320, views: Sequence[str] = ("front
     with stage("framing"):
         lo, hi = robust_bounds(scene.cloud.means)
         cams = [view_camera(v, lo, hi, size) for v in views]
-    images = [sv.image(c) for c in cams]
+    images = render_each(sv.image, cams)
     return _sheet(images, [view_caption(v) for v in views], cams, len(cams), f"{scene.name}: overview",
                   f"{scene.name}: " + ", ".join(views))
 
@@ -93,12 +94,9 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
     with stage("framing"):
         lo, hi = robust_bounds(scene.cloud.means)
         cams = [view_camera(v, lo, hi, size) for v in views]
-    images = []
-    for i, (v, cam) in enumerate(zip(views, cams)):
-        if should_stop():
-            raise RenderCancelled(f"cancelled after {i} of {len(views)} views")
-        progress(i, len(views), f"rendering {v}")
-        images.append(sv.image(cam))
+    progress(0, len(views), "rendering " + ", ".join(views))
+    images = render_each(sv.image, cams, should_stop, lambda k: progress(k, len(views), f"{k} of {len(views)} views"),
+                         what="views")
     return _sheet(images, list(views), cams, min(len(cams), 4), scene.name, f"{scene.name}: {', '.join(views)}")
 
 
@@ -255,29 +253,34 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     sv = view_for(scene)
     plan, first = None, None
     cells: dict = {}
-    done = 0
+    jobs = []  # (cell key, camera, layers, simplified): rendered side by side below
     for label, ev in evaluated:
         for j in range(len(times)):
+            if should_stop():
+                raise RenderCancelled("cancelled while preparing the frames")
             with stage("covariance"):
                 layers = ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
             single = ev.single_rest is not None  # layers[0] the selection, any others only add
-            if lod and single and plan is None and not done:  # checked on the first frame in every view
+            if lod and single and plan is None and not cells and not jobs:  # checked on the first frame, every view
                 plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
                                                probe=layers[0])
             simplified = isinstance(plan, lod_mod.LodPlan) and single and \
                 np.array_equal(ev.single_rest.idx, plan.rest.idx)
             for k, v in enumerate(views):
-                if should_stop():
-                    raise RenderCancelled(f"cancelled after {done} of {total} cells")
-                progress(done, total, f"{label} {v} t={times[j]:g}s")
-                cam = cameras[v]
-                if first is not None and done < len(views) and len(layers) == 1:
+                if first is not None and not jobs and len(cells) < len(views) and len(layers) == 1:
                     cells[(label, v, j)] = first[k]  # the check's full render of this very cell
                 else:
-                    cells[(label, v, j)] = plan.image(cam, layers[0], layers[1:]) if simplified \
-                        else sv.image(cam, layers)
-                done += 1
+                    jobs.append(((label, v, j), cameras[v], layers, simplified))
+
+    def draw(job):
+        _, cam, layers, simplified = job
+        return plan.image(cam, layers[0], layers[1:]) if simplified else sv.image(cam, layers)
+
+    progress(len(cells), total, f"rendering {len(jobs)} cells")
+    images = render_each(draw, jobs, should_stop, lambda k: progress(len(cells) + k, total, f"{k} of {len(jobs)} cells"),
+                         what="cells")
+    cells.update({job[0]: img for job, img in zip(jobs, images)})
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     facts["in_frame"] = in_frame_facts(evaluated, cameras)
     if plan is not None:

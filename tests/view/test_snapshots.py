@@ -83,7 +83,8 @@ def test_progress_cancellation_and_the_sheet_map(plant, executor):
     with pytest.raises(Exception, match="not on a rendered view"):
         m.to_camera(1.0, 1.0)  # the title bar
     checks = iter(range(100))
-    # checked once per hypothesis before its fields, then once per cell: the 5th check says stop
-    with pytest.raises(RenderCancelled, match="cancelled after 2 of 8"):
+    # checked once per hypothesis before its fields, once per frame while preparing (4), then once per cell
+    # before it starts (cells render side by side: a check stops every thread's next cell): the 9th says stop
+    with pytest.raises(RenderCancelled, match="cancelled after [0-3] of 8 cells"):
         animation_sheet(scene, mask, [("A v1", prog), ("B v1", prog)], executor, [0.0, 1.0], ["front", "top"], 96,
-                        2.0, 7, should_stop=lambda: next(checks) >= 4)
+                        2.0, 7, should_stop=lambda: next(checks) >= 8)
