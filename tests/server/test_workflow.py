@@ -231,8 +231,9 @@ async def test_renders_report_progress(make_server, mode):
         r = await c.call_tool("render_snapshots", {"scene_id": scene_id, "views": ["front", "left", "top"],
                                                    "size": 96}, progress_callback=on_progress)
         assert not r.is_error, r.content[0].text
-    assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0] and all(t == 3.0 for _, t, _ in seen)
-    assert "left" in seen[1][2]
+    # the views render side by side: a report as the call starts (naming them), then one per finished view
+    assert [p for p, _, _ in seen] == [0.0, 1.0, 2.0, 3.0] and all(t == 3.0 for _, t, _ in seen)
+    assert "left" in seen[0][2] and "3 of 3 views" in seen[-1][2]
 
 
 @pytest.mark.anyio
