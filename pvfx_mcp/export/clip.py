@@ -127,4 +127,4 @@ def render_frames(scene, clip: Clip, indices: Iterable[int], executor, batch: in
             static = sv.static_pass(clip.cameras[0], sv.hidden(frames[0][1]), cache=static_cache)
         # the chunk's frames side by side (one render thread per core), yielded in order
         yield from render_each(lambda f: sv.image(clip.cameras[f[0]], f[1], static=static if fixed else None,
-                                                  cache=False), frames)
+                                                  cache=False), frames, gaussians=scene.cloud.n)

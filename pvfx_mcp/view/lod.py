@@ -300,7 +300,7 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
     from .layer import moved_layer
 
     layer = probe if probe is not None else moved_layer(rest, {}, None)
-    fulls = render_each(lambda cam: sv.image(cam, [layer]), cameras)
+    fulls = render_each(lambda cam: sv.image(cam, [layer]), cameras, gaussians=cloud.n)
     chosen, tried = None, []
     for level in LEVELS:
         plan = LodPlan(sv, rest, level * q, level)
@@ -308,7 +308,8 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
             tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
             break  # finer levels keep even more
         with stage("lod"):
-            db = min(_psnr(img, full) for img, full in zip(render_each(lambda cam: plan.image(cam, layer), cameras),
+            db = min(_psnr(img, full) for img, full in zip(render_each(lambda cam: plan.image(cam, layer), cameras,
+                                                                        gaussians=plan.drawn()),
                                                             fulls))
         tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
         if db >= MIN_PSNR_DB:

@@ -9,7 +9,10 @@ threads, 1.3 s with two render threads of one op thread each (500k: 10.8 s ->
 it. Torch releases the GIL inside its ops, so the threads run in parallel.
 
 Tasks run in a copy of the caller's context (stage timing and the render
-device follow them); results come back in order.
+device follow them); results come back in order. A render's temporaries grow
+with its Gaussians (about 430 bytes each: 1.3 GB at 3M), so a call draws at most
+as many at once as ``RENDER_MEMORY_BYTES`` holds (3M: one at a time; the peak of
+a 3M session was 5.7 GB with two, 4.4 GB with one).
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from pvfx_mcp.errors import RenderCancelled
 T = TypeVar("T")
 R = TypeVar("R")
 
+BYTES_PER_GAUSSIAN = 430  # a render's peak temporaries per Gaussian drawn (measured at 3M, 256 px)
+RENDER_MEMORY_BYTES = int(float(os.environ.get("PVFX_RENDER_MEMORY_GB", "1.5")) * (1 << 30))
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
 
@@ -50,17 +55,27 @@ def _pool() -> ThreadPoolExecutor:
         return _POOL
 
 
+def side_by_side(gaussians: int | None) -> int:
+    """How many renders of ``gaussians`` Gaussians one call draws at once."""
+    if not gaussians:
+        return render_threads()
+    return max(1, min(render_threads(), RENDER_MEMORY_BYTES // max(1, gaussians * BYTES_PER_GAUSSIAN)))
+
+
 def render_each(fn: Callable[[T], R], items: Sequence[T], should_stop: Callable[[], bool] | None = None,
-                done: Callable[[int], None] | None = None, what: str = "images") -> list[R]:
+                done: Callable[[int], None] | None = None, what: str = "images",
+                gaussians: int | None = None) -> list[R]:
     """``[fn(item) for item in items]``, the items rendered in parallel.
 
     ``should_stop``: checked before each item starts (a cancelled call stops within one image per thread
     and raises ``RenderCancelled``, counting ``what`` were finished); ``done(k)``: called in the caller's
     thread as results arrive, with the number finished so far (progress reports). The first failure is
-    raised after the others stop.
+    raised after the others stop. ``gaussians``: about how many each render draws (bounds how many run at
+    once, ``side_by_side``).
     """
     items = list(items)
-    if len(items) <= 1 or render_threads() == 1 or threading.current_thread().name.startswith("pvfx-render"):
+    width = side_by_side(gaussians)
+    if len(items) <= 1 or width == 1 or threading.current_thread().name.startswith("pvfx-render"):
         out = []
         for k, item in enumerate(items):  # one item, or already on a render thread: no hand-off
             if should_stop is not None and should_stop():
@@ -70,12 +85,14 @@ def render_each(fn: Callable[[T], R], items: Sequence[T], should_stop: Callable[
                 done(k + 1)
         return out
     stop = threading.Event()
+    slots = threading.BoundedSemaphore(width)
 
     def run(item):
-        if stop.is_set() or (should_stop is not None and should_stop()):
-            stop.set()
-            raise RenderCancelled("cancelled")
-        return fn(item)
+        with slots:
+            if stop.is_set() or (should_stop is not None and should_stop()):
+                stop.set()
+                raise RenderCancelled("cancelled")
+            return fn(item)
 
     futures: list[Future] = [_pool().submit(contextvars.copy_context().run, run, item) for item in items]
     results: list = [None] * len(items)

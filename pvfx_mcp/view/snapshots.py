@@ -71,7 +71,7 @@ def scene_overview(scene: Scene, size: int = 320, views: Sequence[str] = ("front
     with stage("framing"):
         lo, hi = robust_bounds(scene.cloud.means)
         cams = [view_camera(v, lo, hi, size) for v in views]
-    images = render_each(sv.image, cams)
+    images = render_each(sv.image, cams, gaussians=scene.cloud.n)
     return _sheet(images, [view_caption(v) for v in views], cams, len(cams), f"{scene.name}: overview",
                   f"{scene.name}: " + ", ".join(views))
 
@@ -96,7 +96,7 @@ def static_sheet(scene: Scene, views: Sequence[str], size: int, mask: np.ndarray
         cams = [view_camera(v, lo, hi, size) for v in views]
     progress(0, len(views), "rendering " + ", ".join(views))
     images = render_each(sv.image, cams, should_stop, lambda k: progress(k, len(views), f"{k} of {len(views)} views"),
-                         what="views")
+                         what="views", gaussians=scene.cloud.n)
     return _sheet(images, list(views), cams, min(len(cams), 4), scene.name, f"{scene.name}: {', '.join(views)}")
 
 
@@ -278,8 +278,9 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         return plan.image(cam, layers[0], layers[1:]) if simplified else sv.image(cam, layers)
 
     progress(len(cells), total, f"rendering {len(jobs)} cells")
+    drawn = plan.drawn() if isinstance(plan, lod_mod.LodPlan) else scene.cloud.n
     images = render_each(draw, jobs, should_stop, lambda k: progress(len(cells) + k, total, f"{k} of {len(jobs)} cells"),
-                         what="cells")
+                         what="cells", gaussians=drawn)
     cells.update({job[0]: img for job, img in zip(jobs, images)})
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     facts["in_frame"] = in_frame_facts(evaluated, cameras)
