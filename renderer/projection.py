@@ -139,21 +139,22 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
     py_hi = fy * (means_c[:, 1] + r3) / torch.where(means_c[:, 1] + r3 > 0, denom, zc + r3) + cy
     keep &= (px_hi > -2) & (px_lo < width + 2) & (py_hi > -2) & (py_lo < height + 2)
     index = keep.nonzero().squeeze(1)
+    # Where every Gaussian is kept (a whole scene framed), the gathers would only copy: skip them.
+    pick = (lambda t: t) if index.numel() == means.shape[0] else (lambda t: t.index_select(0, index))  # noqa: E731
 
-    means_c = means_c.index_select(0, index)
+    means_c = pick(means_c)
     rot = camera_viewmat[:3, :3]
     if covars is not None:
         # World covariances: J R_cam Sigma R_cam^T J^T, with the camera rotation folded into J's rows.
         means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
-        sxx, sxy, syy = _sandwich(a0, a1, covars.index_select(0, index))
+        sxx, sxy, syy = _sandwich(a0, a1, pick(covars))
     else:
-        means2d, sxx, sxy, syy = _project_quat_scale(means_c, quats.index_select(0, index),
-                                                     scales.index_select(0, index), rot, K, width, height)
+        means2d, sxx, sxy, syy = _project_quat_scale(means_c, pick(quats), pick(scales), rot, K, width, height)
     sxx = sxx + EPS2D
     syy = syy + EPS2D
     det = (sxx * syy - sxy * sxy).clamp_min(1e-10)
     conic = torch.stack([syy / det, -sxy / det, sxx / det], -1)
-    op = opacities[index]
+    op = pick(opacities)
     q_max = 2.0 * torch.log(op * 255.0)
     ok = (det > 1e-10) & (q_max > 0)
     if not bool(ok.all()):

@@ -182,14 +182,16 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
 
 def _colours(g: GaussianInputs, camera: Camera, rows: torch.Tensor, sh_dir_transform) -> torch.Tensor:
     device = g.means.device
-    sh = g.sh.index_select(0, rows)
+    # ``rows`` increase; all of them (a whole scene in view): no copies of the SH block (324 MB at 3M, SH 2)
+    pick = (lambda t: t) if rows.numel() == g.n else (lambda t: t.index_select(0, rows))  # noqa: E731
+    sh = pick(g.sh)
     dirs = None
     if sh.shape[1] > 1:
         cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
-        dirs = torch.nn.functional.normalize(g.means.index_select(0, rows) - cam_pos, dim=-1)
+        dirs = torch.nn.functional.normalize(pick(g.means) - cam_pos, dim=-1)
         if sh_dir_transform is not None:
             m = float_tensor(sh_dir_transform, device).reshape(3, 3)
             dirs = dirs @ m.T
-    base = g.base_rgb.index_select(0, rows) if g.base_rgb is not None else None
-    gain = g.band_gain.index_select(0, rows) if g.band_gain is not None else None
+    base = pick(g.base_rgb) if g.base_rgb is not None else None
+    gain = pick(g.band_gain) if g.band_gain is not None else None
     return sh_to_rgb(sh, dirs, base_rgb=base, band_gain=gain)
