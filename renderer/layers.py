@@ -243,5 +243,6 @@ def _dirty_pixels(dirty: torch.Tensor, width: int, height: int, tile: int) -> to
     tiles_x, tiles_y = tile_grid(width, height, tile)
     t = torch.zeros(tiles_x * tiles_y, dtype=torch.bool, device=dirty.device)
     t[dirty] = True
-    full = t.reshape(tiles_y, 1, tiles_x, 1).expand(tiles_y, tile, tiles_x, tile).reshape(tiles_y * tile, tiles_x * tile)
+    full = t.reshape(tiles_y, 1, tiles_x, 1).expand(tiles_y, tile, tiles_x, tile)
+    full = full.reshape(tiles_y * tile, tiles_x * tile)
     return full[:height, :width]

@@ -32,6 +32,36 @@ def quat_scale_to_covar(quats: torch.Tensor, scales: torch.Tensor) -> torch.Tens
     return m @ m.transpose(1, 2)
 
 
+def covariance6(quats: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+    """(N,4) w,x,y,z + (N,3) scales -> (N,6) world covariance xx, xy, xz, yy, yz, zz: what a scene's
+    Gaussians share across cameras (a caller drawing one cloud through many cameras keeps it)."""
+    m = quat_scale_to_covar(quats, scales)
+    return torch.stack([m[:, 0, 0], m[:, 0, 1], m[:, 0, 2], m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]], -1).contiguous()
+
+
+_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _rotation_map(rot: torch.Tensor) -> torch.Tensor:
+    """(6,6) L with cov6(R S R^T) = cov6(S) @ L^T for symmetric S (entries in ``_PAIRS`` order)."""
+    L = torch.zeros(6, 6, dtype=rot.dtype, device=rot.device)
+    for r, (a, b) in enumerate(_PAIRS):
+        for c, (i, j) in enumerate(_PAIRS):
+            L[r, c] = rot[a, i] * rot[b, j] + (rot[a, j] * rot[b, i] if i != j else 0.0)
+    return L
+
+
+def _project_cov6(means_c, cov6, rot, K, width: int, height: int):
+    """2D means and covariance (xx, xy, yy) from world covariances (N,6): the camera-space covariance
+    G = R Sigma R^T is one (N,6) x (6,6) product, then J G J^T with J's rows (sx, 0, -sx jx), (0, sy, -sy jy)."""
+    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height)
+    g00, g01, g02, g11, g12, g22 = (cov6 @ _rotation_map(rot).T).unbind(-1)
+    sxx = sx * sx * (g00 - 2.0 * jx * g02 + jx * jx * g22)
+    sxy = sx * sy * (g01 - jx * g12 - jy * g02 + jx * jy * g22)
+    syy = sy * sy * (g11 - 2.0 * jy * g12 + jy * jy * g22)
+    return means2d, sxx, sxy, syy
+
+
 @dataclass
 class Projected:
     """Screen-space Gaussians, one row per kept input Gaussian."""
@@ -58,6 +88,14 @@ def _jacobian_rows(means_c, rot, K, width: int, height: int):
     off-screen Gaussians from exploding. Rows of J R_cam: (fx/z) (r0 - jx r2) and
     (fy/z) (r1 - jy r2), r_i the camera rotation rows.
     """
+    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height)
+    a0 = tuple(sx * (rot[0, k] - jx * rot[2, k]) for k in range(3))
+    a1 = tuple(sy * (rot[1, k] - jy * rot[2, k]) for k in range(3))
+    return means2d, a0, a1
+
+
+def _jacobian_terms(means_c, K, width: int, height: int):
+    """2D means (N,2), the clamped jx = x/z, jy = y/z and sx = fx/z, sy = fy/z (each (N,))."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     tx, ty, tz = means_c.unbind(-1)
     tan_fovx = 0.5 * width / fx
@@ -66,10 +104,7 @@ def _jacobian_rows(means_c, rot, K, width: int, height: int):
     jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
     jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
     sx, sy = fx * inv_z, fy * inv_z
-    a0 = tuple(sx * (rot[0, k] - jx * rot[2, k]) for k in range(3))
-    a1 = tuple(sy * (rot[1, k] - jy * rot[2, k]) for k in range(3))
-    means2d = torch.stack([sx * tx + cx, sy * ty + cy], -1)
-    return means2d, a0, a1
+    return torch.stack([sx * tx + cx, sy * ty + cy], -1), jx, jy, sx, sy
 
 
 def project_covariances(means_c: torch.Tensor, covars_c: torch.Tensor, K: torch.Tensor, width: int, height: int):
@@ -115,8 +150,9 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
 
 
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
-            width: int, height: int, quats=None, scales=None, covars=None, include=None) -> Projected:
-    """Cull (near plane, opacity, conservative frustum, ``include`` (N,) bool), then EWA-project the survivors."""
+            width: int, height: int, quats=None, scales=None, covars=None, include=None, cov6=None) -> Projected:
+    """Cull (near plane, opacity, conservative frustum, ``include`` (N,) bool), then EWA-project the survivors.
+    ``cov6``: ``covariance6(quats, scales)`` kept by the caller (the same projection, fewer operations)."""
     means_c = camera_space(means, camera_viewmat)
     z = means_c[:, 2]
     keep = (z > NEAR_PLANE) & (opacities >= MIN_ALPHA)
@@ -148,6 +184,8 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
         # World covariances: J R_cam Sigma R_cam^T J^T, with the camera rotation folded into J's rows.
         means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
         sxx, sxy, syy = _sandwich(a0, a1, pick(covars))
+    elif cov6 is not None:
+        means2d, sxx, sxy, syy = _project_cov6(means_c, pick(cov6), rot, K, width, height)
     else:
         means2d, sxx, sxy, syy = _project_quat_scale(means_c, pick(quats), pick(scales), rot, K, width, height)
     sxx = sxx + EPS2D

@@ -48,7 +48,7 @@ def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: b
 
 def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0, 0.0, 0.0), covars=None,
            sh_dir_transform=None, device=None, compile: bool | None = None, need_top: bool = True,
-           base_rgb=None, band_gain=None) -> RenderOutput:
+           base_rgb=None, band_gain=None, cov6=None) -> RenderOutput:
     """Render Gaussians through ``camera``.
 
     ``covars`` (N,3,3) replaces quats+scales when given. ``sh_dir_transform``
@@ -56,10 +56,10 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
     (N,3) replaces the view-independent colour and ``band_gain`` (N,) scales the
     view-dependent SH bands (recoloured splats). ``need_top=False`` skips the
     dominant-Gaussian map (``top_id`` is then -1). ``compile`` picks the torch.compile tile kernel (default: env
-    PVFX_RENDER_COMPILE=1).
+    PVFX_RENDER_COMPILE=1). ``cov6``: ``projection.covariance6(quats, scales)`` where the caller keeps it.
     """
     g = gaussian_inputs(means, quats, scales, opacities, sh, covars=covars, device=device, base_rgb=base_rgb,
-                        band_gain=band_gain)
+                        band_gain=band_gain, cov6=cov6)
     with torch.no_grad():
         splats = prepare(g, camera, sh_dir_transform)
         H, W = camera.height, camera.width

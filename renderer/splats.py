@@ -112,6 +112,7 @@ class GaussianInputs:
     base_rgb: torch.Tensor | None = None  # (N, 3) replaces the DC colour (recoloured splats)
     band_gain: torch.Tensor | None = None  # (N,) scales the view-dependent bands
     include: torch.Tensor | None = None  # (N,) bool: only these are drawn (None: all)
+    cov6: torch.Tensor | None = None  # (N, 6) ``projection.covariance6(quats, scales)``, kept by the caller
 
     @property
     def n(self) -> int:
@@ -119,7 +120,7 @@ class GaussianInputs:
 
 
 def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=None, base_rgb=None,
-                    band_gain=None, include=None) -> GaussianInputs:
+                    band_gain=None, include=None, cov6=None) -> GaussianInputs:
     """Check shapes and move everything to one device (see ``render`` for the meaning of each)."""
     device = torch.device(device) if device is not None else default_device(means, sh, covars)
     means_t = _as_tensor(means, device, "means", (3,), None)
@@ -148,7 +149,10 @@ def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=Non
         inc_t = torch.as_tensor(include, device=device).reshape(-1).bool()
         if inc_t.shape[0] != n:
             raise ValueError(f"include has {inc_t.shape[0]} values but means has {n} rows")
-    return GaussianInputs(means_t, opac, sh_t, quats_t, scales_t, cov_t, rgb_t, gain_t, inc_t)
+    cov6_t = None
+    if cov6 is not None and cov_t is None:
+        cov6_t = _as_tensor(cov6, device, "cov6", (6,), n)
+    return GaussianInputs(means_t, opac, sh_t, quats_t, scales_t, cov_t, rgb_t, gain_t, inc_t, cov6_t)
 
 
 def camera_tensors(camera: Camera, device):
@@ -165,7 +169,7 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
     viewmat, K = camera_tensors(camera, device)
     with stage("projection"):
         p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
-                    covars=g.covars, include=g.include)
+                    covars=g.covars, include=g.include, cov6=g.cov6)
     with stage("sh colour"):
         # In input order (p.index increases): the SH rows are read front to back, not at random.
         colors = _colours(g, camera, p.index, sh_dir_transform)

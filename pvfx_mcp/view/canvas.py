@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
+import weakref
 from collections import OrderedDict
 from collections.abc import Sequence
 
@@ -20,6 +21,7 @@ import torch
 
 from pvfx_mcp.renderer import Camera, RenderOutput, render, to_uint8
 from pvfx_mcp.renderer.layers import MovingSet, StaticPass, render_over, static_pass
+from pvfx_mcp.renderer.projection import covariance6
 from pvfx_mcp.renderer.splats import GaussianInputs, gaussian_inputs
 from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.model import SH_C0
@@ -53,6 +55,31 @@ def cloud_image(cloud: GaussianCloud, camera: Camera, sh=None, sh_dir_transform=
     return to_uint8(out.rgb)
 
 
+_COV6: OrderedDict = OrderedDict()  # (id(quats), id(scales)) -> (weakref quats, weakref scales, (N,6) tensor)
+_COV6_LOCK = threading.Lock()
+_COV6_KEPT = 4  # scenes and rigidly posed rest poses (3M: 72 MB each); arrays are never changed in place
+
+
+def cov6_of(quats: np.ndarray, scales: np.ndarray) -> torch.Tensor:
+    """The world covariances of these arrays (``projection.covariance6``), computed once while they live:
+    every camera and frame drawing a scene or a rigidly moved rest pose projects from them."""
+    key = (id(quats), id(scales))
+    with _COV6_LOCK:
+        hit = _COV6.get(key)
+        if hit is not None and hit[0]() is quats and hit[1]() is scales:
+            _COV6.move_to_end(key)
+            return hit[2]
+    q = torch.from_numpy(np.array(quats, dtype=np.float32))
+    sc = torch.from_numpy(np.array(scales, dtype=np.float32))
+    with torch.no_grad():
+        cov = covariance6(q, sc)
+    with _COV6_LOCK:
+        _COV6[key] = (weakref.ref(quats), weakref.ref(scales), cov)
+        while len(_COV6) > _COV6_KEPT:
+            _COV6.popitem(last=False)
+    return cov
+
+
 def _camera_key(camera: Camera) -> tuple:
     return (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat.tobytes())
 
@@ -83,8 +110,9 @@ class SceneView:
         """
         if not layers:
             c = self.cloud
-            return render_gaussians(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background,
-                                    self.sh_dir_transform, need_top)
+            return render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
+                          sh_dir_transform=self.sh_dir_transform, need_top=need_top,
+                          cov6=cov6_of(c.quats, c.scales))
         if static is None:
             static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache)
         return render_over(static, self._moving_sets(layers), background=background,
@@ -120,7 +148,8 @@ class SceneView:
         if len(hidden):
             include = np.ones(c.n, dtype=bool)
             include[hidden] = False
-        g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include)
+        g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
+                            cov6=cov6_of(c.quats, c.scales))
         sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top)
         size = sp.nbytes()
         with self._lock:
@@ -166,7 +195,10 @@ def _inputs(layers: Sequence[Layer]) -> GaussianInputs:
     if all(l.covars is None for l in layers):
         quats = cat([np.asarray(l.quats, np.float32) for l in layers])
         scales = cat([np.asarray(l.scales, np.float32) for l in layers])
-        return gaussian_inputs(means, quats, scales, opac, sh, base_rgb=base, band_gain=gain)
+        # a rigidly posed layer draws its rest shapes, the same arrays every frame
+        cov6 = cov6_of(layers[0].quats, layers[0].scales) if len(layers) == 1 and layers[0].pose is not None \
+            else None
+        return gaussian_inputs(means, quats, scales, opac, sh, base_rgb=base, band_gain=gain, cov6=cov6)
     covs = [l.covars if l.covars is not None else mapped_covariances(l.quats, l.scales, np.eye(3)) for l in layers]
     covs = [torch.as_tensor(c, dtype=torch.float32) for c in covs]
     covars = torch.cat(covs) if len(covs) > 1 else covs[0]

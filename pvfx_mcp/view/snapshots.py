@@ -279,8 +279,9 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
 
     progress(len(cells), total, f"rendering {len(jobs)} cells")
     drawn = plan.drawn() if isinstance(plan, lod_mod.LodPlan) else scene.cloud.n
-    images = render_each(draw, jobs, should_stop, lambda k: progress(len(cells) + k, total, f"{k} of {len(jobs)} cells"),
-                         what="cells", gaussians=drawn)
+    images = render_each(draw, jobs, should_stop,
+                         lambda k: progress(len(cells) + k, total, f"{k} of {len(jobs)} cells"), what="cells",
+                         gaussians=drawn)
     cells.update({job[0]: img for job, img in zip(jobs, images)})
     facts = {"shape_maps": sorted({k for _, ev in evaluated for k in ev.kinds})}
     facts["in_frame"] = in_frame_facts(evaluated, cameras)
