@@ -174,6 +174,24 @@ def test_projection_matches_gsplat(scenes_dir, name):
     assert binned.numel() > 0.3 * cloud.n
 
 
+@pytest.mark.shared_data
+def test_projection_from_kept_world_covariances_is_the_same(scenes_dir):
+    """``cov6`` (world covariances a caller keeps across cameras) projects like quats + scales."""
+    from pvfx_mcp.renderer.projection import covariance6
+
+    full = _load(scenes_dir, "plant.ply")
+    t = lambda a: torch.as_tensor(a)  # noqa: E731
+    means, quats, scales, opac = t(full.means), t(full.quats), t(full.scales), t(full.opacities)
+    for az, el in ((30, 20), (200, -10)):
+        cam = _test_camera(full, az, el, 128)
+        vm, K = torch.as_tensor(cam.viewmat).float(), torch.as_tensor(cam.K).float()
+        a = project(means, opac, vm, K, 128, 128, quats=quats, scales=scales)
+        b = project(means, opac, vm, K, 128, 128, quats=quats, scales=scales, cov6=covariance6(quats, scales))
+        assert torch.equal(a.index, b.index) and a.index.numel() > 0.5 * full.n
+        torch.testing.assert_close(b.cov2d, a.cov2d, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(b.conic, a.conic, rtol=2e-3, atol=1e-4)
+
+
 def test_tile_edge_follows_the_splat_size():
     """Sub-tile splats (a large scene at preview size) get 4-px tiles, big ones 8-px tiles."""
     q_max = torch.full((1000,), 2.0 * math.log(255.0))
