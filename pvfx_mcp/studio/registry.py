@@ -96,6 +96,9 @@ class Registry:
     # ------------------------------------------------------------------ scenes
     def add_scene(self, entry: SceneEntry) -> SceneEntry:
         with self.lock:
+            current = self._scenes.get(entry.id)
+            if current is not None:  # a reload: it keeps the sharing as it is now, not as it was read
+                entry.shared = current.shared  # before the lock (a share_scene in between would be lost)
             self.workspace.save_scene_record(entry.id, entry.record())
             self._scenes[entry.id] = entry
         self._used(entry.id, entry.data)
