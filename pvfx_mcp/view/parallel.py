@@ -11,13 +11,14 @@ it. Torch releases the GIL inside its ops, so the threads run in parallel.
 Tasks run in a copy of the caller's context (stage timing and the render
 device follow them); results come back in order. A render's temporaries grow
 with its Gaussians (about 430 bytes each: 1.3 GB at 3M), so a call draws at most
-as many at once as ``RENDER_MEMORY_BYTES`` holds (3M: one at a time; the peak of
+as many at once as ``PVFX_RENDER_MEMORY_GB`` holds (3M: one at a time; the peak of
 a 3M session was 5.7 GB with two, 4.4 GB with one).
 """
 
 from __future__ import annotations
 
 import contextvars
+import math
 import os
 import threading
 from collections.abc import Callable, Sequence
@@ -30,7 +31,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 BYTES_PER_GAUSSIAN = 430  # a render's peak temporaries per Gaussian drawn (measured at 3M, 256 px)
-RENDER_MEMORY_BYTES = int(float(os.environ.get("PVFX_RENDER_MEMORY_GB", "1.5")) * (1 << 30))
+RENDER_MEMORY_GB = 1.5  # default budget of one call's renders at once (``PVFX_RENDER_MEMORY_GB``)
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
 
@@ -55,11 +56,21 @@ def _pool() -> ThreadPoolExecutor:
         return _POOL
 
 
+def render_memory_bytes() -> int:
+    """``PVFX_RENDER_MEMORY_GB`` in bytes; a value that is not a positive number is ignored (as the other
+    ``PVFX_`` sizes are), so a typo cannot stop the server."""
+    try:
+        gb = float(os.environ.get("PVFX_RENDER_MEMORY_GB", "").strip())
+    except ValueError:
+        gb = RENDER_MEMORY_GB
+    return int((gb if math.isfinite(gb) and gb > 0 else RENDER_MEMORY_GB) * (1 << 30))
+
+
 def side_by_side(gaussians: int | None) -> int:
     """How many renders of ``gaussians`` Gaussians one call draws at once."""
     if not gaussians:
         return render_threads()
-    return max(1, min(render_threads(), RENDER_MEMORY_BYTES // max(1, gaussians * BYTES_PER_GAUSSIAN)))
+    return max(1, min(render_threads(), render_memory_bytes() // max(1, gaussians * BYTES_PER_GAUSSIAN)))
 
 
 def render_each(fn: Callable[[T], R], items: Sequence[T], should_stop: Callable[[], bool] | None = None,

@@ -73,5 +73,8 @@ def test_large_renders_run_one_at_a_time(monkeypatch):
             running[0] -= 1
         return i
 
-    monkeypatch.setattr(parallel, "RENDER_MEMORY_BYTES", 2 * 1000 * parallel.BYTES_PER_GAUSSIAN)
+    monkeypatch.setenv("PVFX_RENDER_MEMORY_GB", str(2 * 1000 * parallel.BYTES_PER_GAUSSIAN / (1 << 30)))
     assert render_each(fn, range(8), gaussians=1000) == list(range(8)) and peak[0] <= 2
+    for bad in ("lots", "-1", "nan", "0"):  # ignored, as the other PVFX_ sizes are: the default holds
+        monkeypatch.setenv("PVFX_RENDER_MEMORY_GB", bad)
+        assert parallel.render_memory_bytes() == int(parallel.RENDER_MEMORY_GB * (1 << 30))
