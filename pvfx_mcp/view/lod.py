@@ -308,9 +308,8 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
             tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
             break  # finer levels keep even more
         with stage("lod"):
-            db = min(_psnr(img, full) for img, full in zip(render_each(lambda cam: plan.image(cam, layer), cameras,
-                                                                        gaussians=plan.drawn()),
-                                                            fulls))
+            simple = render_each(lambda cam: plan.image(cam, layer), cameras, gaussians=plan.drawn())
+            db = min(_psnr(img, full) for img, full in zip(simple, fulls))
         tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
         if db >= MIN_PSNR_DB:
             cam = cameras[0]

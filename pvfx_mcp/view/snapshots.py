@@ -262,16 +262,17 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                 layers = ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
             single = ev.single_rest is not None  # layers[0] the selection, any others only add
-            if lod and single and plan is None and not cells and not jobs:  # checked on the first frame, every view
+            first_frame = not cells and not jobs
+            if lod and single and first_frame:  # checked on the first frame, in every view
                 plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
                                                probe=layers[0])
             simplified = isinstance(plan, lod_mod.LodPlan) and single and \
                 np.array_equal(ev.single_rest.idx, plan.rest.idx)
-            for k, v in enumerate(views):
-                if first is not None and not jobs and len(cells) < len(views) and len(layers) == 1:
-                    cells[(label, v, j)] = first[k]  # the check's full render of this very cell
-                else:
-                    jobs.append(((label, v, j), cameras[v], layers, simplified))
+            if first_frame and first is not None and len(layers) == 1:
+                # the check's full renders are this very frame's cells
+                cells.update({(label, v, j): img for v, img in zip(views, first)})
+                continue
+            jobs += [((label, v, j), cameras[v], layers, simplified) for v in views]
 
     def draw(job):
         _, cam, layers, simplified = job
