@@ -49,7 +49,7 @@ _ID_MASK = (1 << _ID_BITS) - 1
 _LOG_ALPHA_FLOOR = -8.0
 
 
-def composite_chunk(coef, col5, t_in, feats, need_top: bool = True):
+def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list | None = None):
     """One chunk: coef (G,6,K), col5 (G,K,5) = rgb, depth, 1; t_in (G,P) (0 = pixel done); feats (P,6).
 
     Returns (sums (G,P,5) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P) position in the chunk).
@@ -66,6 +66,8 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True):
     # T is non-increasing along the list, so "T_after >= 1e-4" keeps exactly the prefix Inria adds.
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)
     sums = torch.bmm(w, col5)
+    if wsum is not None:
+        wsum.append(w.sum(1))  # (G, K) each entry's weight over the tile's pixels
     if not need_top:
         return sums, stopped, None, None
     # Argmax without max(dim) (10x slower than amax): non-negative floats order like their int32 bits,
@@ -104,10 +106,11 @@ def compile_enabled(flag: bool | None) -> bool:
 
 
 def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, height: int,
-              use_compile: bool = False, need_top: bool = True):
+              use_compile: bool = False, need_top: bool = True, contribution: torch.Tensor | None = None):
     """-> rgb (H,W,3) unblended with background, T_final (H,W), depth_sum (H,W), top (H,W) row or -1.
 
-    ``need_top=False`` skips the dominant-splat bookkeeping (top is then all -1).
+    ``need_top=False`` skips the dominant-splat bookkeeping (top is then all -1). ``contribution``
+    (V,) float: each splat's weight summed over the pixels is added to it.
     """
     device = means2d.device
     n_tiles = bins.tiles_x * bins.tiles_y
@@ -169,7 +172,11 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             tr_old = trans.index_select(0, tiles_k)
             t_in = torch.where(d_old, 0.0, tr_old)
             col = col5_g.index_select(0, rows).view(*idx.shape, 5)
-            if need_top:
+            if contribution is not None:
+                got: list = []
+                sums, stopped, wmax, warg = composite_chunk(coef, col, t_in, feats, need_top, got)
+                contribution.index_add_(0, rows[:n_g * k], got[0][:n_g].reshape(-1))
+            elif need_top:
                 sums, stopped, wmax, warg = kernel(coef, col, t_in, feats)
             else:
                 sums, stopped, wmax, warg = composite_chunk(coef, col, t_in, feats, need_top=False)

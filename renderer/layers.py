@@ -78,18 +78,19 @@ def _ranges(bucket: torch.Tensor, n_buckets: int):
     return end - counts, end
 
 
-def _composite(splats: Splats, bucket, splat, width, height, need_top, tile: int):
+def _composite(splats: Splats, bucket, splat, width, height, need_top, tile: int, contribution=None):
     tiles_x, tiles_y = tile_grid(width, height, tile)
     start, end = _ranges(bucket, tiles_x * tiles_y)
     bins = Bins(tiles_x, tiles_y, splat.long(), start, end, tile)
     with stage("compositing"):
         return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
-                         height, need_top=need_top)
+                         height, need_top=need_top, contribution=contribution)
 
 
 def static_pass(g: GaussianInputs, camera: Camera, sh_dir_transform=None, ids: torch.Tensor | None = None,
-                need_top: bool = True) -> StaticPass:
-    """Prepare, bin and composite the static Gaussians ``g`` once for ``camera``."""
+                need_top: bool = True, contribution: torch.Tensor | None = None) -> StaticPass:
+    """Prepare, bin and composite the static Gaussians ``g`` once for ``camera``. ``contribution`` (g.n,):
+    each input row's weight summed over the pixels is added to it."""
     device = g.means.device
     W, H = camera.width, camera.height
     with torch.no_grad():
@@ -98,7 +99,10 @@ def static_pass(g: GaussianInputs, camera: Camera, sh_dir_transform=None, ids: t
         splat_ids = ids_all.index_select(0, splats.index)
         bucket, splat, tile = _lists(splats, W, H)
         start, end = _ranges(bucket, _n_tiles(W, H, tile))
-        rgb, t_final, depth_sum, top = _composite(splats, bucket, splat, W, H, need_top, tile)
+        per_splat = None if contribution is None else torch.zeros(splats.n, device=device)
+        rgb, t_final, depth_sum, top = _composite(splats, bucket, splat, W, H, need_top, tile, per_splat)
+        if contribution is not None:
+            contribution.index_add_(0, splats.index, per_splat)
         top_ids = torch.where(top >= 0, splat_ids[top.clamp_min(0)], -1) if splat_ids.numel() else top
     return StaticPass(camera, splats, splat_ids, bucket, splat, start, end, rgb, t_final, depth_sum, top_ids, need_top,
                       tile)

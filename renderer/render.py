@@ -21,13 +21,21 @@ class RenderOutput:
     top_id: torch.Tensor  # (H, W) int64 input index of the largest-weight Gaussian, -1 where none
 
 
-def composite_splats(splats: Splats, width: int, height: int, need_top: bool = True, use_compile: bool = False):
-    """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1)."""
+def composite_splats(splats: Splats, width: int, height: int, need_top: bool = True, use_compile: bool = False,
+                     contribution: torch.Tensor | None = None):
+    """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1).
+
+    ``contribution`` (N,): each input row's weight summed over the pixels is added to it.
+    """
     with stage("binning"):
         bins = bin_splats(splats, width, height)
     with stage("compositing"):
-        return composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
-                         height, use_compile=use_compile, need_top=need_top)
+        per_splat = None if contribution is None else torch.zeros(splats.n, device=splats.depth.device)
+        out = composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
+                        height, use_compile=use_compile, need_top=need_top, contribution=per_splat)
+        if contribution is not None:
+            contribution.index_add_(0, splats.index, per_splat)
+        return out
 
 
 def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: bool = False) -> RenderOutput:
@@ -48,7 +56,7 @@ def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: b
 
 def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0, 0.0, 0.0), covars=None,
            sh_dir_transform=None, device=None, compile: bool | None = None, need_top: bool = True,
-           base_rgb=None, band_gain=None, cov6=None) -> RenderOutput:
+           base_rgb=None, band_gain=None, cov6=None, contribution: torch.Tensor | None = None) -> RenderOutput:
     """Render Gaussians through ``camera``.
 
     ``covars`` (N,3,3) replaces quats+scales when given. ``sh_dir_transform``
@@ -57,6 +65,8 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
     view-dependent SH bands (recoloured splats). ``need_top=False`` skips the
     dominant-Gaussian map (``top_id`` is then -1). ``compile`` picks the torch.compile tile kernel (default: env
     PVFX_RENDER_COMPILE=1). ``cov6``: ``projection.covariance6(quats, scales)`` where the caller keeps it.
+    ``contribution`` (N,) float32: each Gaussian's weight summed over the image's pixels is added to it
+    (what it adds to the picture: 0 when hidden or out of view).
     """
     g = gaussian_inputs(means, quats, scales, opacities, sh, covars=covars, device=device, base_rgb=base_rgb,
                         band_gain=band_gain, cov6=cov6)
@@ -68,7 +78,7 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
             rgb, t_final, top = torch.zeros(H, W, 3, device=g.means.device), zeros + 1.0, zeros.long() - 1
             return finish(rgb, t_final, zeros, top, splats.index, background, g.means.device)
         rgb, t_final, depth_sum, top = composite_splats(splats, W, H, need_top=need_top,
-                                                        use_compile=compile_enabled(compile))
+                                                        use_compile=compile_enabled(compile), contribution=contribution)
         return finish(rgb, t_final, depth_sum, top, splats.index, background, g.means.device)
 
 

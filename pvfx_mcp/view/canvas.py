@@ -27,6 +27,7 @@ from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.model import SH_C0
 
 from .layer import Layer, mapped_covariances
+from .visibility import Seen
 
 BACKGROUND = (1.0, 1.0, 1.0)
 # Static passes kept per scene (pair lists + images; plant at 256 px: ~40 MB a view).
@@ -91,10 +92,13 @@ def _ids_key(ids: np.ndarray) -> tuple:
 class SceneView:
     """Renders frames of one cloud; thread-safe (the cache is locked, renders run in parallel)."""
 
-    def __init__(self, cloud: GaussianCloud, sh_dir_transform=None, cache_bytes: int = STATIC_CACHE_BYTES):
+    def __init__(self, cloud: GaussianCloud, sh_dir_transform=None, cache_bytes: int = STATIC_CACHE_BYTES,
+                 record_seen: bool = True):
         self.cloud = cloud
         self.sh_dir_transform = sh_dir_transform
         self.cache_bytes = cache_bytes
+        self.record_seen = record_seen  # a scene's own view; not the simplified copies level of detail draws
+        self._seen: Seen | None = None
         self._cache: OrderedDict[tuple, StaticPass] = OrderedDict()
         self._cached_bytes = 0
         self._lock = threading.Lock()
@@ -110,9 +114,12 @@ class SceneView:
         """
         if not layers:
             c = self.cloud
-            return render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
-                          sh_dir_transform=self.sh_dir_transform, need_top=need_top,
-                          cov6=cov6_of(c.quats, c.scales))
+            px = self._contribution()
+            out = render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
+                         sh_dir_transform=self.sh_dir_transform, need_top=need_top,
+                         cov6=cov6_of(c.quats, c.scales), contribution=px)
+            self._record(px, camera)
+            return out
         if static is None:
             static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache)
         return render_over(static, self._moving_sets(layers), background=background,
@@ -150,7 +157,9 @@ class SceneView:
             include[hidden] = False
         g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
                             cov6=cov6_of(c.quats, c.scales))
-        sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top)
+        px = self._contribution()
+        sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top, contribution=px)
+        self._record(px, camera)
         size = sp.nbytes()
         with self._lock:
             if cache and size <= self.cache_bytes and key not in self._cache:
@@ -160,6 +169,26 @@ class SceneView:
                     _, old = self._cache.popitem(last=False)
                     self._cached_bytes -= old.nbytes()
         return sp
+
+    # ---- what each Gaussian was seen to add (``view.visibility``) ----------------------------------------------
+    @property
+    def seen(self) -> Seen | None:
+        """The scene's recorded contributions; None for a scene too small for level of detail."""
+        from . import lod  # lod draws through SceneView
+
+        if not self.record_seen or self.cloud.n < lod.MIN_GAUSSIANS:
+            return None
+        with self._lock:
+            if self._seen is None:
+                self._seen = Seen(self.cloud.n)
+            return self._seen
+
+    def _contribution(self) -> torch.Tensor | None:
+        return torch.zeros(self.cloud.n) if self.seen is not None else None
+
+    def _record(self, px: torch.Tensor | None, camera: Camera) -> None:
+        if px is not None and bool((px > 0).any()):  # (a static pass of nothing sees nothing)
+            self.seen.record(torch.from_numpy(np.ascontiguousarray(self.cloud.means, np.float32)), None, px, camera)
 
     def clear(self) -> None:
         with self._lock:

@@ -1,6 +1,15 @@
-"""Level of detail for previews: Gaussians smaller than a pixel merged per pixel-sized cell, error measured.
+"""Level of detail for previews: unseen Gaussians left out, or small ones merged, error measured.
 
-At preview sizes a large scene has many Gaussians per pixel. For a sheet, the
+At preview sizes a large scene has many Gaussians per pixel, and most add
+nothing one can see. Two simplifications, tried in this order:
+
+Leaving out (``PrunePlan``): every full render of the scene records what each
+Gaussian added to it (``view.visibility``); a Gaussian that added under
+``tau`` pixels to every image so far (hidden inside or behind the surface, or
+faint), in this sheet's pixels, is left out, static or moving. Nothing moves
+or changes shape, so what is drawn is drawn exactly.
+
+Merging (``LodPlan``): for a sheet, the
 cell is a cube of ``level`` pixels at the nearest depth any of its views sees
 (so it is at most that on screen); Gaussians no larger than a cell that share one
 are merged by moment matching, weighted by opacity: the mean, the covariance
@@ -10,12 +19,13 @@ are. The moving selection is grouped at rest and merged again every frame from
 its moved values (a rigidly moved one: merged once, then placed by its pose,
 which commutes with moment matching).
 
-Every plan is checked before use: the first frame is rendered in full and
-simplified through every view of the sheet (the full renders are the sheet's
-first cells), the coarsest level whose worst-view PSNR is at least
+Every plan is checked before use: the first and the last time of the first
+hypothesis are rendered in full and simplified through every view of the sheet
+(the full renders are those cells of the sheet; the last one shows what the
+motion has uncovered), the coarsest plan whose worst PSNR is at least
 ``MIN_PSNR_DB`` is kept, and the result says what was simplified and the error
-measured. No level passes: no
-simplification. Exports and final renders never come here.
+measured. No plan passes: no simplification. Exports and final renders never
+come here.
 """
 
 from __future__ import annotations
@@ -40,6 +50,9 @@ from .parallel import render_each
 MIN_GAUSSIANS = 400_000  # smaller scenes draw every Gaussian
 MIN_PSNR_DB = 35.0
 LEVELS = (1.0, 0.7, 0.5)  # cell sizes in pixels, coarsest first
+# Left out below this many pixels in every image so far, coarsest first. On a 3M capture at 256 px, what
+# three overview views saw: 0.003 px leaves out 60% at >= 35.6 dB over a 20-degree sway; 0.01 px 79% at 32 dB.
+PRUNE_PX = (0.01, 0.003, 0.001)
 MIN_GAIN = 0.8  # a level that keeps more than this fraction of the Gaussians is not worth it
 _PLANS: OrderedDict = OrderedDict()
 _PLANS_LOCK = threading.Lock()
@@ -187,6 +200,7 @@ class LodPlan:
         self.moving_n = rest.n
         self.psnr_db: float | None = None
         self.measured_on = ""
+        self.tried: list = []  # every candidate checked, this one last
 
     def layer(self, layer: Layer) -> Layer:
         """The simplified moving layer of one frame (``layer``: ``view.moved_layer`` of the full selection)."""
@@ -251,7 +265,63 @@ class LodPlan:
                 "what": f"Gaussians at most {self.level:g} px across merged per {self.level:g}-px cell "
                         "(moment matched: mean, covariance, SH, union opacity)",
                 "psnr_db": None if self.psnr_db is None else round(self.psnr_db, 1),
-                "measured_on": self.measured_on, "threshold_db": MIN_PSNR_DB}
+                "measured_on": self.measured_on, "tried": self.tried, "threshold_db": MIN_PSNR_DB}
+
+
+class PrunePlan:
+    """One sheet's leaving out: the Gaussians ``keep`` (scene ids, bool) are drawn, static or moving, as
+    they are; the rest are not."""
+
+    def __init__(self, sv: SceneView, rest, keep: np.ndarray, tau_px: float, seen_renders: int):
+        self.sv, self.rest, self.tau_px, self.seen_renders = sv, rest, tau_px, seen_renders
+        cloud = sv.cloud
+        static = keep.copy()
+        static[rest.idx] = False
+        with stage("lod"):
+            self.static_view = SceneView(cloud.subset(np.flatnonzero(static)), sv.sh_dir_transform,
+                                         record_seen=False)
+        self.rows = np.flatnonzero(keep[rest.idx])  # the moving selection's rows that are drawn
+        self._rows_t = torch.from_numpy(self.rows)
+        self.static_drawn, self.moving_n = int(static.sum()), rest.n
+        self._memo: dict = {}  # rest arrays -> their kept rows (a posed layer's arrays are the same every frame)
+        self.psnr_db: float | None = None
+        self.measured_on = ""
+        self.tried: list = []  # every candidate checked, this one last
+
+    def _take(self, arr):
+        if arr is None:
+            return None
+        hit = self._memo.get(id(arr))
+        if hit is not None and hit[0] is arr:
+            return hit[1]
+        out = arr.index_select(0, self._rows_t) if isinstance(arr, torch.Tensor) else np.asarray(arr)[self.rows]
+        r = self.rest.rest
+        if any(arr is a for a in (r.means, r.quats, r.scales, r.sh, r.opacities)):
+            self._memo[id(arr)] = (arr, out)
+        return out
+
+    def layer(self, layer: Layer) -> Layer:
+        """The moving layer of one frame less what is left out (``layer``: ``view.moved_layer``)."""
+        with stage("lod"):
+            t = self._take
+            return Layer(np.asarray(layer.ids)[self.rows], t(layer.means), t(layer.opacities), t(layer.sh),
+                         t(layer.quats), t(layer.scales), t(layer.covars), t(layer.base_rgb), t(layer.band_gain),
+                         replaces=False, pose=layer.pose)
+
+    def image(self, camera, layer: Layer, extra: Sequence[Layer] = ()) -> np.ndarray:
+        return self.static_view.image(camera, [self.layer(layer), *extra])
+
+    def drawn(self) -> int:
+        return self.static_drawn + int(self.rows.size)
+
+    def report(self) -> dict:
+        total = int(self.sv.cloud.n)
+        return {"gaussians": total, "drawn": int(self.drawn()), "left_out_px": self.tau_px,
+                "what": f"{total - self.drawn()} Gaussians left out: each added under {self.tau_px:g} px to every "
+                        f"image of this scene drawn so far ({self.seen_renders} full renders), so hidden or faint; "
+                        "the rest drawn exactly",
+                "psnr_db": None if self.psnr_db is None else round(self.psnr_db, 1),
+                "measured_on": self.measured_on, "tried": self.tried, "threshold_db": MIN_PSNR_DB}
 
 
 def _footprint(cloud: GaussianCloud, cameras) -> float:
@@ -276,13 +346,14 @@ def _directions(cameras) -> tuple:
     return tuple(float(v) for c in cameras for v in np.round(np.asarray(c.viewmat)[:3, :3], 2).ravel())
 
 
-def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None):
-    """-> (plan, fulls). ``plan``: a checked ``LodPlan`` for this sheet; ``Unsimplified`` (with what was
-    tried) when no level keeps ``MIN_PSNR_DB`` in every view or simplifies enough; None for a small scene.
+def plan_for(sv: SceneView, rest, cameras, size: int, probes: Sequence[Layer] = ()):
+    """-> (plan, fulls). ``plan``: a checked ``PrunePlan`` or ``LodPlan`` for this sheet; ``Unsimplified``
+    (with what was tried) when none keeps ``MIN_PSNR_DB`` in every view or simplifies enough; None for a
+    small scene.
 
-    ``probe``: the first frame's moved layer, drawn in full and simplified through every camera (the
-    error is the worst view's). ``fulls``: those full renders when the check ran (None on a reused plan):
-    they are the sheet's first cells, so the check costs only the simplified renders.
+    ``probes``: moved layers (the first and last frames) drawn in full and simplified through every camera
+    (the error is the worst). ``fulls``: those full renders, per probe and camera, when the check ran
+    (None on a reused plan): they are cells of the sheet, so the check costs only the simplified renders.
     """
     cloud = sv.cloud
     if cloud.n < MIN_GAUSSIANS or not cameras:
@@ -290,40 +361,67 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probe: Layer | None = None
     fp = _footprint(cloud, cameras)
     if not np.isfinite(fp):
         return None, None
+    seen = sv.seen
+    generation = seen.generation if seen is not None else 0
     q = float(2.0 ** (np.round(np.log2(fp) * 4) / 4))  # quantised to 2^(1/4): nearby framings share a plan
     key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q,
            _directions(cameras))
     with _PLANS_LOCK:
-        if key in _PLANS:
+        hit = _PLANS.get(key)
+        # a refusal stands until more of the scene has been seen
+        if hit is not None and not (isinstance(hit, Unsimplified) and hit.generation != generation):
             _PLANS.move_to_end(key)
-            return _PLANS[key], None
+            return hit, None
     from .layer import moved_layer
 
-    layer = probe if probe is not None else moved_layer(rest, {}, None)
-    fulls = render_each(lambda cam: sv.image(cam, [layer]), cameras, gaussians=cloud.n)
+    probes = list(probes) or [moved_layer(rest, {}, None)]
+    jobs = [(cam, p) for p in probes for cam in cameras]
+    full = render_each(lambda job: sv.image(job[0], [job[1]]), jobs, gaussians=cloud.n)
+    fulls = [full[i * len(cameras):(i + 1) * len(cameras)] for i in range(len(probes))]
     chosen, tried = None, []
-    for level in LEVELS:
-        plan = LodPlan(sv, rest, level * q, level)
-        if plan.drawn() > MIN_GAIN * cloud.n:
-            tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": None})
-            break  # finer levels keep even more
+
+    def check(plan) -> float:
         with stage("lod"):
-            simple = render_each(lambda cam: plan.image(cam, layer), cameras, gaussians=plan.drawn())
-            db = min(_psnr(img, full) for img, full in zip(simple, fulls))
-        tried.append({"cell_px": level, "drawn": plan.drawn(), "psnr_db": round(db, 1)})
+            simple = render_each(lambda job: plan.image(job[0], job[1]), jobs, gaussians=plan.drawn())
+            return min(_psnr(img, f) for img, f in zip(simple, full))
+
+    candidates = []  # (kind, make), coarsest first within a kind
+    if seen is not None and seen.renders:
+        px = seen.pixels(cloud.means, cameras)
+        candidates += [("prune", lambda tau=tau: PrunePlan(sv, rest, px >= tau, tau, seen.renders))
+                       for tau in PRUNE_PX]
+    candidates += [("merge", lambda level=level: LodPlan(sv, rest, level * q, level)) for level in LEVELS]
+    too_little = set()
+    for kind, make in candidates:
+        if kind in too_little:
+            continue
+        plan = make()
+        entry = {"left_out_px": plan.tau_px} if kind == "prune" else {"cell_px": plan.level}
+        entry["drawn"] = plan.drawn()
+        if plan.drawn() > MIN_GAIN * cloud.n:
+            tried.append({**entry, "psnr_db": None})
+            too_little.add(kind)  # finer candidates of this kind keep even more; the other kind may not
+            continue
+        db = check(plan)
+        tried.append({**entry, "psnr_db": round(db, 1)})
         if db >= MIN_PSNR_DB:
+            plan.psnr_db, plan.tried = db, tried
             cam = cameras[0]
-            plan.psnr_db = db
-            plan.measured_on = (f"{cam.width}x{cam.height} px, the sheet's first time in each of its "
-                                f"{len(cameras)} views (the worst view's)")
+            times = "first and last times" if len(probes) > 1 else "first time"
+            plan.measured_on = (f"{cam.width}x{cam.height} px, the sheet's {times} in each of its "
+                                f"{len(cameras)} views (the worst)")
             chosen = plan
             break
-    result = chosen or Unsimplified(int(cloud.n), tried)
+    result = chosen or Unsimplified(int(cloud.n), tried, generation)
     with _PLANS_LOCK:
         _PLANS[key] = result
         while len(_PLANS) > _PLANS_KEPT:
             _PLANS.popitem(last=False)
     return result, fulls
+
+
+def is_simplified(plan) -> bool:
+    return isinstance(plan, (PrunePlan, LodPlan))
 
 
 @dataclass
@@ -332,6 +430,7 @@ class Unsimplified:
 
     gaussians: int
     tried: list
+    generation: int = 0  # of the scene's seen figures when refused
 
     def report(self) -> dict:
         return {"gaussians": self.gaussians, "drawn": self.gaussians, "what": "nothing simplified",

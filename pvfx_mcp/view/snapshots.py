@@ -251,27 +251,35 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         lo, hi = motion_bounds(rest_xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
-    plan, first = None, None
+    plan = None
     cells: dict = {}
     jobs = []  # (cell key, camera, layers, simplified): rendered side by side below
-    for label, ev in evaluated:
+    ahead: dict = {}  # frames of the first hypothesis drawn early for the level-of-detail check
+    for h, (label, ev) in enumerate(evaluated):
         for j in range(len(times)):
             if should_stop():
                 raise RenderCancelled("cancelled while preparing the frames")
+            if (label, views[0], j) in cells:  # a full render of the check
+                ahead.pop(j, None)
+                continue
             with stage("covariance"):
-                layers = ev.layers(j)
+                layers = ahead.pop(j) if h == 0 and j in ahead else ev.layers(j)
             # Level of detail simplifies one moving selection over the static scene (one track).
             single = ev.single_rest is not None  # layers[0] the selection, any others only add
-            first_frame = not cells and not jobs
-            if lod and single and first_frame:  # checked on the first frame, in every view
-                plan, first = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
-                                               probe=layers[0])
-            simplified = isinstance(plan, lod_mod.LodPlan) and single and \
+            if lod and single and h == 0 and j == 0:  # checked on the first and last frames, in every view
+                probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
+                with stage("covariance"):
+                    ahead.update({k: ev.layers(k) for k in probe_js[1:]})
+                frames = {0: layers, **ahead}
+                plan, fulls = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
+                                               probes=[frames[k][0] for k in probe_js])
+                for k, imgs in zip(probe_js, fulls or ()):
+                    if len(frames[k]) == 1:  # the check's full renders are these very frames' cells
+                        cells.update({(label, v, k): img for v, img in zip(views, imgs)})
+                if (label, views[0], 0) in cells:
+                    continue
+            simplified = lod_mod.is_simplified(plan) and single and \
                 np.array_equal(ev.single_rest.idx, plan.rest.idx)
-            if first_frame and first is not None and len(layers) == 1:
-                # the check's full renders are this very frame's cells
-                cells.update({(label, v, j): img for v, img in zip(views, first)})
-                continue
             jobs += [((label, v, j), cameras[v], layers, simplified) for v in views]
 
     def draw(job):
@@ -279,7 +287,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         return plan.image(cam, layers[0], layers[1:]) if simplified else sv.image(cam, layers)
 
     progress(len(cells), total, f"rendering {len(jobs)} cells")
-    drawn = plan.drawn() if isinstance(plan, lod_mod.LodPlan) else scene.cloud.n
+    drawn = plan.drawn() if lod_mod.is_simplified(plan) else scene.cloud.n
     images = render_each(draw, jobs, should_stop,
                          lambda k: progress(len(cells) + k, total, f"{k} of {len(jobs)} cells"), what="cells",
                          gaussians=drawn)

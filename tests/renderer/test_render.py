@@ -260,3 +260,26 @@ def test_read_only_numpy_inputs_render_without_warning():
         out = render(*views, cam)
     assert float(ref.alpha.max()) > 0.5
     assert torch.equal(out.rgb, ref.rgb)
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("tile", TILES)
+def test_contributions_add_up_to_the_image_alpha(scenes_dir, tile, monkeypatch):
+    """What each Gaussian adds (its weight summed over the pixels) sums to the image's coverage, and the
+    static pass of layered rendering records the same figures as a plain render."""
+    from pvfx_mcp.renderer.layers import static_pass
+    from pvfx_mcp.renderer.splats import gaussian_inputs
+
+    monkeypatch.setattr(binning, "choose_tile", lambda *a, **k: tile)
+    cloud = _subset(_load(scenes_dir, "extra/playbot_lod2.ply"))
+    cam = _test_camera(cloud, 30, 20, 64)
+    got = torch.zeros(cloud.n)
+    out = _render_cloud(cloud, cam, contribution=got)
+    total = float(out.alpha.sum())
+    assert total > 100 and float(got.min()) >= 0.0
+    assert abs(float(got.sum()) - total) <= 1e-4 * total, (float(got.sum()), total)
+    assert float((got > 1e-3).float().mean()) < 0.9  # some are hidden behind the clump: they add ~nothing
+    again = torch.zeros(cloud.n)
+    g = gaussian_inputs(cloud.means, cloud.quats, cloud.scales, cloud.opacities, cloud.sh)
+    static_pass(g, cam, need_top=False, contribution=again)
+    assert torch.allclose(again, got, rtol=1e-4, atol=1e-6)

@@ -1,0 +1,66 @@
+"""What each Gaussian of a large scene has been seen to add to a picture, over every full render of it.
+
+A capture of millions of Gaussians hides most of them at preview sizes: inside
+objects, behind the surface layer, or too faint to shift a pixel. Every full
+render of the scene (the overview at load, static sheets, the static part of
+every animation sheet) already composites each Gaussian's weight; summed over
+the pixels, that is what it adds to that image. ``Seen`` keeps the largest such
+figure per Gaussian over all those renders, in world units (pixels times the
+pixel's world area at the Gaussian's depth), so a later camera at any distance
+or resolution reads it back in its own pixels. Level of detail (``view.lod``)
+leaves out what every view so far saw adding almost nothing, and checks the
+result against full renders before using it.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import torch
+
+from pvfx_mcp.renderer import Camera
+
+
+def _depths(means: torch.Tensor, camera: Camera) -> torch.Tensor:
+    v = torch.as_tensor(np.asarray(camera.viewmat, np.float32))
+    return means @ v[2, :3] + v[2, 3]
+
+
+class Seen:
+    """Per scene Gaussian, the most it added to one image (world area); thread-safe."""
+
+    def __init__(self, n: int):
+        self.world = torch.zeros(n)
+        self.views: list[str] = []  # one line per recorded render: "<w>x<h> az/el" (what the figures cover)
+        self.generation = 0  # grows with every recorded render (a plan refused earlier may pass now)
+        self._lock = threading.Lock()
+
+    def record(self, means: torch.Tensor, rows: torch.Tensor | None, px: torch.Tensor, camera: Camera) -> None:
+        """``px``: pixel contributions of ``rows`` (scene ids; None: every Gaussian) through ``camera``."""
+        pts = means if rows is None else means.index_select(0, rows)
+        z = _depths(pts, camera).clamp_min(1e-6)
+        world = px * (z / float(camera.fx)) ** 2
+        with self._lock:
+            if rows is None:
+                torch.maximum(self.world, world, out=self.world)
+            else:
+                self.world.scatter_reduce_(0, rows, world, reduce="amax")
+            self.views.append(f"{camera.width}x{camera.height}")
+            self.generation += 1
+
+    def pixels(self, means: np.ndarray, cameras) -> np.ndarray:
+        """(n,) the most each Gaussian would add to one image through any of ``cameras`` (from its rest
+        position): its recorded world figure in those cameras' pixels."""
+        m = torch.from_numpy(np.ascontiguousarray(means, np.float32))
+        scale = torch.zeros(m.shape[0])
+        for cam in cameras:
+            z = _depths(m, cam).clamp_min(1e-6)
+            torch.maximum(scale, (float(cam.fx) / z) ** 2, out=scale)
+        with self._lock:
+            return (self.world * scale).numpy()
+
+    @property
+    def renders(self) -> int:
+        with self._lock:
+            return len(self.views)
