@@ -67,7 +67,8 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list |
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)
     sums = torch.bmm(w, col5)
     if wsum is not None:
-        wsum.append(w.sum(1))  # (G, K) each entry's weight over the tile's pixels
+        # (G, K) each entry's weight over the tile's pixels (a product: a sum over the middle axis is slow)
+        wsum.append(torch.bmm(w.new_ones(w.shape[0], 1, w.shape[1]), w).squeeze(1))
     if not need_top:
         return sums, stopped, None, None
     # Argmax without max(dim) (10x slower than amax): non-negative floats order like their int32 bits,

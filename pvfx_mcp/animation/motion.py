@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+import torch
 
 from pvfx_mcp.scene.model import GaussianCloud
 
@@ -141,14 +142,16 @@ def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | N
     c = centred or CentredRest.of(rest_xyz)
     if not c.usable:  # flat or tiny selection: no reliable fit
         return AffineFit(np.eye(3), np.zeros(3), False)
-    y = np.asarray(moved, np.float64)
-    cy = y.mean(axis=0)
-    yc = y - cy
-    A = np.linalg.solve(c.cov, c.xc.T @ yc).T
+    # torch: one pass per step over millions of centres, where numpy's axis reductions make several
+    y = torch.from_numpy(np.ascontiguousarray(moved, np.float64))
+    cy = y.mean(dim=0).numpy()
+    # xc is centred, so xc^T (y - cy) = xc^T y: the fit needs no centred copy of y
+    A = np.linalg.solve(c.cov, c.xc.T @ y.numpy()).T
     b = cy - A @ c.cx
-    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(np.abs(y).max()), c.xmax, 1e-30)
-    yc -= c.xc @ A.T
-    err = np.abs(yc).max()
+    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(y.abs().max()), c.xmax, 1e-30)
+    # (y - cy) - xc A^T, in one fused product
+    residual = torch.addmm(y - torch.from_numpy(cy), torch.from_numpy(c.xc), torch.from_numpy(A.T.copy()), alpha=-1.0)
+    err = float(residual.abs_().max())
     return AffineFit(A, b, bool(err <= tol))
 
 

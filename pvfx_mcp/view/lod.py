@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
+import weakref
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -52,11 +53,12 @@ MIN_PSNR_DB = 35.0
 LEVELS = (1.0, 0.7, 0.5)  # cell sizes in pixels, coarsest first
 # Left out below this many pixels in every image so far, coarsest first. On a 3M capture at 256 px, what
 # three overview views saw: 0.003 px leaves out 60% at >= 35.6 dB over a 20-degree sway; 0.01 px 79% at 32 dB.
-PRUNE_PX = (0.01, 0.003, 0.001)
+PRUNE_PX = (0.01, 0.003)
 MIN_GAIN = 0.8  # a level that keeps more than this fraction of the Gaussians is not worth it
 _PLANS: OrderedDict = OrderedDict()
 _PLANS_LOCK = threading.Lock()
 _PLANS_KEPT = 2
+_MEMO_KEPT = 12  # a posed frame's five rest arrays, and the per-frame ones passing through
 
 
 @dataclass
@@ -177,6 +179,7 @@ class LodPlan:
 
     def __init__(self, sv: SceneView, rest, cell: float, level: float):
         self.sv, self.rest, self.cell, self.level = sv, rest, cell, level
+        self.idx = rest.idx
         cloud = sv.cloud
         hidden = np.zeros(cloud.n, bool)
         hidden[rest.idx] = True
@@ -273,7 +276,8 @@ class PrunePlan:
     they are; the rest are not."""
 
     def __init__(self, sv: SceneView, rest, keep: np.ndarray, tau_px: float, seen_renders: int):
-        self.sv, self.rest, self.tau_px, self.seen_renders = sv, rest, tau_px, seen_renders
+        # Holds no rest pose: a cached plan outlives the sheet that made it (3M: the pose is 0.7 GB).
+        self.sv, self.idx, self.tau_px, self.seen_renders = sv, rest.idx, tau_px, seen_renders
         cloud = sv.cloud
         static = keep.copy()
         static[rest.idx] = False
@@ -283,7 +287,11 @@ class PrunePlan:
         self.rows = np.flatnonzero(keep[rest.idx])  # the moving selection's rows that are drawn
         self._rows_t = torch.from_numpy(self.rows)
         self.static_drawn, self.moving_n = int(static.sum()), rest.n
-        self._memo: dict = {}  # rest arrays -> their kept rows (a posed layer's arrays are the same every frame)
+        # Arrays cut lately, by identity: a posed selection draws the same rest arrays every frame, and the
+        # cut ones keep their world covariances cached (``canvas.cov6_of``) while they live.
+        self._memo: OrderedDict = OrderedDict()
+        self._last: dict = {}  # the last few frames' layers, cut
+        self._lock = threading.Lock()
         self.psnr_db: float | None = None
         self.measured_on = ""
         self.tried: list = []  # every candidate checked, this one last
@@ -291,22 +299,34 @@ class PrunePlan:
     def _take(self, arr):
         if arr is None:
             return None
-        hit = self._memo.get(id(arr))
-        if hit is not None and hit[0] is arr:
-            return hit[1]
+        with self._lock:
+            hit = self._memo.get(id(arr))
+            if hit is not None and hit[0]() is arr:
+                self._memo.move_to_end(id(arr))
+                return hit[1]
         out = arr.index_select(0, self._rows_t) if isinstance(arr, torch.Tensor) else np.asarray(arr)[self.rows]
-        r = self.rest.rest
-        if any(arr is a for a in (r.means, r.quats, r.scales, r.sh, r.opacities)):
-            self._memo[id(arr)] = (arr, out)
+        with self._lock:
+            self._memo[id(arr)] = (weakref.ref(arr), out)
+            while len(self._memo) > _MEMO_KEPT:
+                self._memo.popitem(last=False)
         return out
 
     def layer(self, layer: Layer) -> Layer:
         """The moving layer of one frame less what is left out (``layer``: ``view.moved_layer``)."""
+        with self._lock:  # a frame's views share its layer: cut it once
+            hit = self._last.get(id(layer))
+            if hit is not None and hit[0]() is layer:
+                return hit[1]
         with stage("lod"):
             t = self._take
-            return Layer(np.asarray(layer.ids)[self.rows], t(layer.means), t(layer.opacities), t(layer.sh),
-                         t(layer.quats), t(layer.scales), t(layer.covars), t(layer.base_rgb), t(layer.band_gain),
-                         replaces=False, pose=layer.pose)
+            out = Layer(np.asarray(layer.ids)[self.rows], t(layer.means), t(layer.opacities), t(layer.sh),
+                        t(layer.quats), t(layer.scales), t(layer.covars), t(layer.base_rgb), t(layer.band_gain),
+                        replaces=False, pose=layer.pose)
+        with self._lock:
+            self._last[id(layer)] = (weakref.ref(layer), out)
+            while len(self._last) > 4:
+                self._last.pop(next(iter(self._last)))
+        return out
 
     def image(self, camera, layer: Layer, extra: Sequence[Layer] = ()) -> np.ndarray:
         return self.static_view.image(camera, [self.layer(layer), *extra])
@@ -346,14 +366,15 @@ def _directions(cameras) -> tuple:
     return tuple(float(v) for c in cameras for v in np.round(np.asarray(c.viewmat)[:3, :3], 2).ravel())
 
 
-def plan_for(sv: SceneView, rest, cameras, size: int, probes: Sequence[Layer] = ()):
+def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
     """-> (plan, fulls). ``plan``: a checked ``PrunePlan`` or ``LodPlan`` for this sheet; ``Unsimplified``
     (with what was tried) when none keeps ``MIN_PSNR_DB`` in every view or simplifies enough; None for a
     small scene.
 
-    ``probes``: moved layers (the first and last frames) drawn in full and simplified through every camera
-    (the error is the worst). ``fulls``: those full renders, per probe and camera, when the check ran
-    (None on a reused plan): they are cells of the sheet, so the check costs only the simplified renders.
+    ``probes``: a callable giving moved layers (the first and last frames; called only when a check runs),
+    drawn in full and simplified through every camera (the error is the worst). ``fulls``: those full
+    renders, per probe and camera, when the check ran (None on a reused plan): they are cells of the sheet,
+    so the check costs only the simplified renders.
     """
     cloud = sv.cloud
     if cloud.n < MIN_GAUSSIANS or not cameras:
@@ -374,7 +395,7 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes: Sequence[Layer] = 
             return hit, None
     from .layer import moved_layer
 
-    probes = list(probes) or [moved_layer(rest, {}, None)]
+    probes = (list(probes()) if probes is not None else []) or [moved_layer(rest, {}, None)]
     jobs = [(cam, p) for p in probes for cam in cameras]
     full = render_each(lambda job: sv.image(job[0], [job[1]]), jobs, gaussians=cloud.n)
     fulls = [full[i * len(cameras):(i + 1) * len(cameras)] for i in range(len(probes))]

@@ -11,6 +11,7 @@ reported with its measured error.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -211,6 +212,22 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
                            views, size, progress, should_stop, lod, margin)
 
 
+class _Frame:
+    """One frame's layers, built on first use by whichever render thread needs them (the covariance work of
+    one hypothesis overlaps the cells of another) and shared by that frame's views."""
+
+    def __init__(self, ev, j: int, layers=None):
+        self.ev, self.j, self._layers = ev, j, layers
+        self._lock = threading.Lock()
+
+    def get(self):
+        with self._lock:
+            if self._layers is None:
+                with stage("covariance"):
+                    self._layers = self.ev.layers(self.j)
+            return self._layers
+
+
 def in_frame_facts(evaluated, cameras: dict) -> dict:
     """Per hypothesis, the worst share over the shown times and views of what moves (or is added) that is
     inside the image: a subject that leaves the frame reads as such, not only in the picture."""
@@ -253,7 +270,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     sv = view_for(scene)
     plan = None
     cells: dict = {}
-    jobs = []  # (cell key, camera, layers, simplified): rendered side by side below
+    jobs = []  # (cell key, camera, frame, simplified): rendered side by side below
     ahead: dict = {}  # frames of the first hypothesis drawn early for the level-of-detail check
     for h, (label, ev) in enumerate(evaluated):
         for j in range(len(times)):
@@ -262,28 +279,41 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
             if (label, views[0], j) in cells:  # a full render of the check
                 ahead.pop(j, None)
                 continue
-            with stage("covariance"):
-                layers = ahead.pop(j) if h == 0 and j in ahead else ev.layers(j)
+            layers = ahead.pop(j) if h == 0 and j in ahead else None
             # Level of detail simplifies one moving selection over the static scene (one track).
             single = ev.single_rest is not None  # layers[0] the selection, any others only add
             if lod and single and h == 0 and j == 0:  # checked on the first and last frames, in every view
                 probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
-                with stage("covariance"):
-                    ahead.update({k: ev.layers(k) for k in probe_js[1:]})
-                frames = {0: layers, **ahead}
+                probed: dict = {}
+
+                def probes(ev=ev, probe_js=probe_js, probed=probed):  # built only when the check runs
+                    with stage("covariance"):
+                        probed.update({k: ev.layers(k) for k in probe_js})
+                    return [probed[k][0] for k in probe_js]
+
                 plan, fulls = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
-                                               probes=[frames[k][0] for k in probe_js])
+                                               probes=probes)
                 for k, imgs in zip(probe_js, fulls or ()):
-                    if len(frames[k]) == 1:  # the check's full renders are these very frames' cells
+                    if len(probed[k]) == 1:  # the check's full renders are these very frames' cells
                         cells.update({(label, v, k): img for v, img in zip(views, imgs)})
+                ahead.update({k: f for k, f in probed.items() if k})
+                layers = probed.get(0)
                 if (label, views[0], 0) in cells:
                     continue
             simplified = lod_mod.is_simplified(plan) and single and \
-                np.array_equal(ev.single_rest.idx, plan.rest.idx)
-            jobs += [((label, v, j), cameras[v], layers, simplified) for v in views]
+                np.array_equal(ev.single_rest.idx, plan.idx)
+            frame = _Frame(ev, j, layers)
+            jobs += [((label, v, j), cameras[v], frame, simplified, h) for v in views]
+    # Each hypothesis's first cell goes first: whichever render thread takes it builds that hypothesis's
+    # motion (covariance maps) while the other threads draw cells that are ready or build their own.
+    started: set = set()
+    firsts = [job for job in jobs if job[4] not in started and not started.add(job[4])]
+    first_ids = {id(job) for job in firsts}
+    jobs = firsts + [job for job in jobs if id(job) not in first_ids]
 
     def draw(job):
-        _, cam, layers, simplified = job
+        _, cam, frame, simplified, _h = job
+        layers = frame.get()
         return plan.image(cam, layers[0], layers[1:]) if simplified else sv.image(cam, layers)
 
     progress(len(cells), total, f"rendering {len(jobs)} cells")

@@ -7,6 +7,7 @@ in every frame (at rest before its window), so one hypothesis keeps one hidden s
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -22,6 +23,7 @@ class TimelineLayers:
     def __init__(self, tl: Timeline, times: Sequence[float]):
         self.tl = tl
         self.times = [float(t) for t in times]
+        self._lock = threading.Lock()
         n = tl.cloud.n
         self._selection = []  # (source, motion, which)
         self._other = []  # (source, frames)
@@ -64,6 +66,10 @@ class TimelineLayers:
         return cache[i]
 
     def layers(self, j: int) -> list[Layer]:
+        with self._lock:  # render threads build frames on demand; a motion's maps are built once
+            return self._layers(j)
+
+    def _layers(self, j: int) -> list[Layer]:
         out = [self._selection_layer(*sel, j) for sel in self._selection]
         next_id = self._n
         for src, frames in self._other:

@@ -79,6 +79,7 @@ def test_unseen_gaussians_are_left_out_within_the_bound_in_every_cell(playbot, e
     # leaving out is the only candidate, and worth it from 5%.
     monkeypatch.setattr(lod, "LEVELS", ())
     monkeypatch.setattr(lod, "MIN_GAIN", 0.95)
+    monkeypatch.setattr(lod, "PRUNE_PX", (0.003, 0.001))
     scene = playbot
     scene_overview(scene)  # as load_scene does: three full renders record what each Gaussian adds
     mask = np.ones(scene.cloud.n, bool)  # the whole capture moves: nothing static to fall back on
