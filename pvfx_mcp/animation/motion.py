@@ -69,7 +69,10 @@ class RestPose:
     def __init__(self, cloud: GaussianCloud, mask):
         self.idx = selection_index(mask, cloud.n)
         self.cloud = cloud
-        self.rest = cloud.subset(self.idx)
+        # Everything selected: the scene's own arrays (never changed in place), not a copy (3M: 0.45 GB),
+        # so the scene's kept covariances serve the rigidly moved selection too.
+        every = self.idx.size == cloud.n and np.array_equal(self.idx, np.arange(cloud.n))
+        self.rest = cloud if every else cloud.subset(self.idx)
         self.xyz, self.rgb, self.alpha = frozen_inputs(self.rest)
         self.h = fd_step(self.xyz)
 

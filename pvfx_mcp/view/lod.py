@@ -286,7 +286,7 @@ class PrunePlan:
                                          record_seen=False)
         self.rows = np.flatnonzero(keep[rest.idx])  # the moving selection's rows that are drawn
         self._rows_t = torch.from_numpy(self.rows)
-        self.static_drawn, self.moving_n = int(static.sum()), rest.n
+        self.static_drawn = int(static.sum())
         # Arrays cut lately, by identity: a posed selection draws the same rest arrays every frame, and the
         # cut ones keep their world covariances cached (``canvas.cov6_of``) while they live.
         self._memo: OrderedDict = OrderedDict()
