@@ -101,6 +101,7 @@ class SceneView:
         self._seen: Seen | None = None
         self._cache: OrderedDict[tuple, StaticPass] = OrderedDict()
         self._cached_bytes = 0
+        self._building: dict[tuple, threading.Event] = {}  # passes being made, for threads that need one
         self._lock = threading.Lock()
 
     # ---- plain renders -------------------------------------------------------------------------------------
@@ -150,6 +151,21 @@ class SceneView:
             if hit is not None:
                 self._cache.move_to_end(key if key in self._cache else key[:2] + (True,))
                 return hit
+            building = self._building.get(key) if cache else None
+            if building is None and cache:
+                self._building[key] = threading.Event()
+        if building is not None:  # another thread is making this very pass (two hypotheses, one view)
+            building.wait()
+            return self.static_pass(camera, hidden, need_top, cache)
+        try:
+            return self._make_static_pass(camera, hidden, need_top, cache, key)
+        finally:
+            if cache:
+                with self._lock:
+                    self._building.pop(key).set()
+
+    def _make_static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool, cache: bool,
+                          key: tuple) -> StaticPass:
         c = self.cloud
         include = None
         if len(hidden):
