@@ -140,3 +140,34 @@ def test_rigidly_moved_layer_is_its_rest_pose_through_a_moved_camera(playbot):
         SceneView(cloud, sh_transform(scene)).render(cam, [Layer(ids, cloud.means[ids], cloud.opacities[ids],
                                                                  cloud.sh[ids], cloud.quats[ids],
                                                                  cloud.scales[ids], pose=bad)])
+
+
+def test_threads_needing_one_static_pass_make_it_once(plant, monkeypatch):
+    """Two hypotheses' first cells in one view ask for the same pass at once: one thread makes it, the
+    other waits for it (making it twice cost plant's one-part sheet a second)."""
+    import threading
+    import time
+
+    from pvfx_mcp.view import canvas
+
+    made = []
+    real = canvas.static_pass
+
+    def slow_pass(*a, **k):
+        made.append(1)
+        time.sleep(0.3)  # long enough for the second thread to arrive while it is being made
+        return real(*a, **k)
+
+    monkeypatch.setattr(canvas, "static_pass", slow_pass)
+    sv = SceneView(plant.cloud, sh_transform(plant))
+    cam = _camera(plant, size=96)
+    hidden = np.arange(0, plant.cloud.n, 7)
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(sv.static_pass(cam, hidden))) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(made) == 1 and len(got) == 3 and all(p is got[0] for p in got)
+    sv.static_pass(view_camera("left", *robust_bounds(plant.cloud.means), 96), hidden)
+    assert len(made) == 2  # another camera is another pass
