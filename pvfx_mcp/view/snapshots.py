@@ -213,11 +213,11 @@ def animation_frames(scene: Scene, mask: np.ndarray, programs: Sequence[tuple[st
 
 
 class _Frame:
-    """One frame's layers, built on first use by whichever render thread needs them (the covariance work of
-    one hypothesis overlaps the cells of another) and shared by that frame's views."""
+    """One frame's layers, built on first use by whichever thread needs them (the covariance work of one
+    hypothesis overlaps the cells of another) and shared by that frame's views."""
 
-    def __init__(self, ev, j: int, layers=None):
-        self.ev, self.j, self._layers = ev, j, layers
+    def __init__(self, ev, j: int):
+        self.ev, self.j, self._layers = ev, j, None
         self._lock = threading.Lock()
 
     def get(self):
@@ -226,6 +226,20 @@ class _Frame:
                 with stage("covariance"):
                     self._layers = self.ev.layers(self.j)
             return self._layers
+
+
+def _build_beside(frames: Sequence[_Frame]) -> None:
+    """Build these frames on a thread of their own; one that fails is built again, and its error raised,
+    by the cell that needs it."""
+    def build():
+        for f in frames:
+            try:
+                f.get()
+            except Exception:  # noqa: BLE001 - reported where the frame is drawn
+                pass
+
+    if frames:
+        threading.Thread(target=build, name="pvfx-frames-beside", daemon=True).start()
 
 
 def in_frame_facts(evaluated, cameras: dict) -> dict:
@@ -268,42 +282,30 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         lo, hi = motion_bounds(rest_xyz, moved)
         cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
-    plan = None
-    cells: dict = {}
-    jobs = []  # (cell key, camera, frame, simplified): rendered side by side below
-    ahead: dict = {}  # frames of the first hypothesis drawn early for the level-of-detail check
+    frames = {(h, j): _Frame(ev, j) for h, (_, ev) in enumerate(evaluated) for j in range(len(times))}
+    plan, cells = None, {}
+    # Level of detail simplifies one moving selection over the static scene (one track: layer 0 of a frame
+    # is the selection, any others only add), checked on the first hypothesis's first and last frames.
+    if lod and evaluated and evaluated[0][1].single_rest is not None:
+        first_label, first = evaluated[0]
+        # The check draws in full, on a large scene one image at a time: the other hypotheses' motions are
+        # built beside it meanwhile.
+        _build_beside([frames[(h, 0)] for h in range(1, len(evaluated))])
+        probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
+        plan, fulls = lod_mod.plan_for(sv, first.single_rest, [cameras[v] for v in views], size,
+                                       probes=lambda: [frames[(0, k)].get()[0] for k in probe_js])
+        for k, imgs in zip(probe_js, fulls or ()):
+            if len(frames[(0, k)].get()) == 1:  # the check's full renders are these very frames' cells
+                cells.update({(first_label, v, k): img for v, img in zip(views, imgs)})
+    jobs = []  # (cell key, camera, frame, simplified, hypothesis): rendered side by side below
     for h, (label, ev) in enumerate(evaluated):
+        simplified = lod_mod.is_simplified(plan) and ev.single_rest is not None and \
+            np.array_equal(ev.single_rest.idx, plan.idx)
         for j in range(len(times)):
             if should_stop():
                 raise RenderCancelled("cancelled while preparing the frames")
-            if (label, views[0], j) in cells:  # a full render of the check
-                ahead.pop(j, None)
-                continue
-            layers = ahead.pop(j) if h == 0 and j in ahead else None
-            # Level of detail simplifies one moving selection over the static scene (one track).
-            single = ev.single_rest is not None  # layers[0] the selection, any others only add
-            if lod and single and h == 0 and j == 0:  # checked on the first and last frames, in every view
-                probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
-                probed: dict = {}
-
-                def probes(ev=ev, probe_js=probe_js, probed=probed):  # built only when the check runs
-                    with stage("covariance"):
-                        probed.update({k: ev.layers(k) for k in probe_js})
-                    return [probed[k][0] for k in probe_js]
-
-                plan, fulls = lod_mod.plan_for(sv, ev.single_rest, [cameras[v] for v in views], size,
-                                               probes=probes)
-                for k, imgs in zip(probe_js, fulls or ()):
-                    if len(probed[k]) == 1:  # the check's full renders are these very frames' cells
-                        cells.update({(label, v, k): img for v, img in zip(views, imgs)})
-                ahead.update({k: f for k, f in probed.items() if k})
-                layers = probed.get(0)
-                if (label, views[0], 0) in cells:
-                    continue
-            simplified = lod_mod.is_simplified(plan) and single and \
-                np.array_equal(ev.single_rest.idx, plan.idx)
-            frame = _Frame(ev, j, layers)
-            jobs += [((label, v, j), cameras[v], frame, simplified, h) for v in views]
+            if (label, views[0], j) not in cells:
+                jobs += [((label, v, j), cameras[v], frames[(h, j)], simplified, h) for v in views]
     # Each hypothesis's first cell goes first: whichever render thread takes it builds that hypothesis's
     # motion (covariance maps) while the other threads draw cells that are ready or build their own.
     started: set = set()
