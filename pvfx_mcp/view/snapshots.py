@@ -228,20 +228,6 @@ class _Frame:
             return self._layers
 
 
-def _build_beside(frames: Sequence[_Frame]) -> None:
-    """Build these frames on a thread of their own; one that fails is built again, and its error raised,
-    by the cell that needs it."""
-    def build():
-        for f in frames:
-            try:
-                f.get()
-            except Exception:  # noqa: BLE001 - reported where the frame is drawn
-                pass
-
-    if frames:
-        threading.Thread(target=build, name="pvfx-frames-beside", daemon=True).start()
-
-
 def in_frame_facts(evaluated, cameras: dict) -> dict:
     """Per hypothesis, the worst share over the shown times and views of what moves (or is added) that is
     inside the image: a subject that leaves the frame reads as such, not only in the picture."""
@@ -288,9 +274,8 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     # is the selection, any others only add), checked on the first hypothesis's first and last frames.
     if lod and evaluated and evaluated[0][1].single_rest is not None:
         first_label, first = evaluated[0]
-        # The check draws in full, on a large scene one image at a time: the other hypotheses' motions are
-        # built beside it meanwhile.
-        _build_beside([frames[(h, 0)] for h in range(1, len(evaluated))])
+        # (Building the other hypotheses' motions beside the check's full renders, which go one at a time
+        # on a large scene, took 5 s off a 3M first sheet but raised its peak from 3.96 to 4.25 GB.)
         probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
         plan, fulls = lod_mod.plan_for(sv, first.single_rest, [cameras[v] for v in views], size,
                                        probes=lambda: [frames[(0, k)].get()[0] for k in probe_js])
