@@ -27,6 +27,7 @@ from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.model import SH_C0
 
 from .layer import Layer, mapped_covariances
+from . import visibility
 from .visibility import Seen
 
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -190,9 +191,7 @@ class SceneView:
     @property
     def seen(self) -> Seen | None:
         """The scene's recorded contributions; None for a scene too small for level of detail."""
-        from . import lod  # lod draws through SceneView
-
-        if not self.record_seen or self.cloud.n < lod.MIN_GAUSSIANS:
+        if not self.record_seen or self.cloud.n < visibility.MIN_GAUSSIANS:
             return None
         with self._lock:
             if self._seen is None:

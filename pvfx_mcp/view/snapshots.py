@@ -24,6 +24,7 @@ from pvfx_mcp.renderer.timing import stage
 from pvfx_mcp.scene import Scene
 
 from . import lod as lod_mod
+from . import visibility
 from .canvas import BACKGROUND, view_for
 from .framing import FRAME_MARGIN, motion_bounds, robust_bounds, view_camera
 from .layer import moved_layer
@@ -313,7 +314,7 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     facts["in_frame"] = in_frame_facts(evaluated, cameras)
     if plan is not None:
         facts["simplified"] = plan.report()
-    elif lod and scene.cloud.n >= lod_mod.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
+    elif lod and scene.cloud.n >= visibility.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
         facts["simplified"] = {"what": "nothing simplified: level of detail covers one moving track",
                                "gaussians": int(scene.cloud.n)}
     counts = sorted({ev.count(j) for _, ev in evaluated for j in range(len(times))})

@@ -21,6 +21,8 @@ import torch
 
 from pvfx_mcp.renderer import Camera
 
+MIN_GAUSSIANS = 400_000  # smaller scenes record nothing and are drawn in full (level of detail starts here)
+
 
 def _depths(means: torch.Tensor, camera: Camera) -> torch.Tensor:
     v = torch.as_tensor(np.asarray(camera.viewmat, np.float32))

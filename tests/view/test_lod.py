@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pvfx_mcp.executor import compile_field
-from pvfx_mcp.view import lod
+from pvfx_mcp.view import lod, visibility
 from pvfx_mcp.view.canvas import view_for
 from pvfx_mcp.view.snapshots import animation_frames, scene_overview
 
@@ -41,7 +41,7 @@ def _forget(scene):
 @pytest.fixture
 def small_scene_lod(monkeypatch, playbot):
     """LOD is for large scenes; on the 125k capture at a small cell size it has as much to simplify."""
-    monkeypatch.setattr(lod, "MIN_GAUSSIANS", 0)
+    monkeypatch.setattr(visibility, "MIN_GAUSSIANS", 0)
     _forget(playbot)
     yield
     _forget(playbot)
@@ -104,5 +104,5 @@ def test_unseen_gaussians_are_left_out_within_the_bound_in_every_cell(playbot, e
 def test_small_scenes_are_never_simplified(playbot, executor):
     mask = np.ones(playbot.cloud.n, bool)
     frames = animation_frames(playbot, mask, [("A v1", compile_field(BEND))], executor, [0.5], ["front"], 96, 2.0, 7)
-    assert "simplified" not in frames.facts  # below MIN_GAUSSIANS: every Gaussian drawn, nothing reported
+    assert "simplified" not in frames.facts  # below visibility.MIN_GAUSSIANS: every Gaussian drawn, nothing reported
 

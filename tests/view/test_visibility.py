@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from pvfx_mcp.view import lod
+from pvfx_mcp.view import visibility
 from pvfx_mcp.view.canvas import SceneView
 from pvfx_mcp.view.framing import robust_bounds, view_camera
 
@@ -15,8 +15,8 @@ pytestmark = pytest.mark.shared_data
 
 def test_figures_follow_the_camera_and_only_large_scenes_record(playbot, monkeypatch):
     cloud = playbot.cloud
-    assert SceneView(cloud).seen is None  # below lod.MIN_GAUSSIANS: nothing is recorded
-    monkeypatch.setattr(lod, "MIN_GAUSSIANS", 0)
+    assert SceneView(cloud).seen is None  # below visibility.MIN_GAUSSIANS: nothing is recorded
+    monkeypatch.setattr(visibility, "MIN_GAUSSIANS", 0)
     lo, hi = robust_bounds(cloud.means)
     small, large = (view_camera("front", lo, hi, s) for s in (128, 256))
     a, b = SceneView(cloud), SceneView(cloud)
