@@ -203,7 +203,7 @@ class SceneView:
 
     def _record(self, px: torch.Tensor | None, camera: Camera) -> None:
         if px is not None and bool((px > 0).any()):  # (a static pass of nothing sees nothing)
-            self.seen.record(torch.from_numpy(np.ascontiguousarray(self.cloud.means, np.float32)), None, px, camera)
+            self.seen.record(torch.from_numpy(np.ascontiguousarray(self.cloud.means, np.float32)), px, camera)
 
     def clear(self) -> None:
         with self._lock:

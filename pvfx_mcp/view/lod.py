@@ -66,8 +66,9 @@ class LodPlan:
     """One sheet's simplification: the static scene merged once, the moving selection per frame."""
 
     def __init__(self, sv: SceneView, rest, cell: float, level: float):
-        self.sv, self.rest, self.cell, self.level = sv, rest, cell, level
-        self.idx = rest.idx
+        # Holds no rest pose, as ``PrunePlan``: only the rest opacities a posed selection is merged with.
+        self.sv, self.cell, self.level = sv, cell, level
+        self.idx, self._rest_opacities = rest.idx, rest.rest.opacities
         cloud = sv.cloud
         hidden = np.zeros(cloud.n, bool)
         hidden[rest.idx] = True
@@ -127,15 +128,15 @@ class LodPlan:
         fields change per frame (opacity, colour) is merged again."""
         g = self.moving_groups
         if self._rest_merge is None:
-            m = merge(g, layer.means, self.rest.rest.opacities, layer.sh, layer.quats, layer.scales)
+            m = merge(g, layer.means, self._rest_opacities, layer.sh, layer.quats, layer.scales)
             L = _rest_factors(np.asarray(layer.quats)[g.keep.numpy()], np.asarray(layer.scales)[g.keep.numpy()])
             self._rest_merge = Layer(self._ids(layer), concat(kept_of(g, layer.means), m["means"]).numpy(),
-                                     concat(kept_of(g, self.rest.rest.opacities), m["opacities"]).numpy(),
+                                     concat(kept_of(g, self._rest_opacities), m["opacities"]).numpy(),
                                      concat(kept_of(g, layer.sh), m["sh"]).numpy(),
                                      covars=torch.cat([L @ L.transpose(1, 2), m["covars"]]), replaces=False)
         rest = self._rest_merge
         out = Layer(rest.ids, rest.means, rest.opacities, rest.sh, covars=rest.covars, replaces=False, pose=layer.pose)
-        if layer.base_rgb is not None or layer.band_gain is not None or layer.opacities is not self.rest.rest.opacities:
+        if layer.base_rgb is not None or layer.band_gain is not None or layer.opacities is not self._rest_opacities:
             per = merge_appearance(g, layer.opacities, layer.base_rgb, layer.band_gain)
             out.opacities = concat(kept_of(g, layer.opacities), per["opacities"]).numpy()
             out.base_rgb = self._appearance(layer.base_rgb, per.get("base_rgb"))

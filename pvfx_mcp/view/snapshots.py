@@ -25,9 +25,8 @@ from pvfx_mcp.scene import Scene
 
 from . import lod as lod_mod
 from . import visibility
-from .canvas import BACKGROUND, view_for
+from .canvas import view_for
 from .framing import FRAME_MARGIN, motion_bounds, robust_bounds, view_camera
-from .layer import moved_layer
 from .parallel import render_each
 from .sheet import SheetMap, view_sheet
 from .words import view_caption
@@ -294,10 +293,11 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
                 jobs += [((label, v, j), cameras[v], frames[(h, j)], simplified, h) for v in views]
     # Each hypothesis's first cell goes first: whichever render thread takes it builds that hypothesis's
     # motion (covariance maps) while the other threads draw cells that are ready or build their own.
-    started: set = set()
-    firsts = [job for job in jobs if job[4] not in started and not started.add(job[4])]
-    first_ids = {id(job) for job in firsts}
-    jobs = firsts + [job for job in jobs if id(job) not in first_ids]
+    firsts, later, started = [], [], set()
+    for job in jobs:
+        (later if job[4] in started else firsts).append(job)
+        started.add(job[4])
+    jobs = firsts + later
 
     def draw(job):
         _, cam, frame, simplified, _h = job

@@ -34,21 +34,15 @@ class Seen:
 
     def __init__(self, n: int):
         self.world = torch.zeros(n)
-        self.views: list[str] = []  # one line per recorded render: "<w>x<h> az/el" (what the figures cover)
-        self.generation = 0  # grows with every recorded render (a plan refused earlier may pass now)
+        self.generation = 0  # renders recorded so far (a plan refused earlier may pass now)
         self._lock = threading.Lock()
 
-    def record(self, means: torch.Tensor, rows: torch.Tensor | None, px: torch.Tensor, camera: Camera) -> None:
-        """``px``: pixel contributions of ``rows`` (scene ids; None: every Gaussian) through ``camera``."""
-        pts = means if rows is None else means.index_select(0, rows)
-        z = _depths(pts, camera).clamp_min(1e-6)
+    def record(self, means: torch.Tensor, px: torch.Tensor, camera: Camera) -> None:
+        """``px``: every Gaussian's pixel contribution through ``camera`` (``means``: their centres)."""
+        z = _depths(means, camera).clamp_min(1e-6)
         world = px * (z / float(camera.fx)) ** 2
         with self._lock:
-            if rows is None:
-                torch.maximum(self.world, world, out=self.world)
-            else:
-                self.world.scatter_reduce_(0, rows, world, reduce="amax")
-            self.views.append(f"{camera.width}x{camera.height}")
+            torch.maximum(self.world, world, out=self.world)
             self.generation += 1
 
     def pixels(self, means: np.ndarray, cameras) -> np.ndarray:
@@ -64,5 +58,6 @@ class Seen:
 
     @property
     def renders(self) -> int:
+        """Full renders recorded (what the figures cover)."""
         with self._lock:
-            return len(self.views)
+            return self.generation
