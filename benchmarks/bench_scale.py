@@ -318,8 +318,12 @@ async def concurrency(scene_path: Path, workspace: Path, rounds: int) -> dict:
                 time.sleep(0.3)
         url = f"http://127.0.0.1:{port}/mcp"
         async with contextlib.AsyncExitStack() as stack:
+            sessions = iter(range(100))
+
             async def open_session():
-                http = httpx.AsyncClient(timeout=600)
+                # a 2026-07-28 client is stateless: without this header two of them would share one namespace
+                # (and one owner's share of the field workers), as the README says
+                http = httpx.AsyncClient(timeout=600, headers={"X-Pvfx-Session": f"bench-{next(sessions)}"})
                 await stack.enter_async_context(http)
                 return await stack.enter_async_context(Client(streamable_http_client(url, http_client=http)))
 
