@@ -17,7 +17,9 @@ source and module-level constants in the worker. On top, a call's ``budget``
 (``budget.FieldBudget``, usually from ``scope(owner, budget_s)``) bounds the field time of
 a whole tool call: when it runs out, the call stops (SIGKILLing the worker mid-sample
 if it must) and raises ``FieldBudgetExceeded`` with the frames it did evaluate. Time spent
-waiting for a worker does not count; it is reported.
+waiting for a worker does not count; it is reported. Field time is the worker's CPU time
+(``_SampleClock``): a sample starved of the CPU by other work is not held against the field,
+and the wall clock stops it at ``_SampleClock.WALL_BACKSTOP`` times its limit.
 
 Inputs go through memfd segments that the worker maps read-only (through an
 O_RDONLY descriptor); results come back through an output segment and are
@@ -527,15 +529,15 @@ class FieldExecutor:
         budget = job.budget
         self._send(w, msg)
         index = 0
-        t_sample = time.monotonic()
+        clock = _SampleClock(w)
         while True:
             left = budget.remaining()
             by_budget = left < self.timeout_s
-            deadline = t_sample + (max(0.0, left) if by_budget else self.timeout_s)
+            limit = max(0.0, left) if by_budget else self.timeout_s
             try:
-                reply, fds = w.recv(deadline)
+                reply, fds = clock.recv_within(limit)
             except TimeoutError:
-                budget.charge(time.monotonic() - t_sample)
+                budget.charge(clock.used())
                 if by_budget:
                     budget.mark_exhausted()
                     raise _BudgetHit(index, kill=True) from None
@@ -545,7 +547,7 @@ class FieldExecutor:
                     "stopped; vectorise loops with numpy and avoid huge intermediate arrays",
                     t=chunk[index])) from None
             except WorkerGone:
-                budget.charge(time.monotonic() - t_sample)
+                budget.charge(clock.used())
                 sig = w.exit_signal()
                 self._kill(w)
                 if sig == signal.SIGKILL:
@@ -559,12 +561,11 @@ class FieldExecutor:
                                             "fresh worker", t=chunk[index])) from None
             for fd in fds:
                 os.close(fd)
-            now = time.monotonic()
             kind = reply.get("type")
             if kind in ("progress", "done"):
-                budget.charge(now - t_sample, samples=1)
-                self._note_cost(job, now - t_sample)
-                t_sample = now
+                budget.charge(clock.used(reported=reply.get("cpu_s")), samples=1)
+                self._note_cost(job, clock.wall())
+                clock.restart()
                 if kind == "done":
                     return
                 index = int(reply.get("index", index)) + 1
@@ -572,7 +573,7 @@ class FieldExecutor:
                     budget.mark_exhausted()
                     raise _BudgetHit(index, kill=True)
                 continue
-            budget.charge(now - t_sample)
+            budget.charge(clock.used())
             if kind == "failed":
                 outcome = reply.get("outcome")
                 message = clean_message(reply.get("message", ""), limit=800)
@@ -587,6 +588,59 @@ class FieldExecutor:
                                    t=float(t) if isinstance(t, (int, float)) else None)
             self._kill(w)
             raise _Replace(FieldFailure(Outcome.ERROR, "the field worker answered out of turn; try again"))
+
+
+class _SampleClock:
+    """Field time of the sample a worker is on: the CPU time the worker used since the sample began.
+
+    CPU time, not wall time, so that a field is judged by its own cost and not by the machine's load:
+    a worker starved by other sessions' renders (or running niced below them, ``pool.worker_nice``)
+    keeps its full per-sample limit. The wall clock still bounds a sample at ``WALL_BACKSTOP`` times
+    the limit, for a worker that makes no progress without using the CPU (stopped, or paging);
+    where the system reports no CPU time, the wall clock is the measure.
+    """
+
+    WALL_BACKSTOP = C.WALL_BACKSTOP
+    MIN_WAIT_S = 0.02
+
+    def __init__(self, worker: Worker):
+        self.worker = worker
+        self.restart()
+
+    def restart(self) -> None:
+        self.t0 = time.monotonic()
+        self.cpu0 = self.worker.cpu_seconds()
+
+    def wall(self) -> float:
+        return time.monotonic() - self.t0
+
+    def used(self, reported=None) -> float:
+        """Field time so far; ``reported`` is the worker's own figure for a finished sample (finer than the
+        system's clock ticks; never taken below what the system measured, nor above the wall time)."""
+        if self.cpu0 is None:
+            return self.wall()
+        cpu = self.worker.cpu_seconds()
+        if cpu is None:
+            return self.wall()
+        measured = max(0.0, cpu - self.cpu0)
+        if isinstance(reported, (int, float)) and math.isfinite(reported):
+            return min(max(measured, float(reported)), max(measured, self.wall()))
+        return measured
+
+    def recv_within(self, limit: float):
+        """The worker's next message; TimeoutError once the sample has used ``limit`` s of field time or
+        run ``WALL_BACKSTOP * limit`` s (at least one second more than the limit) on the wall clock."""
+        backstop = max(self.WALL_BACKSTOP * limit, limit + 1.0)
+        while True:
+            used, wall = self.used(), self.wall()
+            if used >= limit or wall >= backstop:
+                raise TimeoutError
+            # a one-thread worker uses at most one CPU second per second: nothing can run out sooner
+            wait = min(max(limit - used, self.MIN_WAIT_S), backstop - wall)
+            try:
+                return self.worker.recv(time.monotonic() + wait)
+            except TimeoutError:
+                continue
 
 
 class _Job:

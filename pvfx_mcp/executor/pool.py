@@ -28,12 +28,16 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
                 "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS")
 READY_TIMEOUT_S = 60.0
 MAX_POOL = 8
+try:
+    _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+except (ValueError, OSError, AttributeError):
+    _CLOCK_TICKS = 100
 BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
-# Field workers may run nice steps below the server (``PVFX_FIELD_NICE``, e.g. 5): what a user waits
-# on (rendering, encoding) then comes first against another session's slow field. Off by default: the
-# 2 s per-sample limit is wall-clock, and on a machine busy with other programs a niced worker gets a
-# fraction of a core, so fields near the limit would time out (bench_scale did not show the gain
-# outweighing that on the shared 2-core machine).
+# Field workers may run nice steps below the server (``PVFX_FIELD_NICE``, e.g. 5). Field time is CPU
+# time (``executor._SampleClock``), so a niced worker does not time out for waiting. Off by default all
+# the same: a session's renders also wait on its own fields, and when another session's slow field
+# keeps the CPU busy those niced fields starve them (a sheet + set_field beside a 1 s-a-sample field
+# went from 1.05x to 1.78x its quiet time, in process on the 2-core machine).
 WORKER_NICE = 0
 # Tests set this to simulate a machine without some protections (names from contract.PROTECTIONS):
 # workers started afterwards skip them, and the probes report them missing.
@@ -135,6 +139,21 @@ class Worker:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    def cpu_seconds(self) -> float | None:
+        """CPU time the process has used so far (user + system, all threads), or None where the
+        system does not say (no /proc): field time is then measured on the wall clock."""
+        try:
+            with open(f"/proc/{self.pid}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            return None
+        # the command name (field 2) may hold spaces: the fields after it start past its ")"
+        fields = stat[stat.rfind(b")") + 2:].split()
+        try:
+            return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
+        except (IndexError, ValueError):
+            return None
 
     def exit_signal(self, wait: float = 1.0) -> int | None:
         """The signal that ended the process (waiting up to ``wait`` s for it to be reaped), else None."""

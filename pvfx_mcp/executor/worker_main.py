@@ -18,6 +18,7 @@ import mmap  # noqa: E402
 import resource  # noqa: E402
 import socket  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -183,6 +184,8 @@ class _Worker:
         return out
 
     def run(self, msg):
+        cpu0 = time.process_time()  # each sample's CPU time goes back with it (the first's includes compiling)
+        spent = 0.0
         try:
             program = compile_field(msg["source"])
         except FieldRefused as e:
@@ -204,9 +207,11 @@ class _Worker:
             except MemoryError as e:
                 return {"type": "failed", "outcome": "MEMORY", "message": f"MemoryError: {memory_message(e)}",
                         "line": None, "function": None, "t": float(t), "index": i}
+            cpu1 = time.process_time()
+            spent, cpu0 = cpu1 - cpu0, cpu1
             if i + 1 < len(msg["times"]):
-                ipc.send(self.sock, {"type": "progress", "index": i})
-        return {"type": "done"}
+                ipc.send(self.sock, {"type": "progress", "index": i, "cpu_s": spent})
+        return {"type": "done", "cpu_s": spent}
 
     def loop(self):
         while True:

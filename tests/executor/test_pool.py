@@ -193,8 +193,10 @@ def test_killing_a_worker_mid_sample_is_a_clear_error_and_the_next_call_works(po
 def test_budgets_can_be_passed_explicitly(pool):
     xyz, rgb, alpha = _points()
     b = FieldBudget(30.0)
-    pool.evaluate(FAST, xyz, rgb, alpha, [0.0, 1.0], 4.0, 7, owner="explicit", budget=b)
-    assert b.samples == 2 and 0 < b.used_s < 30.0 and not b.exhausted
+    # SLOW: field time is the worker's CPU time, which the kernel counts in ticks once RLIMIT_CPU is set, so a
+    # sample of FAST may read 0
+    pool.evaluate(SLOW, xyz, rgb, alpha, [0.0, 1.0], 4.0, 7, owner="explicit", budget=b)
+    assert b.samples == 2 and 0.02 < b.used_s < 30.0 and not b.exhausted
 
 
 def test_workers_run_below_the_server_priority_when_asked(monkeypatch):
@@ -211,3 +213,72 @@ def test_workers_run_below_the_server_priority_when_asked(monkeypatch):
             assert nice == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5), nice
         finally:
             t.join()
+
+
+# ---- field time is the worker's CPU time ------------------------------------------------
+
+def _stopped_for(pid: int, seconds: float | None) -> None:
+    """SIGSTOP the worker: it gets no CPU, as when other work on the machine starves it; SIGCONT after
+    ``seconds`` (None: leave it stopped)."""
+    os.kill(pid, signal.SIGSTOP)
+    if seconds is not None:
+        time.sleep(seconds)
+        os.kill(pid, signal.SIGCONT)
+
+
+def test_a_starved_worker_keeps_its_per_sample_limit():
+    """A sample that waits 1.5 s for the CPU, past the 1 s limit on the wall clock, is neither stopped nor
+    charged for the wait: a busy machine does not turn a valid field into a timeout."""
+    xyz, rgb, alpha = _points()
+    with FieldExecutor(timeout_s=1.0, workers=1) as ex:
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")  # start the worker
+        per_sample = _per_sample_s(ex, SLOW)
+        assert per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample here: too close to the 1 s limit"
+        budget = FieldBudget(30.0)
+        got = {}
+
+        def call():
+            t0 = time.monotonic()
+            try:
+                got["frames"] = ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="starved", budget=budget)
+            except FieldFailure as e:
+                got["error"] = e
+            got["wall"] = time.monotonic() - t0
+
+        t = threading.Thread(target=call)
+        t.start()
+        [pid] = _busy(ex)
+        _stopped_for(pid, 1.5)
+        t.join(timeout=30)
+        assert "error" not in got, got.get("error")
+        np.testing.assert_allclose(got["frames"][0]["centers"], xyz + np.float32(0.25), rtol=1e-6)
+        assert got["wall"] > 1.5
+        assert budget.used_s < got["wall"] - 1.0, (budget.used_s, got["wall"])  # the 1.5 s stopped are not field time
+        assert ex.last_killed_pid != pid  # not killed
+
+
+def test_a_worker_that_makes_no_progress_is_stopped_on_the_wall_clock_backstop():
+    xyz, rgb, alpha = _points()
+    with FieldExecutor(timeout_s=1.0, workers=1) as ex:
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
+        got = {}
+
+        def call():
+            t0 = time.monotonic()
+            try:
+                ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="stuck")
+            except FieldFailure as e:
+                got["error"] = e
+            got["wall"] = time.monotonic() - t0
+
+        t = threading.Thread(target=call)
+        t.start()
+        [pid] = _busy(ex)
+        _stopped_for(pid, None)
+        t.join(timeout=30)
+        e = got["error"]
+        assert e.outcome is Outcome.TIMEOUT and "longer than 1 s" in e.message
+        assert 3.5 < got["wall"] < 8.0, got["wall"]  # four times the limit, on the wall clock
+        assert ex.last_killed_pid == pid
+        [fr] = ex.evaluate(FAST, xyz, rgb, alpha, [0.5], 4.0, 7, owner="stuck")  # a fresh worker takes over
+        np.testing.assert_allclose(fr["centers"], xyz + 0.5)
