@@ -217,13 +217,30 @@ def test_workers_run_below_the_server_priority_when_asked(monkeypatch):
 
 # ---- field time is the worker's CPU time ------------------------------------------------
 
-def _stopped_for(pid: int, seconds: float | None) -> None:
-    """SIGSTOP the worker: it gets no CPU, as when other work on the machine starves it; SIGCONT after
-    ``seconds`` (None: leave it stopped)."""
+def _slow_sample_stopped_for(ex, seconds: float | None, owner: str, budget=None) -> tuple[dict, int]:
+    """One sample of SLOW on a thread while its worker is SIGSTOPped (it gets no CPU, as when other work on
+    the machine starves it) and SIGCONTed after ``seconds`` (None: left stopped). Returns what the call gave
+    (``frames`` or ``error``, and its ``wall`` time) and the worker's pid."""
+    xyz, rgb, alpha = _points()
+    got = {}
+
+    def call():
+        t0 = time.monotonic()
+        try:
+            got["frames"] = ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner=owner, budget=budget)
+        except FieldFailure as e:
+            got["error"] = e
+        got["wall"] = time.monotonic() - t0
+
+    t = threading.Thread(target=call)
+    t.start()
+    [pid] = _busy(ex)
     os.kill(pid, signal.SIGSTOP)
     if seconds is not None:
         time.sleep(seconds)
         os.kill(pid, signal.SIGCONT)
+    t.join(timeout=30)
+    return got, pid
 
 
 def test_a_starved_worker_keeps_its_per_sample_limit():
@@ -235,21 +252,7 @@ def test_a_starved_worker_keeps_its_per_sample_limit():
         per_sample = _per_sample_s(ex, SLOW)
         assert per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample here: too close to the 1 s limit"
         budget = FieldBudget(30.0)
-        got = {}
-
-        def call():
-            t0 = time.monotonic()
-            try:
-                got["frames"] = ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="starved", budget=budget)
-            except FieldFailure as e:
-                got["error"] = e
-            got["wall"] = time.monotonic() - t0
-
-        t = threading.Thread(target=call)
-        t.start()
-        [pid] = _busy(ex)
-        _stopped_for(pid, 1.5)
-        t.join(timeout=30)
+        got, pid = _slow_sample_stopped_for(ex, 1.5, "starved", budget)
         assert "error" not in got, got.get("error")
         np.testing.assert_allclose(got["frames"][0]["centers"], xyz + np.float32(0.25), rtol=1e-6)
         assert got["wall"] > 1.5
@@ -261,21 +264,7 @@ def test_a_worker_that_makes_no_progress_is_stopped_on_the_wall_clock_backstop()
     xyz, rgb, alpha = _points()
     with FieldExecutor(timeout_s=1.0, workers=1) as ex:
         ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
-        got = {}
-
-        def call():
-            t0 = time.monotonic()
-            try:
-                ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="stuck")
-            except FieldFailure as e:
-                got["error"] = e
-            got["wall"] = time.monotonic() - t0
-
-        t = threading.Thread(target=call)
-        t.start()
-        [pid] = _busy(ex)
-        _stopped_for(pid, None)
-        t.join(timeout=30)
+        got, pid = _slow_sample_stopped_for(ex, None, "stuck")
         e = got["error"]
         assert e.outcome is Outcome.TIMEOUT and "longer than 1 s" in e.message
         assert 3.5 < got["wall"] < 8.0, got["wall"]  # four times the limit, on the wall clock
