@@ -55,6 +55,8 @@ _BASIS = np.linalg.qr(np.stack([_U, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]], axis=1))[
 _BASIS[:, 0] *= np.sign(_BASIS[:, 0] @ _U)
 # Centres within this many float32 ulps of the fitted affine map count as following it.
 AFFINE_ULPS = 64
+# Centres the affine map is solved on (spread over the selection); every centre is checked against it.
+FIT_SAMPLE = 65_536
 # Directional derivatives within this of A u count as agreeing (finite-difference noise is ~1e-4).
 AFFINE_DERIVATIVE_TOL = 2e-3
 # Rest neighbours of the last few selections (a k-d tree over 3M centres takes seconds).
@@ -75,6 +77,8 @@ class RestPose:
         self.rest = cloud if every else cloud.subset(self.idx)
         self.xyz, self.rgb, self.alpha = frozen_inputs(self.rest)
         self.h = fd_step(self.xyz)
+        self._displaced: dict[tuple, np.ndarray] = {}
+        self._displaced_lock = threading.Lock()
 
     @property
     def n(self) -> int:
@@ -106,10 +110,16 @@ class RestPose:
         return None if nbr is None else _offsets(self.xyz, nbr)
 
     def displaced(self, direction: np.ndarray) -> np.ndarray:
-        """The rest centres moved by h along ``direction`` (read-only: the executor may reuse it)."""
-        out = (self.xyz.astype(np.float64) + self.h * direction).astype(np.float32)
-        out.setflags(write=False)
-        return out
+        """The rest centres moved by h along ``direction`` (read-only: the executor may reuse it), made once
+        per direction for every hypothesis of the pose."""
+        key = tuple(float(v) for v in direction)
+        with self._displaced_lock:
+            out = self._displaced.get(key)
+            if out is None:
+                out = (self.xyz.astype(np.float64) + self.h * direction).astype(np.float32)
+                out.setflags(write=False)
+                self._displaced[key] = out
+            return out
 
 
 @dataclass
@@ -121,39 +131,50 @@ class AffineFit:
 
 @dataclass
 class CentredRest:
-    """What every affine fit from one rest pose shares (computed once, not once per frame)."""
+    """What every affine fit from one rest pose shares (computed once, not once per frame): the fitting
+    sample of the rest centres, centred, and its scatter."""
 
-    cx: np.ndarray  # (3,) mean
-    xc: np.ndarray  # (M, 3) float64 centred
+    pick: np.ndarray | None  # the rest centres the fit is solved on (None: all of them)
+    cx: np.ndarray  # (3,) their mean
+    xc: np.ndarray  # (S, 3) float64, centred
     cov: np.ndarray  # (3, 3)
-    xmax: float
+    xmax: float  # the largest coordinate of any rest centre
     usable: bool  # enough points, not flat
 
     @staticmethod
     def of(rest_xyz: np.ndarray) -> "CentredRest":
-        x = rest_xyz.astype(np.float64)
+        n = len(rest_xyz)
+        pick = None if n <= FIT_SAMPLE else np.linspace(0, n - 1, FIT_SAMPLE).round().astype(np.int64)
+        x = np.asarray(rest_xyz if pick is None else rest_xyz[pick], np.float64)
         cx = x.mean(axis=0) if len(x) else np.zeros(3)
         xc = x - cx
         cov = xc.T @ xc
         usable = len(x) >= 4 and np.linalg.cond(cov) <= 1e10
-        return CentredRest(cx, xc, cov, float(np.abs(x).max()) if len(x) else 0.0, bool(usable))
+        xmax = float(max(rest_xyz.max(), -rest_xyz.min())) if n else 0.0  # no |x| copy of millions of centres
+        return CentredRest(pick, cx, xc, cov, xmax, bool(usable))
 
 
 def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | None = None) -> AffineFit:
     """Least-squares x -> A x + b from the rest centres to ``moved``, and whether it is exact (to rounding).
-    ``centred``: ``CentredRest.of(rest_xyz)``, shared by every frame of a motion."""
+    ``centred``: ``CentredRest.of(rest_xyz)``, shared by every frame of a motion.
+
+    The map is solved on a spread sample of the centres (all of them up to ``FIT_SAMPLE``) and then checked
+    at every centre: an affine motion is fixed by any four points off a plane, and one that is not affine
+    fails the check wherever it departs, sampled or not."""
     c = centred or CentredRest.of(rest_xyz)
     if not c.usable:  # flat or tiny selection: no reliable fit
         return AffineFit(np.eye(3), np.zeros(3), False)
-    # torch: one pass per step over millions of centres, where numpy's axis reductions make several
-    y = torch.from_numpy(np.ascontiguousarray(moved, np.float64))
-    cy = y.mean(dim=0).numpy()
+    ys = np.asarray(moved if c.pick is None else moved[c.pick], np.float64)
+    cy = ys.mean(axis=0)
     # xc is centred, so xc^T (y - cy) = xc^T y: the fit needs no centred copy of y
-    A = np.linalg.solve(c.cov, c.xc.T @ y.numpy()).T
+    A = np.linalg.solve(c.cov, c.xc.T @ ys).T
     b = cy - A @ c.cx
-    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(y.abs().max()), c.xmax, 1e-30)
-    # (y - cy) - xc A^T, in one fused product
-    residual = torch.addmm(y - torch.from_numpy(cy), torch.from_numpy(c.xc), torch.from_numpy(A.T.copy()), alpha=-1.0)
+    # the check, in float32 over every centre: float32 rounding of x A^T + b is a few ulps of the
+    # coordinates, far inside the tolerance (the product in numpy: the rest centres are read-only)
+    y = np.asarray(moved, np.float32)
+    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(max(y.max(), -y.min())), c.xmax, 1e-30)
+    residual = torch.from_numpy(np.asarray(rest_xyz, np.float32) @ A.T.astype(np.float32))
+    residual.add_(torch.from_numpy(b.astype(np.float32))).sub_(torch.from_numpy(np.ascontiguousarray(y)))
     err = float(residual.abs_().max())
     return AffineFit(A, b, bool(err <= tol))
 
@@ -179,18 +200,31 @@ class Motion:
         self.kinds: list[str] = []  # per frame: "rest", "affine" or "per-gaussian"
         self.fits: list[AffineFit | None] = [None] * len(self.frames)  # per frame, where "affine"
 
-    def _derivatives(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray]:
-        """(f(x + h d) - f(x)) / h at the rest centres for the given frames, ctx at rest (one round trip)."""
+    def _shifted(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray]:
+        """f(x + h d) at the rest centres for the given frames, ctx at rest (one round trip)."""
         ts = [self.times[i] for i in frames]
         shifted = self.rest.displaced(direction)
         out = self.executor.evaluate(self.program, shifted, self.rest.rgb, self.rest.alpha, ts, self.duration,
                                      self.seed, functions=["centers"], ctx_xyz=self.rest.xyz,
                                      ctx_extra=self.ctx_extra)
-        res = []
-        for i, f in zip(frames, out):
-            base = np.asarray(self.frames[i]["centers"], np.float64)
-            res.append((np.asarray(f.get("centers", base), np.float64) - base) / self.rest.h)
-        return res
+        return [f.get("centers", self.frames[i]["centers"]) for i, f in zip(frames, out)]
+
+    def _derivative(self, shifted: np.ndarray, i: int) -> np.ndarray:
+        """(f(x + h d) - f(x)) / h for frame i, in float64 (the per-Gaussian Jacobian's columns)."""
+        base = np.asarray(self.frames[i]["centers"], np.float64)
+        return (np.asarray(shifted, np.float64) - base) / self.rest.h
+
+    def _derivatives(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray]:
+        return [self._derivative(f, i) for i, f in zip(frames, self._shifted(direction, frames))]
+
+    def _follows(self, shifted: np.ndarray, i: int, expected: np.ndarray) -> bool:
+        """Whether frame i's derivative along the shifted direction is ``expected`` (A d) at every Gaussian.
+        In float32 torch: both centres are float32, so their difference is exact where they are close (as
+        they are, h apart) and the one rounding of the division is far below the tolerance; no float64
+        copies of millions of centres."""
+        d = torch.from_numpy(np.asarray(shifted)).sub(torch.from_numpy(np.asarray(self.frames[i]["centers"])))
+        d = d.div_(self.rest.h).sub_(torch.from_numpy(np.asarray(expected, np.float32)))
+        return bool(d.abs_().max() <= AFFINE_DERIVATIVE_TOL)
 
     def covariance_maps(self) -> list[np.ndarray | None]:
         """Per frame: None (rest shapes), a (3,3) map for every Gaussian, or (M,3,3) per Gaussian,
@@ -206,11 +240,11 @@ class Motion:
             return maps
         centred = self.rest.centred
         fits = {i: fit_affine(self.rest.xyz, self.frames[i]["centers"], centred) for i in moving}
-        du = dict(zip(moving, self._derivatives(_BASIS[:, 0], moving)))
+        shifted_u = dict(zip(moving, self._shifted(_BASIS[:, 0], moving)))
         general = []
         for i in moving:
             fit = fits[i]
-            if fit.fits and np.abs(du[i] - fit.A @ _BASIS[:, 0]).max() <= AFFINE_DERIVATIVE_TOL:
+            if fit.fits and self._follows(shifted_u[i], i, fit.A @ _BASIS[:, 0]):
                 A = stabilise_jacobians(fit.A[None])[0]
                 if np.abs(A - np.eye(3)).max() > IDENTITY_TOL:
                     maps[i], kinds[i] = A, "affine"
@@ -222,7 +256,8 @@ class Motion:
             dw = self._derivatives(_BASIS[:, 2], general)
             nbr = self.rest.neighbours
             for k, i in enumerate(general):
-                J = np.stack([du[i], dv[k], dw[k]], axis=2) @ _BASIS.T  # J @ basis = the derivatives
+                du = self._derivative(shifted_u[i], i)
+                J = np.stack([du, dv[k], dw[k]], axis=2) @ _BASIS.T  # J @ basis = the derivatives
                 if nbr is not None:
                     base = np.asarray(self.frames[i]["centers"], np.float64)
                     J = blend_to_identity(J, coherence_weights(J, self.rest.xyz, base, nbr,

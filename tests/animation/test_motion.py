@@ -80,6 +80,28 @@ def test_fit_affine_is_exact_only_for_affine_motion():
     assert not fit_affine(x[:3], x[:3]).fits  # too few points to say
 
 
+def test_fit_affine_on_a_sample_still_checks_every_centre(monkeypatch):
+    """Past FIT_SAMPLE centres the map is solved on a sample: an exact motion far from the origin still
+    fits, and one centre off the map that the sample left out is still caught."""
+    from pvfx_mcp.animation import motion
+
+    monkeypatch.setattr(motion, "FIT_SAMPLE", 500)
+    rng = np.random.default_rng(1)
+    x = (rng.uniform(-1, 1, (20_000, 3)) + [100.0, -40.0, 7.0]).astype(np.float32)
+    c, s_ = np.cos(0.4), np.sin(0.4)
+    A = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    pivot = np.array([100.5, -40.0, 7.0])
+    moved = ((x.astype(np.float64) - pivot) @ A.T + pivot + [0.0, 0.0, 2.0]).astype(np.float32)
+    centred = motion.CentredRest.of(x)
+    assert centred.pick is not None and len(centred.pick) == 500
+    fit = fit_affine(x, moved, centred)
+    assert fit.fits and np.allclose(fit.A, A, atol=1e-5)
+    off = np.setdiff1d(np.arange(len(x)), centred.pick)[1234]
+    torn = moved.copy()
+    torn[off, 1] += 1e-3  # one unsampled Gaussian 1 mm off the rotation
+    assert not fit_affine(x, torn, centred).fits
+
+
 def test_one_round_trip_per_pass(plant, executor, monkeypatch):
     sub = plant.subset(np.arange(0, plant.n, 50))
     rest = RestPose(sub, np.ones(sub.n, bool))
