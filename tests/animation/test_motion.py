@@ -118,3 +118,38 @@ def test_one_round_trip_per_pass(plant, executor, monkeypatch):
     calls.clear()
     Motion(rest, compile_field(BEND), executor, [0.5, 1.0, 2.0, 3.0], 4.0, 7).covariance_maps()
     assert calls == [4, 4, 4, 4]  # plus the two other directions, each once for all times
+
+
+def _coherence_reference(J, rest_xyz, moved_xyz, nbr):
+    """The tear test written out plainly: per Gaussian, the median over its neighbours of
+    |d_new - J d_rest| / (|J d_rest| + |d_rest|), mapped to a weight."""
+    from pvfx_mcp.animation.apply import TEAR_RATIO_HIGH, TEAR_RATIO_LOW
+
+    d_rest = rest_xyz[nbr] - rest_xyz[:, None, :]
+    d_new = moved_xyz[nbr] - moved_xyz[:, None, :]
+    pred = np.einsum("nij,nkj->nki", J, d_rest)
+    ratio = np.linalg.norm(d_new - pred, axis=2) / (np.linalg.norm(pred, axis=2) + np.linalg.norm(d_rest, axis=2)
+                                                     + 1e-12)
+    return np.clip((TEAR_RATIO_HIGH - np.median(ratio, axis=1)) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
+
+
+def test_coherence_weights_find_the_torn_piece():
+    """A solid stretch keeps weight 1; the Gaussians of a piece torn off (moved 0.5 away, J still the
+    stretch) drop to 0 along its border; every weight matches the plain formula."""
+    from pvfx_mcp.animation.apply import coherence_weights, rest_neighbours
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1, 1, (6000, 3)).astype(np.float32)
+    S = np.diag([1.3, 0.9, 1.0])
+    moved = x @ S.T
+    torn = x[:, 0] > 0.6
+    moved[torn] += [0.0, 0.5, 0.0]
+    J = np.broadcast_to(S, (len(x), 3, 3)).copy()
+    nbr = rest_neighbours(x)
+    w = coherence_weights(J, x, moved.astype(np.float32), nbr)
+    ref = _coherence_reference(J.astype(np.float64), x.astype(np.float64), moved.astype(np.float64), nbr)
+    np.testing.assert_allclose(w, ref, atol=1e-4)
+    far_from_cut = np.abs(x[:, 0] - 0.6) > 0.3
+    assert (w[far_from_cut] > 0.99).all()
+    border = np.abs(x[:, 0] - 0.6) < 0.03
+    assert w[border].mean() < 0.6 and w[border].min() == 0.0
