@@ -10,7 +10,8 @@ Work shared by every view and frame of a render:
   as the motion allows:
   * no ``centers`` field, or a translation: no map (rest shapes);
   * one affine map x -> A x + b for the whole selection (a spin, a sway about a
-    pivot, a squash, a shear): the centres fit it to float32 rounding and one
+    pivot, a squash, a shear): solved on a spread sample of the centres, every
+    centre follows it to float32 rounding and one
     more round trip, the derivative along a generic direction u, agrees with A u
     at every Gaussian (a field that reads ``ctx.xyz`` instead of ``xyz`` has a
     derivative of 0 and fails this, as it should). Then J = A for everyone: no
