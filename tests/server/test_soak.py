@@ -79,7 +79,10 @@ class Memory(threading.Thread):
 @pytest.fixture
 def soak_server(tmp_path):
     port, token = free_port(), "soak-token"
-    env = {**os.environ, "PVFX_SCENE_MEMORY_MB": "64"}  # the scene cache fills during warm-up
+    # The scene cache must be full before the first minute starts, as the module doc says: each round loads
+    # the built-in tabletop as a new scene (about 3.2 MiB of Gaussians each), and warm-up ends after 8-16
+    # loads. 64 MB held about 20 and kept filling into the first minute (growth up to +11% from that alone).
+    env = {**os.environ, "PVFX_SCENE_MEMORY_MB": "16"}
     proc = subprocess.Popen([sys.executable, *serve_args(tmp_path / "ws", None, "--http", "--port", str(port),
                                                          "--token", token)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
