@@ -45,6 +45,7 @@ from .apply import (
     coherence_weights,
     fd_step,
     frozen_inputs,
+    jacobians_from_differences,
     rest_neighbours,
     selection_index,
     stabilise_jacobians,
@@ -210,14 +211,6 @@ class Motion:
                                      ctx_extra=self.ctx_extra)
         return [f.get("centers", self.frames[i]["centers"]) for i, f in zip(frames, out)]
 
-    def _derivative(self, shifted: np.ndarray, i: int) -> np.ndarray:
-        """(f(x + h d) - f(x)) / h for frame i, in float64 (the per-Gaussian Jacobian's columns)."""
-        base = np.asarray(self.frames[i]["centers"], np.float64)
-        return (np.asarray(shifted, np.float64) - base) / self.rest.h
-
-    def _derivatives(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray]:
-        return [self._derivative(f, i) for i, f in zip(frames, self._shifted(direction, frames))]
-
     def _follows(self, shifted: np.ndarray, i: int, expected: np.ndarray) -> bool:
         """Whether frame i's derivative along the shifted direction is ``expected`` (A d) at every Gaussian.
         In float32 torch: both centres are float32, so their difference is exact where they are close (as
@@ -253,14 +246,14 @@ class Motion:
             else:
                 general.append(i)
         if general:
-            dv = self._derivatives(_BASIS[:, 1], general)
-            dw = self._derivatives(_BASIS[:, 2], general)
+            shifted_v = self._shifted(_BASIS[:, 1], general)
+            shifted_w = self._shifted(_BASIS[:, 2], general)
             nbr = self.rest.neighbours
             for k, i in enumerate(general):
-                du = self._derivative(shifted_u[i], i)
-                J = np.stack([du, dv[k], dw[k]], axis=2) @ _BASIS.T  # J @ basis = the derivatives
+                base = np.asarray(self.frames[i]["centers"], np.float64)
+                # the derivatives along the basis, in float64: J @ basis = them
+                J = jacobians_from_differences(base, (shifted_u[i], shifted_v[k], shifted_w[k]), self.rest.h) @ _BASIS.T
                 if nbr is not None:
-                    base = np.asarray(self.frames[i]["centers"], np.float64)
                     J = blend_to_identity(J, coherence_weights(J, self.rest.xyz, base, nbr,
                                                                self.rest.neighbour_offsets))
                 maps[i], kinds[i] = stabilise_jacobians(J), "per-gaussian"

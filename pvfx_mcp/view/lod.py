@@ -272,7 +272,7 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
     if not np.isfinite(fp):
         return None, None
     seen = sv.seen
-    generation = seen.generation if seen is not None else 0
+    generation = seen.renders if seen is not None else 0
     q = float(2.0 ** (np.round(np.log2(fp) * 4) / 4))  # quantised to 2^(1/4): nearby framings share a plan
     key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q,
            _directions(cameras))

@@ -34,7 +34,7 @@ class Seen:
 
     def __init__(self, n: int):
         self.world = torch.zeros(n)
-        self.generation = 0  # renders recorded so far (a plan refused earlier may pass now)
+        self.renders = 0  # full renders recorded: what the figures cover (a plan refused earlier may pass now)
         self._lock = threading.Lock()
 
     def record(self, means: torch.Tensor, px: torch.Tensor, camera: Camera) -> None:
@@ -43,7 +43,7 @@ class Seen:
         world = px * (z / float(camera.fx)) ** 2
         with self._lock:
             torch.maximum(self.world, world, out=self.world)
-            self.generation += 1
+            self.renders += 1
 
     def pixels(self, means: np.ndarray, cameras) -> np.ndarray:
         """(n,) the most each Gaussian would add to one image through any of ``cameras`` (from its rest
@@ -55,9 +55,3 @@ class Seen:
             torch.maximum(scale, (float(cam.fx) / z) ** 2, out=scale)
         with self._lock:
             return (self.world * scale).numpy()
-
-    @property
-    def renders(self) -> int:
-        """Full renders recorded (what the figures cover)."""
-        with self._lock:
-            return self.generation

@@ -22,7 +22,7 @@ def test_figures_follow_the_camera_and_only_large_scenes_record(playbot, monkeyp
     a, b = SceneView(cloud), SceneView(cloud)
     a.image(small)
     b.image(large)
-    assert a.seen.renders == 1 and a.seen.generation == 1
+    assert a.seen.renders == 1
     # recorded at 128 px, read at 256 px: four times the pixels; close to what a 256 px render records
     from_small = a.seen.pixels(cloud.means, [large])
     from_large = b.seen.pixels(cloud.means, [large])
