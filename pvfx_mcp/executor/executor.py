@@ -541,10 +541,12 @@ class FieldExecutor:
                 if by_budget:
                     budget.mark_exhausted()
                     raise _BudgetHit(index, kill=True) from None
+                # under its CPU limit: stopped by the wall-clock backstop (the worker made no progress)
+                stalled = f" ({clock.wall():.0f} s on the wall clock)" if clock.used() < limit else ""
                 self._kill(w)
                 raise _Replace(FieldFailure(
-                    Outcome.TIMEOUT, f"the field ran longer than {self.timeout_s:g} s for one time sample and was "
-                    "stopped; vectorise loops with numpy and avoid huge intermediate arrays",
+                    Outcome.TIMEOUT, f"the field ran longer than {self.timeout_s:g} s for one time sample{stalled} "
+                    "and was stopped; vectorise loops with numpy and avoid huge intermediate arrays",
                     t=chunk[index])) from None
             except WorkerGone:
                 budget.charge(clock.used())

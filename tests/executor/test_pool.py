@@ -267,6 +267,7 @@ def test_a_worker_that_makes_no_progress_is_stopped_on_the_wall_clock_backstop()
         got, pid = _slow_sample_stopped_for(ex, None, "stuck")
         e = got["error"]
         assert e.outcome is Outcome.TIMEOUT and "longer than 1 s" in e.message
+        assert "s on the wall clock" in e.message  # says why a field under its CPU limit was stopped
         assert 3.5 < got["wall"] < 8.0, got["wall"]  # four times the limit, on the wall clock
         assert ex.last_killed_pid == pid
         [fr] = ex.evaluate(FAST, xyz, rgb, alpha, [0.5], 4.0, 7, owner="stuck")  # a fresh worker takes over
