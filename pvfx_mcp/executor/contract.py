@@ -177,6 +177,8 @@ DEFAULT_TIMEOUT_S = 2.0
 # a sample that has used less CPU than its limit is still stopped at this many times it on the wall clock
 # (a worker that makes no progress without using the CPU: stopped, or paging)
 WALL_BACKSTOP = 4.0
+# ... or at this many times for a sample that yielded the CPU to other work and still progresses
+YIELDED_BACKSTOP = 16.0
 # Field time one tool call may spend (time in a queue for a worker does not count).
 DEFAULT_CALL_BUDGET_S = 20.0
 DEFAULT_MEMORY_LIMIT_BYTES = 3 << 30
@@ -331,7 +333,8 @@ Not allowed: imports, strings (other than docstrings), names starting with `_`, 
 Limits: {DEFAULT_TIMEOUT_S:g} s of field time per time sample; {DEFAULT_CALL_BUDGET_S:g} s of field time per `set_field`
 (a call that runs out keeps what it evaluated and says which times it skipped). Field time is the
 worker's CPU time, so a busy machine does not count against a field; a sample is also stopped after
-{WALL_BACKSTOP * DEFAULT_TIMEOUT_S:g} s on the wall clock. Memory: any one array
+{WALL_BACKSTOP * DEFAULT_TIMEOUT_S:g} s on the wall clock ({YIELDED_BACKSTOP * DEFAULT_TIMEOUT_S:g} s for a slow one that yields the CPU to other
+work and still progresses). Memory: any one array
 at most {MAX_ARRAY_BYTES // 2**20} MiB however it is made (constructors, broadcasting, indexing, `astype`, rng draws);
 `{"`, `".join(SIZE_CHECKED)}`, rng draws and `np.broadcast_to` at most {MAX_CONSTRUCTOR_ELEMENTS // 2**20} M values;
 all arrays alive at once {MAX_LIVE_BYTES // 2**30} GiB; 3 GiB of address space. Python integers at most

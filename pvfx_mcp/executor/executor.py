@@ -11,6 +11,10 @@ Slices: a call's times run in slices sized to about ``SLICE_TARGET_S`` of work (
 program's measured cost per sample; one sample when unknown). Between slices a call
 gives its worker back if a less-served owner is waiting, then queues again.
 
+Priority: a field whose samples take long (``pool.YIELD_AFTER_S`` of CPU) runs below the
+server, so it slows neither the server's renders nor other sessions' quick fields; a quick
+field gets a worker at the server's priority.
+
 Deadlines: ``timeout_s`` applies **per time sample** (the worker reports each finished
 sample; the clock restarts then); the first sample's budget also covers compiling the
 source and module-level constants in the worker. On top, a call's ``budget``
@@ -52,7 +56,7 @@ from pvfx_mcp.executor.budget import FieldBudget, FieldBudgetExceeded, call_scop
 from pvfx_mcp.executor.messages import clean_message
 from pvfx_mcp.executor.namespace import context_bounds
 from pvfx_mcp.executor.outcomes import FieldFailure, FieldRefused, Outcome
-from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone, default_pool_size
+from pvfx_mcp.executor.pool import SpareWorker, Worker, WorkerGone, default_pool_size, yield_after_s
 from pvfx_mcp.executor.program import FieldProgram
 from pvfx_mcp.executor.result_pool import ResultPool
 from pvfx_mcp.executor.scheduler import FairScheduler
@@ -176,7 +180,8 @@ class FieldExecutor:
         self._seg_lock = threading.Lock()
         self._results = ResultPool(_RESULT_POOL_BYTES)
         self._out_bytes = max(64 << 20, _OUTPUT_BYTES_TOTAL // self.pool_size)
-        self._estimates: "OrderedDict[tuple, float]" = OrderedDict()  # (sha256, n, run) -> seconds per sample
+        # (sha256, n, run) -> (wall, field) seconds per sample, smoothed
+        self._estimates: "OrderedDict[tuple, tuple[float, float]]" = OrderedDict()
         self._est_lock = threading.Lock()
         self._protections: dict | None = None
         self._protections_ready = threading.Event()
@@ -264,19 +269,29 @@ class FieldExecutor:
             return list(self._busy)
 
     # ---- workers ---------------------------------------------------------
-    def _take_worker(self, key) -> Worker:
-        """An idle worker (one that holds these inputs when possible), started if needed. The caller holds
-        a scheduler slot, so there is an entry; it gives it back with _give_back (None if this raised)."""
+    def _take_worker(self, key, lowered: bool | None = None) -> Worker:
+        """An idle worker (one that holds these inputs when possible, else one already at the wanted
+        priority), started if needed, at ``lowered`` priority (None: as it is). The caller holds a
+        scheduler slot, so there is an entry; it gives it back with _give_back (None if this raised)."""
         if self._closed:
             raise InvalidArgument("the executor is closed")
         with self._idle_lock:
-            pick = next((i for i, w in enumerate(self._idle) if w is not None and key is not None
-                         and w.__dict__.get("pvfx_last_inputs", (None,))[0] == key), None)
+            live = [i for i, w in enumerate(self._idle) if w is not None]
+            pick = next((i for i in live if key is not None
+                         and self._idle[i].__dict__.get("pvfx_last_inputs", (None,))[0] == key), None)
+            if pick is None and lowered is not None:
+                pick = next((i for i in live if self._idle[i].lowered == lowered), None)
             if pick is None:
-                pick = next((i for i, w in enumerate(self._idle) if w is not None), 0 if self._idle else None)
+                pick = live[0] if live else (0 if self._idle else None)
             if pick is None:
                 raise InvalidArgument("the executor is closed")
             w = self._idle.pop(pick)
+        if w is not None and lowered is not None and w.lowered != lowered:
+            if lowered:
+                w.lower_priority()
+            elif not w.restore_priority():  # an unprivileged process may not rise again: replace it
+                threading.Thread(target=w.close, name="pvfx-retire-worker", daemon=True).start()
+                w = None
         if w is None or not w.alive() or w.jobs >= _RECYCLE_AFTER_JOBS:
             if w is not None:
                 w.close()
@@ -285,6 +300,8 @@ class FieldExecutor:
             except (WorkerGone, TimeoutError, OSError) as e:
                 raise FieldFailure(Outcome.ERROR, "a field worker could not be started (the machine may be out of "
                                    "memory or processes); try again") from e
+            if lowered:
+                w.lower_priority()
         with self._idle_lock:
             self._busy[w.pid] = w
         return w
@@ -298,6 +315,14 @@ class FieldExecutor:
                     w.close()
                 return
             self._idle.append(w)
+
+    def _yields(self, job: "_Job") -> bool:
+        """Whether the job's samples are known to take long enough to run below the server from the start
+        (``pool.yield_after_s``); a sample of unknown cost starts at the server's priority."""
+        after = yield_after_s()
+        with self._est_lock:
+            est = self._estimates.get(job.cost_key)
+        return after is not None and est is not None and est[1] >= after
 
     # ---- evaluation ------------------------------------------------------
     def evaluate(self, program: FieldProgram, xyz, rgb, alpha, times: Sequence[float] | float,
@@ -353,7 +378,7 @@ class FieldExecutor:
             budget.waited(self._scheduler.acquire(owner))
             w, held_from = None, time.monotonic()
             try:
-                w = self._take_worker(job.key)
+                w = self._take_worker(job.key, self._yields(job))
                 refs, bounds = self._prepare_inputs(w, job)
                 while len(frames) < len(times):
                     frames += self._run_slice(w, job, refs, bounds, len(frames))
@@ -419,7 +444,7 @@ class FieldExecutor:
     def _slice_size(self, job: "_Job", left: int, per_chunk: int) -> int:
         with self._est_lock:
             est = self._estimates.get(job.cost_key)
-        size = 1 if est is None else max(1, int(SLICE_TARGET_S / max(est, 1e-6)))
+        size = 1 if est is None else max(1, int(SLICE_TARGET_S / max(est[0], 1e-6)))
         return max(1, min(size, per_chunk, left))
 
     def _run_slice(self, w: Worker, job: "_Job", refs: dict, bounds: dict, start: int) -> list[dict]:
@@ -516,11 +541,12 @@ class FieldExecutor:
             self._kill(w)
             raise _Replace(FieldFailure(Outcome.ERROR, "the field worker process stopped; try again")) from None
 
-    def _note_cost(self, job: "_Job", seconds: float) -> None:
+    def _note_cost(self, job: "_Job", wall_s: float, field_s: float) -> None:
         key = job.cost_key
         with self._est_lock:
             old = self._estimates.get(key)
-            self._estimates[key] = seconds if old is None else 0.5 * old + 0.5 * seconds
+            self._estimates[key] = (wall_s, field_s) if old is None else (0.5 * old[0] + 0.5 * wall_s,
+                                                                         0.5 * old[1] + 0.5 * field_s)
             self._estimates.move_to_end(key)
             while len(self._estimates) > 512:
                 self._estimates.popitem(last=False)
@@ -565,8 +591,9 @@ class FieldExecutor:
                 os.close(fd)
             kind = reply.get("type")
             if kind in ("progress", "done"):
-                budget.charge(clock.used(reported=reply.get("cpu_s")), samples=1)
-                self._note_cost(job, clock.wall())
+                used = clock.used(reported=reply.get("cpu_s"))
+                budget.charge(used, samples=1)
+                self._note_cost(job, clock.wall(), used)
                 clock.restart()
                 if kind == "done":
                     return
@@ -596,17 +623,23 @@ class _SampleClock:
     """Field time of the sample a worker is on: the CPU time the worker used since the sample began.
 
     CPU time, not wall time, so that a field is judged by its own cost and not by the machine's load:
-    a worker starved by other sessions' renders (or running niced below them, ``pool.worker_nice``)
-    keeps its full per-sample limit. The wall clock still bounds a sample at ``WALL_BACKSTOP`` times
-    the limit, for a worker that makes no progress without using the CPU (stopped, or paging);
-    where the system reports no CPU time, the wall clock is the measure.
+    a worker starved by other sessions' renders keeps its full per-sample limit. A sample that has used
+    ``pool.yield_after_s()`` of CPU yields the CPU (``Worker.lower_priority``; ``FieldExecutor._yields``
+    then starts that program's later samples there).
+    The wall clock still bounds a sample at ``WALL_BACKSTOP`` times the limit, for a worker that makes no
+    progress without using the CPU (stopped, or paging); a worker that yielded and still progresses (at
+    least ``MIN_SHARE`` of a core) is let run to ``YIELDED_BACKSTOP`` times. Where the system reports no
+    CPU time, the wall clock is the measure.
     """
 
     WALL_BACKSTOP = C.WALL_BACKSTOP
+    YIELDED_BACKSTOP = C.YIELDED_BACKSTOP
+    MIN_SHARE = 1 / 64
     MIN_WAIT_S = 0.02
 
     def __init__(self, worker: Worker):
         self.worker = worker
+        self.yield_after = yield_after_s()
         self.restart()
 
     def restart(self) -> None:
@@ -629,18 +662,34 @@ class _SampleClock:
             return min(max(measured, float(reported)), max(measured, self.wall()))
         return measured
 
+    def _backstop(self, limit: float) -> float:
+        return max(self.WALL_BACKSTOP * limit, limit + 1.0)
+
+    def _stalled(self, used: float, wall: float, limit: float) -> bool:
+        if wall < self._backstop(limit):
+            return False
+        progressing = self.worker.lowered and used >= self.MIN_SHARE * wall
+        return not progressing or wall >= self.YIELDED_BACKSTOP * limit
+
     def recv_within(self, limit: float):
         """The worker's next message; TimeoutError once the sample has used ``limit`` s of field time or
-        run ``WALL_BACKSTOP * limit`` s (at least one second more than the limit) on the wall clock."""
-        backstop = max(self.WALL_BACKSTOP * limit, limit + 1.0)
+        stalled on the wall clock (``_stalled``)."""
         while True:
             used, wall = self.used(), self.wall()
-            if used >= limit or wall >= backstop:
+            if used >= limit or self._stalled(used, wall, limit):
                 raise TimeoutError
+            lowering = self.yield_after is not None and self.cpu0 is not None and not self.worker.lowered
+            if lowering and used >= self.yield_after:
+                self.worker.lower_priority()
+                lowering = False
             # a one-thread worker uses at most one CPU second per second: nothing can run out sooner
-            wait = min(max(limit - used, self.MIN_WAIT_S), backstop - wall)
+            wait = limit - used
+            backstop = self._backstop(limit)
+            wait = min(wait, backstop - wall if wall < backstop else 0.25)  # past it: check progress often
+            if lowering:
+                wait = min(wait, self.yield_after - used)
             try:
-                return self.worker.recv(time.monotonic() + wait)
+                return self.worker.recv(time.monotonic() + max(wait, self.MIN_WAIT_S))
             except TimeoutError:
                 continue
 

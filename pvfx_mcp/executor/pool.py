@@ -33,12 +33,14 @@ try:
 except (ValueError, OSError, AttributeError):
     _CLOCK_TICKS = 100
 BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
-# Field workers may run nice steps below the server (``PVFX_FIELD_NICE``, e.g. 5). Field time is CPU
-# time (``executor._SampleClock``), so a niced worker does not time out for waiting. Off by default all
-# the same: a session's renders also wait on its own fields, and when another session's slow field
-# keeps the CPU busy those niced fields starve them (a sheet + set_field beside a 1 s-a-sample field
-# went from 1.05x to 1.78x its quiet time, in process on the 2-core machine).
-WORKER_NICE = 0
+# A sample that has used YIELD_AFTER_S of CPU yields the CPU: its worker runs YIELD_NICE steps below the
+# server until its job ends, so a slow field (a second a sample) takes what the server's render threads
+# and other sessions' quick fields leave, and does not slow their calls. Alone on the machine it still
+# gets a whole core (the scheduler only weighs tasks that compete). Field time is CPU time
+# (``executor._SampleClock``), so a field that waits does not time out for it. ``PVFX_FIELD_YIELD_AFTER_S``
+# overrides the threshold (0: never).
+YIELD_AFTER_S = 0.25
+YIELD_NICE = 15
 # Tests set this to simulate a machine without some protections (names from contract.PROTECTIONS):
 # workers started afterwards skip them, and the probes report them missing.
 SIMULATE_MISSING: frozenset = frozenset()
@@ -65,12 +67,28 @@ def default_pool_size() -> int:
 def worker_options() -> dict:
     extra = [{"name": f.name, "kind": f.kind, "doc": f.doc, "dtype": f.dtype, "shape": list(f.shape),
               "missing": f.missing} for f in C.ctx_registry() if f.extra]
-    return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING), "nice": worker_nice()}
+    return {"ctx_fields": extra, "skip": sorted(SIMULATE_MISSING)}
 
 
-def worker_nice() -> int:
-    env = os.environ.get("PVFX_FIELD_NICE", "").strip()
-    return max(0, min(19, int(env))) if env.isdigit() else WORKER_NICE
+def yield_after_s() -> float | None:
+    """CPU seconds into a sample after which its worker yields the CPU (None: never)."""
+    env = os.environ.get("PVFX_FIELD_YIELD_AFTER_S", "").strip()
+    try:
+        value = float(env) if env else YIELD_AFTER_S
+    except ValueError:
+        value = YIELD_AFTER_S
+    return value if value > 0 and value == value else None
+
+
+def _write_autogroup_nice(pid: int, nice: int) -> bool:
+    """Linux's autogroup scheduling (on by default) weighs each session's processes as one group, and a
+    worker leads its own session: only its group's nice sets it below the server, not its own."""
+    try:
+        with open(f"/proc/{pid}/autogroup", "w") as f:
+            f.write(str(nice))
+        return True
+    except OSError:  # no autogroups here, or (unprivileged) a second write within 100 ms: EAGAIN
+        return False
 
 
 class WorkerGone(Exception):
@@ -95,6 +113,7 @@ class Worker:
         self.ready = False
         self.landlock_abi = 0
         self.protections: dict = {}
+        self.lowered = False  # running below the server's priority (lower_priority)
         options = worker_options() if options is None else options
         try:
             self.proc = subprocess.Popen(
@@ -154,6 +173,33 @@ class Worker:
             return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
         except (IndexError, ValueError):
             return None
+
+    def lower_priority(self, nice: int = YIELD_NICE) -> None:
+        """Runs the worker ``nice`` steps below the server: its autogroup where the system schedules by
+        autogroup, and the process itself where it does not (in a container or a CPU cgroup, where
+        autogroups have no effect)."""
+        if self.lowered:
+            return
+        self.lowered = True
+        _write_autogroup_nice(self.pid, nice)
+        try:
+            os.setpriority(os.PRIO_PROCESS, self.pid, os.getpriority(os.PRIO_PROCESS, 0) + nice)
+        except OSError:
+            pass
+
+    def restore_priority(self) -> bool:
+        """Back to the server's priority. False where the system refuses (an unprivileged process may not
+        lower a nice value again): the worker should then be replaced."""
+        if not self.lowered:
+            return True
+        try:
+            os.setpriority(os.PRIO_PROCESS, self.pid, os.getpriority(os.PRIO_PROCESS, 0))
+        except OSError:
+            return False
+        if os.path.exists(f"/proc/{self.pid}/autogroup") and not _write_autogroup_nice(self.pid, 0):
+            return False
+        self.lowered = False
+        return True
 
     def exit_signal(self, wait: float = 1.0) -> int | None:
         """The signal that ended the process (waiting up to ``wait`` s for it to be reaped), else None."""

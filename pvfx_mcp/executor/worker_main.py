@@ -253,8 +253,6 @@ def main(argv) -> int:
     np.seterr(all="ignore")
     sock = socket.socket(fileno=fd)
     _register_ctx_fields(options.get("ctx_fields"))
-    if options.get("nice"):
-        os.nice(int(options["nice"]))  # below the server: see pool.WORKER_NICE
     _warm_up()
     abi, holds = _lock_down(as_bytes, set(options.get("skip", ())))
     ipc.send(sock, {"type": "ready", "pid": os.getpid(), "landlock_abi": abi, "protections": holds})

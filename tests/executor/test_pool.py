@@ -10,6 +10,7 @@ import pytest
 
 from pvfx_mcp.executor import FieldExecutor, FieldFailure, Outcome, compile_field
 from pvfx_mcp.executor.budget import FieldBudget, FieldBudgetExceeded
+from pvfx_mcp.executor import pool as pool_mod
 from pvfx_mcp.executor.pool import default_pool_size
 from pvfx_mcp.executor.scheduler import FairScheduler
 
@@ -88,8 +89,9 @@ def test_pool_is_sized_to_the_machine(monkeypatch):
 
 # ---- budgets ---------------------------------------------------------------------------
 
-def _per_sample_s(ex, prog) -> float:
-    xyz, rgb, alpha = _points()
+def _per_sample_s(ex, prog, xyz=None, rgb=None, alpha=None) -> float:
+    if xyz is None:
+        xyz, rgb, alpha = _points()
     t0 = time.monotonic()
     ex.evaluate(prog, xyz, rgb, alpha, [0.0, 0.1], 4.0, 7, owner="probe")
     return (time.monotonic() - t0) / 2
@@ -199,20 +201,98 @@ def test_budgets_can_be_passed_explicitly(pool):
     assert b.samples == 2 and 0.02 < b.used_s < 30.0 and not b.exhausted
 
 
-def test_workers_run_below_the_server_priority_when_asked(monkeypatch):
-    """PVFX_FIELD_NICE=5: field code yields the CPU to what a user waits on (see pool.WORKER_NICE)."""
-    monkeypatch.setenv("PVFX_FIELD_NICE", "5")
+def _nice_of(pid: int) -> int:
+    with open(f"/proc/{pid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[16])
+
+
+def _autogroup_nice_of(pid: int) -> int | None:
+    """The nice of the process's autogroup (what Linux weighs by default), None where there are none."""
+    try:
+        with open(f"/proc/{pid}/autogroup") as f:
+            return int(f.read().split("nice")[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def test_a_slow_field_yields_the_cpu_and_a_quick_one_runs_at_the_server_priority(monkeypatch):
+    """A sample past its first CPU seconds (pool.YIELD_AFTER_S; 0.05 here) runs below the server, in its
+    process and in its autogroup (what Linux weighs by default). The next call of that field starts below
+    it; a call of a quick field gets a worker at the server's priority (risen again, or where the system
+    does not allow that, a fresh one)."""
+    monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.05")
+    server_nice = os.getpriority(os.PRIO_PROCESS, 0)
+    lowered = min(19, server_nice + pool_mod.YIELD_NICE)
     xyz, rgb, alpha = _points()
-    with FieldExecutor(timeout_s=20.0, workers=1) as ex:
-        t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5], 4.0, 7, owner="nice"))
+
+    def slow_call_on_a_thread(ex):
+        t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5], 4.0, 7, owner="slow"))
         t.start()
+        return t, _busy(ex)[0]
+
+    with FieldExecutor(timeout_s=20.0, workers=1) as ex:
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
+        t, pid = slow_call_on_a_thread(ex)
         try:
-            pid = _busy(ex)[0]
-            with open(f"/proc/{pid}/stat") as f:
-                nice = int(f.read().rsplit(")", 1)[1].split()[16])
-            assert nice == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5), nice
+            t0 = time.monotonic()
+            while _nice_of(pid) != lowered:
+                assert t.is_alive(), "the call ended before its worker yielded"
+                assert time.monotonic() - t0 < 20.0, f"nice {_nice_of(pid)}, not {lowered}"
+                time.sleep(0.01)
+            assert _autogroup_nice_of(pid) in (None, pool_mod.YIELD_NICE)
         finally:
             t.join()
+
+        t, pid = slow_call_on_a_thread(ex)  # known to be slow now: below the server from its start
+        try:
+            assert _nice_of(pid) == lowered and _autogroup_nice_of(pid) in (None, pool_mod.YIELD_NICE)
+        finally:
+            t.join()
+
+        [fr] = ex.evaluate(FAST, xyz, rgb, alpha, [0.5], 4.0, 7, owner="quick")
+        np.testing.assert_allclose(fr["centers"], xyz + 0.5)
+        [w] = [w for w in ex._idle if w is not None]
+        assert not w.lowered and _nice_of(w.pid) == server_nice and _autogroup_nice_of(w.pid) in (None, 0)
+
+
+def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(monkeypatch):
+    """A yielded sample that gets a tenth of a core (as beside other sessions' renders) runs past the 4x
+    wall-clock backstop and finishes; the backstop is for workers that make no progress at all."""
+    monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.001")
+    xyz, rgb, alpha = _points()
+    with FieldExecutor(timeout_s=1.0, workers=1) as ex:
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
+        n, per_sample = N, _per_sample_s(ex, SLOW)
+        for _ in range(3):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
+            n = max(N, int(n * 0.5 / per_sample))  # costs more than in proportion)
+            xyz, rgb, alpha = synthetic_points(n)
+            per_sample = _per_sample_s(ex, SLOW, xyz, rgb, alpha)
+        assert 0.25 < per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
+        got = {}
+
+        def call():
+            t0 = time.monotonic()
+            try:
+                got["frames"] = ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="trickle")
+            except FieldFailure as e:
+                got["error"] = e
+            got["wall"] = time.monotonic() - t0
+
+        t = threading.Thread(target=call)
+        t.start()
+        [pid] = _busy(ex)
+        try:
+            while t.is_alive():  # runs 20 ms in 200: about 5 s for the sample
+                time.sleep(0.02)
+                os.kill(pid, signal.SIGSTOP)
+                time.sleep(0.18)
+                os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:  # killed: the assertions below say why
+            pass
+        t.join()
+        assert "error" not in got, got.get("error")
+        np.testing.assert_allclose(got["frames"][0]["centers"], xyz + np.float32(0.25), rtol=1e-6)
+        assert got["wall"] > 4.0, got["wall"]  # it did run past the backstop
 
 
 # ---- field time is the worker's CPU time ------------------------------------------------
