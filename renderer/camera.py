@@ -9,7 +9,7 @@ looking back at the target, azimuth 90 on +y, elevation positive is above.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,18 +40,43 @@ class Camera:
     width: int
     height: int
     viewmat: np.ndarray  # (4, 4) float64, world -> camera, OpenCV axes
+    # x/z and y/z bounds of the perspective Jacobian's clamp (``projection``) when they are not this
+    # camera's own: a band of a taller image (``band``) clamps as the whole image does, so its pixels
+    # are the whole render's.
+    fov_limits: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         self.viewmat = np.asarray(self.viewmat, dtype=np.float64).reshape(4, 4)
         self.width = int(self.width)
         self.height = int(self.height)
         self.fx, self.fy, self.cx, self.cy = (float(v) for v in (self.fx, self.fy, self.cx, self.cy))
+        if self.fov_limits is not None:
+            self.fov_limits = tuple(float(v) for v in self.fov_limits)
 
     @property
     def position(self) -> np.ndarray:
         """Camera centre in world coordinates, (3,)."""
         rot, t = self.viewmat[:3, :3], self.viewmat[:3, 3]
         return -rot.T @ t
+
+    @property
+    def jacobian_limits(self) -> tuple[float, float, float, float]:
+        """(x lo, x hi, y lo, y hi) that x/z and y/z are clamped to in the EWA Jacobian: 1.3x the field of
+        view, as gsplat (far off-screen Gaussians do not explode)."""
+        if self.fov_limits is not None:
+            return self.fov_limits
+        tx, ty = 0.3 * 0.5 * self.width / self.fx, 0.3 * 0.5 * self.height / self.fy
+        return (-(self.cx / self.fx + tx), (self.width - self.cx) / self.fx + tx,
+                -(self.cy / self.fy + ty), (self.height - self.cy) / self.fy + ty)
+
+    def band(self, y0: int, y1: int) -> "Camera":
+        """Rows ``y0`` to ``y1`` (exclusive) of this camera's image, as a camera of its own: rendered, it
+        gives exactly those rows of the whole render (the same projection, clamps included)."""
+        y0, y1 = int(y0), int(y1)
+        if not 0 <= y0 < y1 <= self.height:
+            raise ValueError(f"band rows {y0}..{y1} are not inside 0..{self.height}")
+        return replace(self, cy=self.cy - y0, height=y1 - y0, viewmat=self.viewmat.copy(),
+                       fov_limits=self.jacobian_limits)
 
     @property
     def K(self) -> np.ndarray:

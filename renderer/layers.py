@@ -12,7 +12,7 @@ static + moving, up to float rounding (tests compare them on real captures).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -142,7 +142,7 @@ def posed_camera(camera: Camera, pose: np.ndarray | None) -> Camera:
     rot = pose[:3, :3]
     if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5) or np.linalg.det(rot) <= 0:
         raise ValueError("a moving set's pose must be rigid (a rotation and a translation)")
-    return Camera(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat @ pose)
+    return replace(camera, viewmat=camera.viewmat @ pose)  # (a band keeps its clamps)
 
 
 def prepare_moving(sets, camera: Camera, sh_dir_transform=None) -> tuple[Splats, torch.Tensor]:

@@ -51,10 +51,10 @@ def _rotation_map(rot: torch.Tensor) -> torch.Tensor:
     return L
 
 
-def _project_cov6(means_c, cov6, rot, K, width: int, height: int):
+def _project_cov6(means_c, cov6, rot, K, width: int, height: int, limits=None):
     """2D means and covariance (xx, xy, yy) from world covariances (N,6): the camera-space covariance
     G = R Sigma R^T is one (N,6) x (6,6) product, then J G J^T with J's rows (sx, 0, -sx jx), (0, sy, -sy jy)."""
-    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height)
+    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height, limits)
     g00, g01, g02, g11, g12, g22 = (cov6 @ _rotation_map(rot).T).unbind(-1)
     sxx = sx * sx * (g00 - 2.0 * jx * g02 + jx * jx * g22)
     sxy = sx * sy * (g01 - jx * g12 - jy * g02 + jx * jy * g22)
@@ -80,7 +80,7 @@ def camera_space(means: torch.Tensor, viewmat: torch.Tensor) -> torch.Tensor:
     return means @ viewmat[:3, :3].T + viewmat[:3, 3]
 
 
-def _jacobian_rows(means_c, rot, K, width: int, height: int):
+def _jacobian_rows(means_c, rot, K, width: int, height: int, limits=None):
     """2D means (N,2) and the rows a0, a1 of J R_cam as three (N,) components each, J the perspective
     Jacobian (1-D tensors throughout: ops over a trailing axis of 3 are several times slower).
 
@@ -88,21 +88,25 @@ def _jacobian_rows(means_c, rot, K, width: int, height: int):
     off-screen Gaussians from exploding. Rows of J R_cam: (fx/z) (r0 - jx r2) and
     (fy/z) (r1 - jy r2), r_i the camera rotation rows.
     """
-    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height)
+    means2d, jx, jy, sx, sy = _jacobian_terms(means_c, K, width, height, limits)
     a0 = tuple(sx * (rot[0, k] - jx * rot[2, k]) for k in range(3))
     a1 = tuple(sy * (rot[1, k] - jy * rot[2, k]) for k in range(3))
     return means2d, a0, a1
 
 
-def _jacobian_terms(means_c, K, width: int, height: int):
-    """2D means (N,2), the clamped jx = x/z, jy = y/z and sx = fx/z, sy = fy/z (each (N,))."""
+def _jacobian_terms(means_c, K, width: int, height: int, limits=None):
+    """2D means (N,2), the clamped jx = x/z, jy = y/z and sx = fx/z, sy = fy/z (each (N,)). ``limits``: the
+    clamp's (x lo, x hi, y lo, y hi) (``Camera.jacobian_limits``; None: 1.3x this image's field of view)."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     tx, ty, tz = means_c.unbind(-1)
-    tan_fovx = 0.5 * width / fx
-    tan_fovy = 0.5 * height / fy
     inv_z = 1.0 / tz
-    jx = torch.clamp(tx * inv_z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
-    jy = torch.clamp(ty * inv_z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+    if limits is None:
+        tan_fovx = 0.5 * width / fx
+        tan_fovy = 0.5 * height / fy
+        limits = (-(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx,
+                  -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+    jx = torch.clamp(tx * inv_z, limits[0], limits[1])
+    jy = torch.clamp(ty * inv_z, limits[2], limits[3])
     sx, sy = fx * inv_z, fy * inv_z
     return torch.stack([sx * tx + cx, sy * ty + cy], -1), jx, jy, sx, sy
 
@@ -124,12 +128,12 @@ def _sandwich(a0, a1, cov):
     return dot(u0, a0), dot(u0, a1), dot(u1, a1)
 
 
-def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int):
+def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int, limits=None):
     """2D means and covariance (xx, xy, yy) of Sigma = R_q S S R_q^T without (N,3,3) matmuls.
 
     cov2d = T T^T with T = J R_cam R_q S (2x3), built column by column from (N,) components.
     """
-    means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
+    means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height, limits)
     q = quats / quats.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     w, x, y, z = q.unbind(-1)
     s0, s1, s2 = scales.unbind(-1)
@@ -150,9 +154,11 @@ def _project_quat_scale(means_c, quats, scales, rot, K, width: int, height: int)
 
 
 def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.Tensor, K: torch.Tensor,
-            width: int, height: int, quats=None, scales=None, covars=None, include=None, cov6=None) -> Projected:
+            width: int, height: int, quats=None, scales=None, covars=None, include=None, cov6=None,
+            limits=None) -> Projected:
     """Cull (near plane, opacity, conservative frustum, ``include`` (N,) bool), then EWA-project the survivors.
-    ``cov6``: ``covariance6(quats, scales)`` kept by the caller (the same projection, fewer operations)."""
+    ``cov6``: ``covariance6(quats, scales)`` kept by the caller (the same projection, fewer operations).
+    ``limits``: the Jacobian clamp's bounds (``Camera.jacobian_limits``; None: this image's own)."""
     means_c = camera_space(means, camera_viewmat)
     z = means_c[:, 2]
     keep = (z > NEAR_PLANE) & (opacities >= MIN_ALPHA)
@@ -182,12 +188,13 @@ def project(means: torch.Tensor, opacities: torch.Tensor, camera_viewmat: torch.
     rot = camera_viewmat[:3, :3]
     if covars is not None:
         # World covariances: J R_cam Sigma R_cam^T J^T, with the camera rotation folded into J's rows.
-        means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height)
+        means2d, a0, a1 = _jacobian_rows(means_c, rot, K, width, height, limits)
         sxx, sxy, syy = _sandwich(a0, a1, pick(covars))
     elif cov6 is not None:
-        means2d, sxx, sxy, syy = _project_cov6(means_c, pick(cov6), rot, K, width, height)
+        means2d, sxx, sxy, syy = _project_cov6(means_c, pick(cov6), rot, K, width, height, limits)
     else:
-        means2d, sxx, sxy, syy = _project_quat_scale(means_c, pick(quats), pick(scales), rot, K, width, height)
+        means2d, sxx, sxy, syy = _project_quat_scale(means_c, pick(quats), pick(scales), rot, K, width, height,
+                                                     limits)
     sxx = sxx + EPS2D
     syy = syy + EPS2D
     det = (sxx * syy - sxy * sxy).clamp_min(1e-10)

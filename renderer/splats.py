@@ -169,7 +169,7 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
     viewmat, K = camera_tensors(camera, device)
     with stage("projection"):
         p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
-                    covars=g.covars, include=g.include, cov6=g.cov6)
+                    covars=g.covars, include=g.include, cov6=g.cov6, limits=camera.jacobian_limits)
     with stage("sh colour"):
         # In input order (p.index increases): the SH rows are read front to back, not at random.
         colors = _colours(g, camera, p.index, sh_dir_transform)
@@ -184,17 +184,34 @@ def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
                       col)
 
 
+_COLOUR_ROWS = 1 << 18  # rows coloured at a time: their SH rows and basis stay small (28 MB at SH 2)
+
+
 def _colours(g: GaussianInputs, camera: Camera, rows: torch.Tensor, sh_dir_transform) -> torch.Tensor:
+    """(len(rows), 3) colours of the input rows ``rows`` (increasing) seen from ``camera``, in slices of
+    ``_COLOUR_ROWS``: a band of a 3M scene gathered 108 bytes of SH per Gaussian at once otherwise."""
     device = g.means.device
-    # ``rows`` increase; all of them (a whole scene in view): no copies of the SH block (324 MB at 3M, SH 2)
-    pick = (lambda t: t) if rows.numel() == g.n else (lambda t: t.index_select(0, rows))  # noqa: E731
+    everything = rows.numel() == g.n  # a whole scene in view: slices of the inputs, no copies
+    cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
+    m = float_tensor(sh_dir_transform, device).reshape(3, 3) if sh_dir_transform is not None else None
+    n = rows.numel()
+    if n <= _COLOUR_ROWS:
+        return _colour_rows(g, cam_pos, m, slice(None) if everything else rows)
+    out = torch.empty(n, 3, device=device)
+    for a in range(0, n, _COLOUR_ROWS):
+        b = min(n, a + _COLOUR_ROWS)
+        out[a:b] = _colour_rows(g, cam_pos, m, slice(a, b) if everything else rows[a:b])
+    return out
+
+
+def _colour_rows(g: GaussianInputs, cam_pos, m, rows) -> torch.Tensor:
+    """Colours of ``rows`` (a slice or an index tensor into the inputs)."""
+    pick = (lambda t: t[rows]) if isinstance(rows, slice) else (lambda t: t.index_select(0, rows))  # noqa: E731
     sh = pick(g.sh)
     dirs = None
     if sh.shape[1] > 1:
-        cam_pos = torch.as_tensor(camera.position, dtype=torch.float32, device=device)
         dirs = torch.nn.functional.normalize(pick(g.means) - cam_pos, dim=-1)
-        if sh_dir_transform is not None:
-            m = float_tensor(sh_dir_transform, device).reshape(3, 3)
+        if m is not None:
             dirs = dirs @ m.T
     base = pick(g.base_rgb) if g.base_rgb is not None else None
     gain = pick(g.band_gain) if g.band_gain is not None else None

@@ -1,7 +1,8 @@
 """The view layer: framing, drawing frames (static scene + layers), level of detail, contact sheets.
 
 The only package that calls the renderer. ``framing`` owns bounds and view
-cameras, ``canvas`` draws a scene's frames with the static/moving cache,
+cameras, ``canvas`` draws a scene's frames with the static/moving cache (a large
+render drawn alone in bands of rows side by side, ``bands``),
 ``layer`` builds the Gaussians a frame adds or replaces, ``lod`` simplifies
 large scenes for previews, ``sheet`` lays out contact sheets and maps a pixel
 of the image a client saw back to a camera pixel, ``snapshots`` makes the

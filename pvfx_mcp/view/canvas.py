@@ -26,8 +26,8 @@ from pvfx_mcp.renderer.splats import GaussianInputs, gaussian_inputs
 from pvfx_mcp.scene import GaussianCloud, Scene
 from pvfx_mcp.scene.model import SH_C0
 
+from . import bands, visibility
 from .layer import Layer, mapped_covariances
-from . import visibility
 from .visibility import Seen
 
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -83,7 +83,8 @@ def cov6_of(quats: np.ndarray, scales: np.ndarray) -> torch.Tensor:
 
 
 def _camera_key(camera: Camera) -> tuple:
-    return (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat.tobytes())
+    return (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, camera.viewmat.tobytes(),
+            camera.fov_limits)
 
 
 def _ids_key(ids: np.ndarray) -> tuple:
@@ -112,20 +113,39 @@ class SceneView:
 
         ``static``: a pass from ``static_pass`` for this camera and these layers' hidden set (a caller
         drawing many frames through one camera may hold it); ``cache=False`` keeps a one-off camera's
-        pass out of the shared cache.
+        pass out of the shared cache. A large render drawn alone is split into bands of rows drawn side
+        by side (``bands.rows_for``).
         """
-        if not layers:
-            c = self.cloud
+        rows = None if static is not None else bands.rows_for(camera, self.cloud, self._drawn(layers))
+        if rows is None:
             px = self._contribution()
-            out = render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
-                         sh_dir_transform=self.sh_dir_transform, need_top=need_top,
-                         cov6=cov6_of(c.quats, c.scales), contribution=px)
+            out = self._render_one(camera, layers, background, need_top, static, cache, px)
             self._record(px, camera)
             return out
+        cams = [camera.band(y0, y1) for y0, y1 in rows]
+        pxs = [self._contribution() for _ in cams]
+        outs = bands.render_bands(lambda k: self._render_one(cams[k], layers, background, need_top, None, cache,
+                                                            pxs[k]), len(cams))
+        if pxs[0] is not None:  # a Gaussian across two bands added to both: its figure for the image is the sum
+            self._record(torch.stack(pxs).sum(0), camera)
+        return bands.stitch(outs)
+
+    def _render_one(self, camera: Camera, layers: Sequence[Layer], background, need_top: bool,
+                    static: StaticPass | None, cache: bool, px: torch.Tensor | None) -> RenderOutput:
+        """One render; what each Gaussian added goes into ``px`` (when given), unrecorded."""
+        if not layers:
+            c = self.cloud
+            return render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
+                          sh_dir_transform=self.sh_dir_transform, need_top=need_top,
+                          cov6=cov6_of(c.quats, c.scales), contribution=px)
         if static is None:
-            static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache)
+            static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache, px_out=px)
         return render_over(static, self._moving_sets(layers), background=background,
                            sh_dir_transform=self.sh_dir_transform, need_top=need_top)
+
+    def _drawn(self, layers: Sequence[Layer]) -> int:
+        """About how many Gaussians a frame with these layers draws."""
+        return self.cloud.n - len(self.hidden(layers)) + sum(int(l.n) for l in layers)
 
     def image(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
               static: StaticPass | None = None, cache: bool = True) -> np.ndarray:
@@ -142,8 +162,10 @@ class SceneView:
         return np.asarray(ids, np.int64)
 
     def static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool = False,
-                    cache: bool = True) -> StaticPass:
-        """The scene less ``hidden`` (scene ids), prepared for ``camera`` (cached unless ``cache=False``)."""
+                    cache: bool = True, px_out: torch.Tensor | None = None) -> StaticPass:
+        """The scene less ``hidden`` (scene ids), prepared for ``camera`` (cached unless ``cache=False``).
+        ``px_out``: where what each Gaussian added goes when the pass is made here (the caller records
+        it); None: recorded for ``camera``."""
         key = (_camera_key(camera), _ids_key(hidden), need_top)
         with self._lock:
             hit = self._cache.get(key)
@@ -157,16 +179,16 @@ class SceneView:
                 self._building[key] = threading.Event()
         if building is not None:  # another thread is making this very pass (two hypotheses, one view)
             building.wait()
-            return self.static_pass(camera, hidden, need_top, cache)
+            return self.static_pass(camera, hidden, need_top, cache, px_out)
         try:
-            return self._make_static_pass(camera, hidden, need_top, cache, key)
+            return self._make_static_pass(camera, hidden, need_top, cache, key, px_out)
         finally:
             if cache:
                 with self._lock:
                     self._building.pop(key).set()
 
     def _make_static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool, cache: bool,
-                          key: tuple) -> StaticPass:
+                          key: tuple, px_out: torch.Tensor | None = None) -> StaticPass:
         c = self.cloud
         include = None
         if len(hidden):
@@ -174,9 +196,10 @@ class SceneView:
             include[hidden] = False
         g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
                             cov6=cov6_of(c.quats, c.scales))
-        px = self._contribution()
+        px = self._contribution() if px_out is None else px_out
         sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top, contribution=px)
-        self._record(px, camera)
+        if px_out is None:
+            self._record(px, camera)
         size = sp.nbytes()
         with self._lock:
             if cache and size <= self.cache_bytes and key not in self._cache:

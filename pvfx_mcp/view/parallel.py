@@ -12,7 +12,8 @@ Tasks run in a copy of the caller's context (stage timing and the render
 device follow them); results come back in order. A render's temporaries grow
 with its Gaussians (about 430 bytes each: 1.3 GB at 3M), so a call draws at most
 as many at once as ``PVFX_RENDER_MEMORY_GB`` holds (3M: one at a time; the peak of
-a 3M session was 5.7 GB with two, 4.4 GB with one).
+a 3M session was 5.7 GB with two, 4.4 GB with one), and one that goes alone is cut into
+bands of rows drawn side by side (``view.bands``).
 """
 
 from __future__ import annotations

@@ -259,15 +259,16 @@ def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(m
     """A yielded sample that gets a tenth of a core (as beside other sessions' renders) runs past the 4x
     wall-clock backstop and finishes; the backstop is for workers that make no progress at all."""
     monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.001")
-    xyz, rgb, alpha = _points()
-    with FieldExecutor(timeout_s=1.0, workers=1) as ex:
-        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
+    with FieldExecutor(timeout_s=20.0, workers=1) as ex:
         n, per_sample = N, _per_sample_s(ex, SLOW)
-        for _ in range(3):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
-            n = max(N, int(n * 0.5 / per_sample))  # costs more than in proportion)
+        for _ in range(4):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
+            # costs more than in proportion: at most twice as many at a step)
+            n = max(N, int(n * min(2.0, 0.5 / per_sample)))
             xyz, rgb, alpha = synthetic_points(n)
             per_sample = _per_sample_s(ex, SLOW, xyz, rgb, alpha)
-        assert 0.25 < per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
+    assert 0.3 < per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
+    with FieldExecutor(timeout_s=1.0, workers=1) as ex:
+        ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
         got = {}
 
         def call():
