@@ -30,16 +30,17 @@ ROW_STEP = max(TILES)
 SAMPLE = 20_000  # centres that place the cuts
 
 
-def rows_for(camera: Camera, cloud, drawn: int) -> list[tuple[int, int]] | None:
-    """The bands (row ranges) to draw this render in, or None to draw it whole: a small render, a
-    single render thread, or a caller already on a render thread (its neighbours are busy)."""
+def rows_for(camera: Camera, means, drawn: int) -> list[tuple[int, int]] | None:
+    """The bands (row ranges) to draw ``drawn`` Gaussians (centres about ``means``) in, or None to draw
+    them whole: a small render, a single render thread, or a caller already on a render thread (its
+    neighbours are busy)."""
     threads = render_threads()
     if drawn < MIN_GAUSSIANS or threads < 2 or threading.current_thread().name.startswith("pvfx-render"):
         return None
     k = min(threads, camera.height // MIN_ROWS)
     if k < 2:
         return None
-    cuts = _balanced_cuts(camera, cloud.means, k)
+    cuts = _balanced_cuts(camera, means, k)
     edges = [0] + cuts + [camera.height]
     return [(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
@@ -67,6 +68,15 @@ def _balanced_cuts(camera: Camera, means: np.ndarray, k: int) -> list[int]:
 def render_bands(draw: Callable[[int], RenderOutput], count: int) -> list[RenderOutput]:
     """``[draw(k) for k in range(count)]`` on the render threads."""
     return render_each(draw, list(range(count)), what="bands")
+
+
+def render_banded(draw: Callable[[Camera], RenderOutput], camera: Camera, means, drawn: int) -> RenderOutput:
+    """``draw(camera)``, in bands where ``rows_for`` says so."""
+    rows = rows_for(camera, means, drawn)
+    if rows is None:
+        return draw(camera)
+    cams = [camera.band(a, b) for a, b in rows]
+    return stitch(render_bands(lambda k: draw(cams[k]), len(cams)))
 
 
 def stitch(outs: list[RenderOutput]) -> RenderOutput:

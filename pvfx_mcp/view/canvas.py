@@ -44,9 +44,11 @@ def sh_transform(scene: Scene) -> np.ndarray | None:
 
 def render_gaussians(means, quats, scales, opacities, sh, camera: Camera, background=BACKGROUND,
                      sh_dir_transform=None, need_top: bool = False) -> RenderOutput:
-    """One plain render of arrays (tinted or faded copies of a scene, file-frame clouds)."""
-    return render(means, quats, scales, opacities, sh, camera, background=background,
-                  sh_dir_transform=sh_dir_transform, need_top=need_top)
+    """One plain render of arrays (tinted or faded copies of a scene, file-frame clouds); a large one in
+    bands of rows side by side (``bands``)."""
+    return bands.render_banded(lambda cam: render(means, quats, scales, opacities, sh, cam, background=background,
+                                                  sh_dir_transform=sh_dir_transform, need_top=need_top),
+                               camera, means, len(means))
 
 
 def cloud_image(cloud: GaussianCloud, camera: Camera, sh=None, sh_dir_transform=None,
@@ -116,7 +118,7 @@ class SceneView:
         pass out of the shared cache. A large render drawn alone is split into bands of rows drawn side
         by side (``bands.rows_for``).
         """
-        rows = None if static is not None else bands.rows_for(camera, self.cloud, self._drawn(layers))
+        rows = None if static is not None else bands.rows_for(camera, self.cloud.means, self._drawn(layers))
         if rows is None:
             px = self._contribution()
             out = self._render_one(camera, layers, background, need_top, static, cache, px)

@@ -141,10 +141,23 @@ def test_on_a_render_thread_or_with_one_thread_a_render_is_drawn_whole(plant, mo
     monkeypatch.setattr(bands, "MIN_GAUSSIANS", 0)
     cam = _camera(plant)
     monkeypatch.setenv("PVFX_RENDER_THREADS", "1")
-    assert bands.rows_for(cam, plant.cloud, plant.cloud.n) is None
+    assert bands.rows_for(cam, plant.cloud.means, plant.cloud.n) is None
     monkeypatch.setenv("PVFX_RENDER_THREADS", "2")
-    assert bands.rows_for(cam, plant.cloud, plant.cloud.n) is not None
+    assert bands.rows_for(cam, plant.cloud.means, plant.cloud.n) is not None
     from pvfx_mcp.view.parallel import render_each
 
-    inside = render_each(lambda _: bands.rows_for(cam, plant.cloud, plant.cloud.n), [0, 1])
+    inside = render_each(lambda _: bands.rows_for(cam, plant.cloud.means, plant.cloud.n), [0, 1])
     assert inside == [None, None]
+
+
+def test_a_plain_render_of_arrays_in_bands_is_the_whole_render(plant, banded):
+    """Tinted copies (selection previews, numbered marks) go through ``render_gaussians``: banded too."""
+    from pvfx_mcp.view import render_gaussians
+
+    c = plant.cloud
+    cam = _camera(plant, "front-left", 200)
+    out = render_gaussians(c.means, c.quats, c.scales, c.opacities, c.sh, cam, need_top=True)
+    assert banded == [2]
+    ref = render(c.means, c.quats, c.scales, c.opacities, c.sh, cam, background=(1.0, 1.0, 1.0), need_top=True)
+    same_image(out, ref)
+    assert float((out.top_id == ref.top_id).float().mean()) > 0.999
