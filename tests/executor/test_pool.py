@@ -269,19 +269,7 @@ def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(m
     assert 0.3 < per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
     with FieldExecutor(timeout_s=1.0, workers=1) as ex:
         ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
-        got = {}
-
-        def call():
-            t0 = time.monotonic()
-            try:
-                got["frames"] = ex.evaluate(SLOW, xyz, rgb, alpha, [0.25], 4.0, 7, owner="trickle")
-            except FieldFailure as e:
-                got["error"] = e
-            got["wall"] = time.monotonic() - t0
-
-        t = threading.Thread(target=call)
-        t.start()
-        [pid] = _busy(ex)
+        t, got, pid = _slow_sample_on_a_thread(ex, (xyz, rgb, alpha), "trickle")
         try:
             while t.is_alive():  # runs 20 ms in 200: about 5 s for the sample
                 time.sleep(0.02)
@@ -298,11 +286,10 @@ def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(m
 
 # ---- field time is the worker's CPU time ------------------------------------------------
 
-def _slow_sample_stopped_for(ex, seconds: float | None, owner: str, budget=None) -> tuple[dict, int]:
-    """One sample of SLOW on a thread while its worker is SIGSTOPped (it gets no CPU, as when other work on
-    the machine starves it) and SIGCONTed after ``seconds`` (None: left stopped). Returns what the call gave
-    (``frames`` or ``error``, and its ``wall`` time) and the worker's pid."""
-    xyz, rgb, alpha = _points()
+def _slow_sample_on_a_thread(ex, points, owner: str, budget=None):
+    """One sample of SLOW started on a thread -> (the thread, what the call gave: ``frames`` or ``error``
+    and its ``wall`` time, once it ends; the worker's pid)."""
+    xyz, rgb, alpha = points
     got = {}
 
     def call():
@@ -316,6 +303,14 @@ def _slow_sample_stopped_for(ex, seconds: float | None, owner: str, budget=None)
     t = threading.Thread(target=call)
     t.start()
     [pid] = _busy(ex)
+    return t, got, pid
+
+
+def _slow_sample_stopped_for(ex, seconds: float | None, owner: str, budget=None) -> tuple[dict, int]:
+    """One sample of SLOW on a thread while its worker is SIGSTOPped (it gets no CPU, as when other work on
+    the machine starves it) and SIGCONTed after ``seconds`` (None: left stopped). Returns what the call gave
+    (``frames`` or ``error``, and its ``wall`` time) and the worker's pid."""
+    t, got, pid = _slow_sample_on_a_thread(ex, _points(), owner, budget)
     os.kill(pid, signal.SIGSTOP)
     if seconds is not None:
         time.sleep(seconds)
