@@ -13,7 +13,6 @@ the whole image.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -22,7 +21,7 @@ import torch
 from pvfx_mcp.renderer import Camera, RenderOutput
 from pvfx_mcp.renderer.binning import TILES
 
-from .parallel import render_each, render_threads
+from .parallel import on_render_thread, render_each, render_threads
 
 MIN_GAUSSIANS = 300_000  # below this a render is quick, and frames of a call already go side by side
 MIN_ROWS = 32  # per band
@@ -35,7 +34,7 @@ def rows_for(camera: Camera, means, drawn: int) -> list[tuple[int, int]] | None:
     them whole: a small render, a single render thread, or a caller already on a render thread (its
     neighbours are busy)."""
     threads = render_threads()
-    if drawn < MIN_GAUSSIANS or threads < 2 or threading.current_thread().name.startswith("pvfx-render"):
+    if drawn < MIN_GAUSSIANS or threads < 2 or on_render_thread():
         return None
     k = min(threads, camera.height // MIN_ROWS)
     if k < 2:

@@ -49,11 +49,20 @@ def render_threads() -> int:
     return max(1, min(8, cores))
 
 
+_THREAD_PREFIX = "pvfx-render"
+
+
+def on_render_thread() -> bool:
+    """Whether the caller is one of the render threads (its neighbours are busy: work it would hand
+    off runs where it is instead, never queued behind itself)."""
+    return threading.current_thread().name.startswith(_THREAD_PREFIX)
+
+
 def _pool() -> ThreadPoolExecutor:
     global _POOL
     with _POOL_LOCK:
         if _POOL is None:
-            _POOL = ThreadPoolExecutor(render_threads(), thread_name_prefix="pvfx-render")
+            _POOL = ThreadPoolExecutor(render_threads(), thread_name_prefix=_THREAD_PREFIX)
         return _POOL
 
 
@@ -87,7 +96,7 @@ def render_each(fn: Callable[[T], R], items: Sequence[T], should_stop: Callable[
     """
     items = list(items)
     width = side_by_side(gaussians)
-    if len(items) <= 1 or width == 1 or threading.current_thread().name.startswith("pvfx-render"):
+    if len(items) <= 1 or width == 1 or on_render_thread():
         out = []
         for k, item in enumerate(items):  # one item, or already on a render thread: no hand-off
             if should_stop is not None and should_stop():
