@@ -69,13 +69,17 @@ def _series_result(c, description, samples: FieldSamples, idx, values, limit, un
     bad = values > limit if worse_is_higher else values < limit
     w = int(np.argmax(values) if worse_is_higher else np.argmin(values))
     worst_t = float(samples.times[idx[w]])
+    # "share of centres outside 0.02", "max displacement 0.03 units": a share is its own unit
+    shown = f"{values[w]:.4g}" + ("" if unit == "share" else f" {unit}")
     if not bad.any():
+        worst = (f"{what} 0 at every sampled time" if worse_is_higher and values[w] == 0
+                 else f"worst {what} {shown} at t={worst_t:.2f} s")
         return ConstraintResult(c.kind, description, True, float(values[w]), limit, unit, worst_time=worst_t,
-                                message=f"ok: worst {what} {values[w]:.4g} {unit} at t={worst_t:.2f} s (limit {limit:.4g})")
+                                message=f"ok: {worst} (limit {limit:.4g})")
     first_t = float(samples.times[idx[int(np.argmax(bad))]])
     return ConstraintResult(
         c.kind, description, False, float(values[w]), limit, unit, first_time=first_t, worst_time=worst_t,
-        message=f"FAILED: {what} {values[w]:.4g} {unit} at t={worst_t:.2f} s (limit {limit:.4g}); first failed at t={first_t:.2f} s",
+        message=f"FAILED: {what} {shown} at t={worst_t:.2f} s (limit {limit:.4g}); first failed at t={first_t:.2f} s",
     )
 
 

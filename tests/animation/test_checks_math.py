@@ -58,6 +58,10 @@ def test_constraints_report_failures_with_times_and_amounts():
     assert not r[4].passed and r[5].passed and np.isclose(r[4].value, 0.5, rtol=1e-4)
     assert not r[6].passed and "colors not back" in r[6].message
     assert r[7].passed and not r[8].passed
+    # the messages a model reads: a share is its own unit, and nothing outside at any time is said so
+    assert r[2].message.startswith("ok: share of centres outside 0 at every sampled time (limit "), r[2].message
+    assert r[1].message.startswith("FAILED: share of centres outside 1 at t=2.00 s"), r[1].message
+    assert r[5].message.startswith("ok: worst centroid speed 0.5 units/s at t="), r[5].message
     # the floor given by the caller (a table at z = -5) is respected
     assert check_constraints(p.constraints[:1], s, floor_z=-5.0)[0].passed
 
