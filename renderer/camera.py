@@ -31,6 +31,12 @@ NAMED_VIEWS: dict[str, tuple[float, float]] = {
 _JSON_KEYS = ("fx", "fy", "cx", "cy", "width", "height", "viewmat")
 
 
+def fov_limits(fx: float, fy: float, cx: float, cy: float, width: int, height: int) -> tuple[float, ...]:
+    """(x lo, x hi, y lo, y hi): 1.3x an image's field of view in x/z and y/z (the EWA Jacobian's clamp)."""
+    tx, ty = 0.3 * 0.5 * width / fx, 0.3 * 0.5 * height / fy
+    return (-(cx / fx + tx), (width - cx) / fx + tx, -(cy / fy + ty), (height - cy) / fy + ty)
+
+
 @dataclass
 class Camera:
     fx: float
@@ -65,9 +71,7 @@ class Camera:
         view, as gsplat (far off-screen Gaussians do not explode)."""
         if self.fov_limits is not None:
             return self.fov_limits
-        tx, ty = 0.3 * 0.5 * self.width / self.fx, 0.3 * 0.5 * self.height / self.fy
-        return (-(self.cx / self.fx + tx), (self.width - self.cx) / self.fx + tx,
-                -(self.cy / self.fy + ty), (self.height - self.cy) / self.fy + ty)
+        return fov_limits(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
 
     def band(self, y0: int, y1: int) -> "Camera":
         """Rows ``y0`` to ``y1`` (exclusive) of this camera's image, as a camera of its own: rendered, it

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .camera import fov_limits
+
 NEAR_PLANE = 0.01
 EPS2D = 0.3
 MIN_ALPHA = 1.0 / 255.0
@@ -101,10 +103,7 @@ def _jacobian_terms(means_c, K, width: int, height: int, limits=None):
     tx, ty, tz = means_c.unbind(-1)
     inv_z = 1.0 / tz
     if limits is None:
-        tan_fovx = 0.5 * width / fx
-        tan_fovy = 0.5 * height / fy
-        limits = (-(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx,
-                  -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+        limits = fov_limits(float(fx), float(fy), float(cx), float(cy), width, height)
     jx = torch.clamp(tx * inv_z, limits[0], limits[1])
     jy = torch.clamp(ty * inv_z, limits[2], limits[3])
     sx, sy = fx * inv_z, fy * inv_z
