@@ -34,7 +34,7 @@ except (ValueError, OSError, AttributeError):
     _CLOCK_TICKS = 100
 BUSY_WORKER_BYTES = 3 << 29  # what a worker busy on a big scene may hold (1.5 GiB), for sizing the pool
 # A sample that has used YIELD_AFTER_S of CPU yields the CPU: its worker runs YIELD_NICE steps below the
-# server until its job ends, so a slow field (a second a sample) takes what the server's render threads
+# server (and stays there until a quick field needs it: ``FieldExecutor._take_worker``), so a slow field (a second a sample) takes what the server's render threads
 # and other sessions' quick fields leave, and does not slow their calls. Alone on the machine it still
 # gets a whole core (the scheduler only weighs tasks that compete). Field time is CPU time
 # (``executor._SampleClock``), so a field that waits does not time out for it. ``PVFX_FIELD_YIELD_AFTER_S``

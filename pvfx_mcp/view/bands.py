@@ -70,7 +70,7 @@ def render_bands(draw: Callable[[int], RenderOutput], count: int) -> list[Render
 
 
 def render_banded(draw: Callable[[Camera], RenderOutput], camera: Camera, means, drawn: int) -> RenderOutput:
-    """``draw(camera)``, in bands where ``rows_for`` says so."""
+    """``draw(camera)``, or ``draw`` of each band stitched, where ``rows_for`` says so."""
     rows = rows_for(camera, means, drawn)
     if rows is None:
         return draw(camera)

@@ -118,36 +118,35 @@ class SceneView:
         pass out of the shared cache. A large render drawn alone is split into bands of rows drawn side
         by side (``bands.rows_for``).
         """
-        rows = None if static is not None else bands.rows_for(camera, self.cloud.means, self._drawn(layers))
-        if rows is None:
-            px = self._contribution()
-            out = self._render_one(camera, layers, background, need_top, static, cache, px)
-            self._record(px, camera)
-            return out
-        cams = [camera.band(y0, y1) for y0, y1 in rows]
-        pxs = [self._contribution() for _ in cams]
-        outs = bands.render_bands(lambda k: self._render_one(cams[k], layers, background, need_top, None, cache,
-                                                            pxs[k]), len(cams))
-        if pxs[0] is not None:  # a Gaussian across two bands added to both: its figure for the image is the sum
-            self._record(torch.stack(pxs).sum(0), camera)
-        return bands.stitch(outs)
+        hidden = self.hidden(layers) if layers and static is None else None  # (a held pass knows its own)
+        drawn = 0 if static is not None else \
+            self.cloud.n - (0 if hidden is None else len(hidden)) + sum(int(l.n) for l in layers)
+        added: list[torch.Tensor] = []  # what each Gaussian added, from each band drawn here
 
-    def _render_one(self, camera: Camera, layers: Sequence[Layer], background, need_top: bool,
-                    static: StaticPass | None, cache: bool, px: torch.Tensor | None) -> RenderOutput:
-        """One render; what each Gaussian added goes into ``px`` (when given), unrecorded."""
+        def draw(cam: Camera) -> RenderOutput:
+            return self._render_one(cam, layers, hidden, background, need_top, static, cache, added)
+
+        out = bands.render_banded(draw, camera, self.cloud.means, drawn)
+        if added:  # a Gaussian across two bands added to both: its figure for the image is the sum
+            self._record(added[0] if len(added) == 1 else torch.stack(added).sum(0), camera)
+        return out
+
+    def _render_one(self, camera: Camera, layers: Sequence[Layer], hidden: np.ndarray | None, background,
+                    need_top: bool, static: StaticPass | None, cache: bool, added: list) -> RenderOutput:
+        """One render; what each Gaussian added (where this render measures it) goes into ``added``."""
         if not layers:
             c = self.cloud
-            return render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
-                          sh_dir_transform=self.sh_dir_transform, need_top=need_top,
-                          cov6=cov6_of(c.quats, c.scales), contribution=px)
+            px = self._contribution()
+            out = render(c.means, c.quats, c.scales, c.opacities, c.sh, camera, background=background,
+                         sh_dir_transform=self.sh_dir_transform, need_top=need_top,
+                         cov6=cov6_of(c.quats, c.scales), contribution=px)
+            if px is not None:
+                added.append(px)
+            return out
         if static is None:
-            static = self.static_pass(camera, self.hidden(layers), need_top, cache=cache, px_out=px)
+            static = self.static_pass(camera, hidden, need_top, cache=cache, added=added)
         return render_over(static, self._moving_sets(layers), background=background,
                            sh_dir_transform=self.sh_dir_transform, need_top=need_top)
-
-    def _drawn(self, layers: Sequence[Layer]) -> int:
-        """About how many Gaussians a frame with these layers draws."""
-        return self.cloud.n - len(self.hidden(layers)) + sum(int(l.n) for l in layers)
 
     def image(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
               static: StaticPass | None = None, cache: bool = True) -> np.ndarray:
@@ -164,9 +163,9 @@ class SceneView:
         return np.asarray(ids, np.int64)
 
     def static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool = False,
-                    cache: bool = True, px_out: torch.Tensor | None = None) -> StaticPass:
+                    cache: bool = True, added: list | None = None) -> StaticPass:
         """The scene less ``hidden`` (scene ids), prepared for ``camera`` (cached unless ``cache=False``).
-        ``px_out``: where what each Gaussian added goes when the pass is made here (the caller records
+        ``added``: where what each Gaussian added goes when the pass is made here (the caller records
         it); None: recorded for ``camera``."""
         key = (_camera_key(camera), _ids_key(hidden), need_top)
         with self._lock:
@@ -181,16 +180,16 @@ class SceneView:
                 self._building[key] = threading.Event()
         if building is not None:  # another thread is making this very pass (two hypotheses, one view)
             building.wait()
-            return self.static_pass(camera, hidden, need_top, cache, px_out)
+            return self.static_pass(camera, hidden, need_top, cache, added)
         try:
-            return self._make_static_pass(camera, hidden, need_top, cache, key, px_out)
+            return self._make_static_pass(camera, hidden, need_top, cache, key, added)
         finally:
             if cache:
                 with self._lock:
                     self._building.pop(key).set()
 
     def _make_static_pass(self, camera: Camera, hidden: np.ndarray, need_top: bool, cache: bool,
-                          key: tuple, px_out: torch.Tensor | None = None) -> StaticPass:
+                          key: tuple, added: list | None = None) -> StaticPass:
         c = self.cloud
         include = None
         if len(hidden):
@@ -198,10 +197,12 @@ class SceneView:
             include[hidden] = False
         g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
                             cov6=cov6_of(c.quats, c.scales))
-        px = self._contribution() if px_out is None else px_out
+        px = self._contribution()
         sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top, contribution=px)
-        if px_out is None:
+        if added is None:
             self._record(px, camera)
+        elif px is not None:
+            added.append(px)
         size = sp.nbytes()
         with self._lock:
             if cache and size <= self.cache_bytes and key not in self._cache:
