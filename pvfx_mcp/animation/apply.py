@@ -51,7 +51,7 @@ from collections.abc import Iterable, Iterator, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pvfx_mcp.scene.model import SH_C0, GaussianCloud
+from pvfx_mcp.scene.model import SH_C0, GaussianCloud, column_bounds
 
 FD_STEP_REL = 1e-3  # finite-difference step, relative to the selection's largest extent
 J_SINGULAR_MIN = 1.0 / 20.0
@@ -97,8 +97,9 @@ def fd_step(rest_xyz: np.ndarray) -> float:
     """
     if not len(rest_xyz):
         return FD_STEP_REL
-    extent = float(np.max(rest_xyz.max(axis=0) - rest_xyz.min(axis=0)))
-    size = max(extent, float(np.abs(rest_xyz).max()))
+    lo, hi = column_bounds(rest_xyz)
+    extent = float(np.max(hi - lo))
+    size = max(extent, float(np.abs(hi).max()), float(np.abs(lo).max()))  # max |x| without an (N,3) temporary
     return FD_STEP_REL * (size if size > 0 else 1.0)
 
 
@@ -255,14 +256,25 @@ def changed_shapes(J: np.ndarray) -> np.ndarray | bool:
     return np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
 
 
-def render_colours(rest_sh_dc: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray):
-    """The recolouring of ``recolour_sh`` as render inputs, without building SH blocks:
-    (base colour (M,3) replacing C0 * dc + 0.5 where a channel changed, band gain (M,))."""
+def dc_colours(sh: np.ndarray) -> np.ndarray:
+    """(M,3) float32 C0 * dc + 0.5 of SH blocks (M,K,3): the view-independent colour, unclipped."""
+    return np.multiply(sh[:, 0, :], np.float32(SH_C0), dtype=np.float32) + np.float32(0.5)
+
+
+def render_colours(rest_dc: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray):
+    """The recolouring of ``recolour_sh`` as render inputs, without building SH blocks: (base colour (M,3),
+    ``rest_dc`` (``dc_colours`` of the rest SH) where no channel changed, else the new colour; band gain (M,))."""
+    # In place, float32 throughout: a frame of a 3M selection recoloured in 0.08 s, not 0.19.
     new_rgb = np.clip(np.asarray(new_rgb, np.float32), 0.0, 1.0)
-    delta = np.abs(new_rgb - rest_rgb)
-    base = np.where(delta > COLOR_CHANGED_EPS, new_rgb, SH_C0 * rest_sh_dc + 0.5).astype(np.float32)
-    gain = np.clip(1.0 - delta.mean(axis=1) / SH_DAMP_FULL_CHANGE, 0.0, 1.0).astype(np.float32)
-    return base, gain
+    delta = np.subtract(new_rgb, rest_rgb, dtype=np.float32)
+    np.abs(delta, out=delta)
+    base = np.array(rest_dc, np.float32)
+    np.copyto(base, new_rgb, where=delta > COLOR_CHANGED_EPS)
+    gain = delta[:, 0] + delta[:, 1]  # the mean over channels, without a reduction along a 3-wide axis
+    gain += delta[:, 2]
+    gain *= np.float32(-1.0 / (3.0 * SH_DAMP_FULL_CHANGE))
+    gain += np.float32(1.0)
+    return base, np.clip(gain, 0.0, 1.0, out=gain)
 
 
 def frame_cloud(rest_cloud: GaussianCloud, idx: np.ndarray, frame_fields: dict, J: np.ndarray | None,

@@ -43,6 +43,7 @@ from .apply import (
     _offsets,
     blend_to_identity,
     coherence_weights,
+    dc_colours,
     fd_step,
     frozen_inputs,
     jacobians_from_differences,
@@ -101,6 +102,11 @@ class RestPose:
             while len(_NEIGHBOURS) > _NEIGHBOURS_KEPT:
                 _NEIGHBOURS.popitem(last=False)
         return nbr
+
+    @cached_property
+    def dc_rgb(self) -> np.ndarray:
+        """The rest colour before clipping (``apply.dc_colours``): what a recoloured frame keeps unchanged."""
+        return dc_colours(self.rest.sh)
 
     @cached_property
     def centred(self) -> "CentredRest":

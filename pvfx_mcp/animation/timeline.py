@@ -239,6 +239,26 @@ def cross_track_ctx(read: Sequence[TrackSource], duration: float, start: float) 
 # ------------------------------------------------------------------ composition
 
 
+def _increasing(a: np.ndarray) -> bool:
+    return bool(len(a) < 2 or (a[1:] > a[:-1]).all())
+
+
+def _sorted_union(parts: list[np.ndarray]) -> np.ndarray:
+    """The driven ids of disjoint tracks, increasing. One selection (the common case) is usually already in
+    order: a check instead of a sort (3M Gaussians: 5 ms against 0.2 s)."""
+    if not parts:
+        return np.zeros(0, np.int64)
+    ids = parts[0] if len(parts) == 1 else np.concatenate(parts)
+    return ids if _increasing(ids) else np.sort(ids)
+
+
+def _slots_in(driven: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Where ``ids`` sit in ``driven`` (increasing): 0..n-1 when they are all of it, in order."""
+    if ids is driven or (len(ids) == len(driven) and np.array_equal(ids, driven)):
+        return np.arange(len(ids))
+    return np.searchsorted(driven, ids)
+
+
 def driven_overlaps(driven: dict[str, np.ndarray]) -> list[tuple[str, str, int]]:
     """(track a, track b, shared Gaussians) for every pair of tracks that drive the same Gaussians."""
     ids = list(driven)
@@ -306,10 +326,9 @@ class Timeline:
             a, b, n = clash[0]
             raise InvalidArgument(f"tracks {a!r} and {b!r} both drive {n} Gaussians; no Gaussian may be "
                                   f"driven twice: subtract one selection from the other")
-        self.driven = np.sort(np.concatenate(list(drivers.values()))) if drivers else np.zeros(0, np.int64)
+        self.driven = _sorted_union(list(drivers.values()))
         # Where each source's driven Gaussians sit in ``driven`` (the dynamic part's order).
-        self._slots = {s.track_id: np.searchsorted(self.driven, np.asarray(s.driven, np.int64))
-                       for s in self.sources}
+        self._slots = {s.track_id: _slots_in(self.driven, np.asarray(s.driven, np.int64)) for s in self.sources}
 
     @property
     def static_mask(self) -> np.ndarray:

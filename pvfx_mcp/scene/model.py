@@ -46,7 +46,7 @@ class GaussianCloud:
         return np.clip(SH_C0 * self.sh[:, 0, :] + 0.5, 0.0, 1.0).astype(np.float32)
 
     def bbox(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.means.min(axis=0), self.means.max(axis=0)
+        return column_bounds(self.means)
 
     def subset(self, index: np.ndarray) -> "GaussianCloud":
         """Gaussians picked by a boolean mask or an integer index array."""
@@ -69,3 +69,21 @@ class GaussianCloud:
             sh=self.sh.copy(),
             extra={k: v.copy() for k, v in self.extra.items()},
         )
+
+
+def column_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) of each column of an (N, C) array. numpy reduces a narrow C-ordered array along axis 0
+    slowly (3M x 3 float32: 175 ms for both); torch's aminmax takes 15 ms. Same values, numpy out."""
+    a = np.asarray(a)
+    if len(a) < 65_536 or a.ndim != 2 or a.dtype not in (np.float32, np.float64) or not a.flags.c_contiguous:
+        return a.min(axis=0), a.max(axis=0)
+    import warnings
+
+    import torch  # here: the scene model is imported where torch is not needed (field workers)
+
+    with warnings.catch_warnings():  # a read-only array: aminmax only reads it
+        warnings.simplefilter("ignore", UserWarning)
+        t = torch.from_numpy(a)
+    lo, hi = torch.aminmax(t, dim=0)
+    return lo.numpy(), hi.numpy()
+

@@ -66,7 +66,7 @@ def motion_bounds(rest: np.ndarray, moved: list[np.ndarray], q: float = MOTION_Q
 
 def in_frame_share(points: np.ndarray, cam: Camera, limit: int = BOUNDS_SAMPLE) -> float:
     """Share of (a sample of) ``points`` in front of ``cam`` and inside its image: 1.0 = all in view."""
-    pts = _sample(np.asarray(points, np.float64), limit)
+    pts = _sample(np.asarray(points), limit).astype(np.float64)  # sample first: 3M centres in float64 are 72 MB
     if not len(pts):
         return 1.0
     c = pts @ cam.viewmat[:3, :3].T + cam.viewmat[:3, 3]

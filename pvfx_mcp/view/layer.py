@@ -92,13 +92,13 @@ def moved_layer(rest, fields: dict, J: np.ndarray | None, fit=None) -> Layer:
     opac = np.clip(fields["opacities"], 0.0, 1.0).astype(np.float32) if "opacities" in fields else r.opacities
     base = gain = None
     if "colors" in fields:
-        base, gain = render_colours(r.sh[:, 0, :], rest.rgb, fields["colors"])
+        base, gain = render_colours(rest.dc_rgb, rest.rgb, fields["colors"])
     pose = rigid_pose(fit) if J is not None and J.ndim == 2 else None
     if pose is not None:
-        return Layer(rest.idx.astype(np.int64), r.means, opac, r.sh, r.quats, r.scales, base_rgb=base,
+        return Layer(rest.idx.astype(np.int64, copy=False), r.means, opac, r.sh, r.quats, r.scales, base_rgb=base,
                      band_gain=gain, pose=pose)
     means = np.asarray(fields["centers"], np.float32) if "centers" in fields else r.means
-    layer = Layer(rest.idx.astype(np.int64), means, opac, r.sh, base_rgb=base, band_gain=gain)
+    layer = Layer(rest.idx.astype(np.int64, copy=False), means, opac, r.sh, base_rgb=base, band_gain=gain)
     if J is not None and np.any(changed_shapes(J)):
         if J.ndim == 3:  # near-identity maps keep the rest shape exactly, as in apply.frame_cloud
             J = np.where(changed_shapes(J)[:, None, None], J, np.eye(3))

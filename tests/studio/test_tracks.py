@@ -214,6 +214,21 @@ def test_timeline_refuses_sources_driving_the_same_gaussians(studio, two_tracks)
         Timeline(tl.cloud, [a, b])
 
 
+def test_the_dynamic_part_matches_the_whole_frame_in_either_track_order(studio, two_tracks):
+    """The moving part of a frame (driven Gaussians in id order) holds what the whole frame holds there,
+    whatever order the tracks come in and whether their ids interleave."""
+    _, _, _, anim_id = two_tracks
+    tl = studio.timeline(studio.animation(anim_id), studio.animation(anim_id).hypothesis("A").current_version())
+    for sources in (tl.sources, tl.sources[::-1]):
+        t = Timeline(tl.cloud, sources)
+        assert (np.diff(t.driven) > 0).all() and len(t.driven) == sum(len(s.driven) for s in sources)
+        frames = [fs[0] for fs in t.track_frames([3.0])]
+        whole, part = t.compose(frames), t.dynamic(frames)
+        assert np.array_equal(part.means, whole.means[t.driven])
+        assert np.array_equal(part.opacities, whole.opacities[t.driven])
+        assert not np.array_equal(part.means, tl.cloud.means[t.driven])  # both tracks have moved by t=3
+
+
 def test_a_kind_not_installed_is_refused_and_changes_nothing(studio, monkeypatch):
     from pvfx_mcp.animation import timeline as timeline_mod
 

@@ -77,9 +77,9 @@ def test_rotated_and_recoloured_selection_matches_the_export_frame(playbot):
     rest_rgb = cloud.base_rgb()[ids]
     new_rgb = (0.5 * rest_rgb + 0.5 * gold).astype(np.float32)
     export = frame_cloud(cloud, ids, {"centers": centers, "colors": new_rgb}, R, rest_rgb=rest_rgb)
-    from pvfx_mcp.animation.apply import render_colours
+    from pvfx_mcp.animation.apply import dc_colours, render_colours
 
-    base, gain = render_colours(cloud.sh[ids, 0, :], rest_rgb, new_rgb)
+    base, gain = render_colours(dc_colours(cloud.sh[ids]), rest_rgb, new_rgb)
     layer = Layer(ids, centers, cloud.opacities[ids], cloud.sh[ids], base_rgb=base, band_gain=gain,
                   covars=mapped_covariances(cloud.quats[ids], cloud.scales[ids], R))
     out = SceneView(cloud, sh_transform(scene)).render(cam, [layer])
