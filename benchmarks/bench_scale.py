@@ -210,7 +210,7 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path, k
                 for k in range(repeats + 1):
                     info, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"],
                                                                "size": 256, "times": SHEET_TIMES[k]},
-                                          f"render_snapshots 16 cells ({kind})")
+                                          f"render_snapshots 16 cells ({kind}{', first' if k == 0 else ''})")
                     assert info["cells"] == 16
                     times.append(dt)
                     res.setdefault("simplified", info.get("simplified"))
@@ -231,7 +231,8 @@ async def session(scene_path: Path, label: str, repeats: int, workspace: Path, k
             times = []
             for k in range(repeats + 1):
                 _, dt = await call("render_snapshots", {"animation_id": aid, "views": ["front", "left"], "size": 256,
-                                                        "times": SHEET_TIMES[k]}, "render_snapshots 16 cells (one part)")
+                                                        "times": SHEET_TIMES[k]},
+                                  f"render_snapshots 16 cells (one part{', first' if k == 0 else ''})")
                 times.append(dt)
             res["sheet_one_s"] = statistics.median(times[1:] or times)
             res["one_count"] = one["count"]

@@ -5,10 +5,11 @@ crosses rest at every half period), so a render at the bounds shows nothing
 moving. From the diagnostics' samples (``sampling.FieldSamples``) this picks,
 greedily, the sample time whose state (centres relative to the selection's
 size, colours, opacities) is farthest from every state already chosen,
-starting from t=0; first one inside every phase, then the extremes (local
-maxima of the change from rest) not shown yet, then any sample: a sway gets
-both extremes, a rise its top and the way up, a colour cycle its most
-different hues. ``interior_times`` is the fallback without samples (no diagnostics
+starting from t=0; then the end, unless it is the start again (a user's "by
+the end" is the state it ends in); then one inside every phase, then the
+extremes (local maxima of the change from rest) not shown yet, then any
+sample: a sway gets both extremes, a rise its top and the way up, a colour
+cycle its most different hues. ``interior_times`` is the fallback without samples (no diagnostics
 yet): inside the phases, never only their bounds.
 """
 
@@ -54,6 +55,12 @@ def key_times(s: FieldSamples, phases=(), count: int = DEFAULT_COUNT) -> list[fl
         np.minimum(nearest, d, out=nearest)
 
     add(int(np.argmin(np.abs(s.times))))
+    same = DUPLICATE * float(change.max())
+    # the state it ends in, unless that is the start again (a loop, a sway back to rest): "... by the end"
+    last = int(np.argmax(s.times))
+    if count > 1 and s.times[last] >= span - 1e-6 and same > 0 and \
+            float(np.abs(states[last] - states[chosen[0]]).mean()) > same:
+        add(last)
     # one time inside every phase (longest phases first when there are more phases than room)
     for p in sorted(phases or (), key=lambda p: p.start - p.end):
         if len(chosen) >= count:
@@ -64,7 +71,6 @@ def key_times(s: FieldSamples, phases=(), count: int = DEFAULT_COUNT) -> list[fl
         add(int(inside[np.argmax(nearest[inside])]))
     # then the extremes (where the change from rest peaks: both ends of a sway, the top of a rise) unless one
     # like it is shown already, then any sample; always the candidate farthest from what is chosen
-    same = DUPLICATE * float(change.max())
     for pool, floor in ((_extremes(change), same), (np.arange(T), -1.0)):
         while len(chosen) < min(count, T):
             left = np.setdiff1d(pool, chosen)

@@ -324,7 +324,8 @@ def build_server(studio_factory) -> MCPServer:
         scene_id: Annotated[str | None, Field(description="render a scene (no animation)")] = None,
         hypotheses: Annotated[list[str] | None, Field(max_length=8, description="default: all (up to 4)")] = None,
         times: Annotated[list[float] | None, Field(max_length=12, description="seconds; default: where it moves "
-                                                   "most (the diagnostics' key times, one inside every phase)")] = None,
+                                                   "most (the diagnostics' key times: t=0, the end unless it "
+                                                   "is rest again, one inside every phase)")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=9, description="default ['front']")] = None,
         size: Annotated[int, Field(ge=96, le=768, description="cell size in pixels")] = 256,
         version: Annotated[int | None, Field(ge=1, description="a version (with one hypothesis)")] = None,

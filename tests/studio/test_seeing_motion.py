@@ -59,6 +59,23 @@ def test_one_phase_sway_is_rendered_and_reported_where_it_moves(studio):
     assert r["frames"]["times"] == times
 
 
+SWAY_TO_ORANGE = SWAY + """
+def colors(t, rgb, ctx):
+    k = t / ctx.duration
+    return rgb * (1.0 - k) + np.array([1.0, 0.5, 0.1]) * k
+"""
+
+
+def test_the_default_times_show_the_end_where_it_differs_from_the_start(studio):
+    """A sway back to rest ends where it began: its end is not one of the key times (above). Glowing orange
+    "by the end" ends unlike any time before it, so the default sheet shows t = duration."""
+    scene, anim, _ = _sway(studio)
+    studio.set_field(anim, SWAY_TO_ORANGE)
+    info, _ = studio.render_snapshots(anim, size=96)
+    assert info["times"][0] == 0.0 and 4.0 in info["times"] and len(info["times"]) == 5, info["times"]
+    assert {np.sign(np.sin(np.pi * t)) for t in info["times"] if 0 < t < 4} == {-1.0, 1.0}, info["times"]
+
+
 def test_difference_overlay_marks_only_what_moved(studio):
     scene, anim, _ = _sway(studio)
     plain, [img] = studio.render_snapshots(anim, times=[0.0, 0.5], size=160)
