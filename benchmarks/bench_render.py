@@ -75,7 +75,14 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2, help="passes over the views (pvfx)")
     ap.add_argument("--peer-runs", type=int, default=8, help="views the peer renders (it is slow)")
     ap.add_argument("--skip-1m", action="store_true")
+    ap.add_argument("--heap-keep-mb", type=int, default=None,
+                    help="the server's allocator setting (pvfx_mcp.commands.serve.bound_native_memory) for both "
+                         "renderers: blocks up to this stay in the heap (default: the server's; 0: glibc's defaults)")
     args = ap.parse_args()
+    from pvfx_mcp.commands.serve import bound_native_memory, heap_keep_bytes
+
+    keep = heap_keep_bytes() if args.heap_keep_mb is None else args.heap_keep_mb << 20
+    bound_native_memory(trim_every_s=0, heap_keep=keep)
     if args.threads:
         torch.set_num_threads(args.threads)
     scenes = SHARED / "data" / "scenes"
@@ -83,7 +90,8 @@ def main() -> int:
         print(f"{scenes} absent: the benchmark needs ../shared beside the project")
         return 1
     peer = load_peer()
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}; peer: {SHARED / 'tools' / 'peer_render.py'}")
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, heap keeps blocks up to {keep >> 20} MB; "
+          f"peer: {SHARED / 'tools' / 'peer_render.py'}")
     rows = []
     from pvfx_mcp.scene import load_ply
 

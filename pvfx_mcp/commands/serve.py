@@ -111,7 +111,12 @@ class PortTaken(Exception):
 
 MALLOC_ARENAS = 2
 TRIM_EVERY_S = 10.0
-_M_ARENA_MAX = -8  # glibc's mallopt parameter
+# Blocks up to this come from the heap and stay there until the next trim (PVFX_HEAP_KEEP_MB). A thread's heap
+# holds blocks up to 64 MB at most (larger ones are mapped whatever this says); 256 raised the 3M peak 0.2 GB.
+HEAP_KEEP_MB = 64
+_M_ARENA_MAX = -8  # glibc's mallopt parameters
+_M_MMAP_THRESHOLD = -3
+_M_TRIM_THRESHOLD = -1
 
 
 def _libc():
@@ -125,20 +130,40 @@ def _libc():
         return None
 
 
-def bound_native_memory(arenas: int = MALLOC_ARENAS, trim_every_s: float = TRIM_EVERY_S) -> bool:
-    """Keep a long-running server's native heap from creeping (glibc only; a no-op elsewhere).
+def heap_keep_bytes() -> int:
+    """``PVFX_HEAP_KEEP_MB`` (0: glibc's defaults) in bytes; default ``HEAP_KEEP_MB``."""
+    raw = os.environ.get("PVFX_HEAP_KEEP_MB", "").strip()
+    return (int(raw) if raw.isdigit() else HEAP_KEEP_MB) << 20
+
+
+def bound_native_memory(arenas: int = MALLOC_ARENAS, trim_every_s: float = TRIM_EVERY_S,
+                        heap_keep: int | None = None) -> bool:
+    """Keep a long-running server's native heap from creeping, and its renders from faulting in fresh pages
+    (glibc only; a no-op elsewhere).
 
     Tool calls run in a pool of worker threads; with glibc's default (8 arenas per core) each thread
     that renders keeps an arena of freed frame buffers, and freed pages stay resident until trimmed.
     So: at most ``arenas`` arenas for the threads started from now on (``MALLOC_ARENA_MAX`` in the
     environment wins), and a daemon thread that hands free pages back every ``trim_every_s`` seconds.
     In the soak test the server grew 19% in 150 s with glibc's defaults, 7% with 2 arenas.
+
+    A render's temporaries are tens of MB each (a 1M-Gaussian frame: 6M tile pairs). glibc maps every
+    block over 32 MB afresh and unmaps it when freed, and gives the heap's free top back past 128 KB, so
+    each render faulted its pages in again: on a thread, 40 rounds of a 40 MB and a 10 MB tensor made 425k
+    page faults, 71k with blocks up to ``heap_keep`` bytes (default ``heap_keep_bytes()``) kept in the heap.
+    A warm 3M sheet took 16.9 CPU seconds instead of 19.1. The trim thread still hands the free pages back
+    every ``trim_every_s`` (``MALLOC_MMAP_THRESHOLD_`` or ``GLIBC_TUNABLES`` in the environment win).
     Returns whether it applied."""
     libc = _libc()
     if libc is None or not hasattr(libc, "mallopt"):
         return False
     if not os.environ.get("MALLOC_ARENA_MAX"):
         libc.mallopt(_M_ARENA_MAX, int(arenas))
+    tuned = "glibc.malloc" in os.environ.get("GLIBC_TUNABLES", "") or os.environ.get("MALLOC_MMAP_THRESHOLD_")
+    keep = heap_keep_bytes() if heap_keep is None else int(heap_keep)
+    if keep > 0 and not tuned:
+        libc.mallopt(_M_MMAP_THRESHOLD, keep)
+        libc.mallopt(_M_TRIM_THRESHOLD, keep)
     if hasattr(libc, "malloc_trim") and trim_every_s > 0:
         import threading
 
