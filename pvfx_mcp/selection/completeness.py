@@ -72,11 +72,19 @@ class Completeness:
 
     def summary(self) -> str:
         text = (f"left behind if it moves: {self.inside.sum()} unselected Gaussians inside its volume "
-                f"({self.inside_share:.1%} of its visible weight), {self.around.sum()} just around it "
-                f"({self.around_share:.1%})")
-        if self.inside_share > 0.02:
+                f"({share_text(self.inside_share)}), {self.around.sum()} just around it "
+                f"({share_text(self.around_share)})")
+        if self.inside_share > 1.0:
+            text += ("; more than the selection itself weighs: it may be a piece of something larger (completing "
+                     "it takes that in); refine_selection(action='complete') includes those inside")
+        elif self.inside_share > 0.02:
             text += "; refine_selection(action='complete') includes those inside"
         return text
+
+
+def share_text(share: float) -> str:
+    """A visible-weight share as a reader takes it: '34.0% of its visible weight', or '9.7x its visible weight'."""
+    return f"{share:.1%} of its visible weight" if share <= 1.0 else f"{share:.1f}x its visible weight"
 
 
 def completeness(cloud: GaussianCloud, mask, support_z: float | None = None) -> Completeness:

@@ -284,8 +284,10 @@ def build_server(studio_factory) -> MCPServer:
         Without `phases`: returns the design-stage instructions and the object's facts (size, bounds, floor, up
         axis, views) so you can write the phases. With `phases` (ordered, non-overlapping, inside [0, duration]):
         validates and stores the plan and returns the animation_id plus how to write the field code (the
-        contract, this selection's ctx values, the helpers). With animation_id + track: adds/edits that track;
-        a selection overlapping another track's is refused with the overlap count."""
+        contract, this selection's ctx values, the helpers). With animation_id, `phases` and `constraints` replace
+        the whole animation's plan (every track, on the shared clock): give them all, not only a new track's.
+        With animation_id + track: adds/edits that track; a selection overlapping another track's is refused
+        with the overlap count."""
         out = await run_blocking(
             ctx, studio_of(ctx).propose_phases, scene_id, description, duration=duration,
             phases=[p.model_dump(mode="json") for p in phases] if phases else None,

@@ -130,6 +130,7 @@ class AnimationOps:
             selection_id = self.selection(selection_id, owner).id if selection_id in self.registry.selections \
                 else self._selection_by_name(scene_id, selection_id, owner).id
         adds = animation_id is None and track_kind != "selection"  # a new animation that starts with an emitter
+        before = None  # the plan this call replaces
         if animation_id is None:
             # With track_kind="emitter" the selection is the first track (at rest until it gets fields) and the
             # emitter's source; both are made before anything is stored, so a bad track changes nothing.
@@ -145,8 +146,14 @@ class AnimationOps:
                 first = next(t for t in anim.tracks if t.kind == "selection")  # the new plan revision
                 self.put_track(animation_id, first.id, selection_id=selection_id, owner=owner)  # then
                 # invalidates the diagnostics made for the old one
+            before = anim.current_plan
             anim = self.update_animation(animation_id, lambda a: _with_plan(a, plan), owner)
         out = {"animation_id": anim.id, "plan_revision": anim.plan_revision, "plan": plan.model_dump(mode="json")}
+        if before is not None and (dropped := _dropped(before, plan)):
+            out["plan_change"] = (f"this plan replaces revision {anim.plan_revision - 1} for every track and no "
+                                  f"longer has its {dropped} (that revision is kept). To keep them, call "
+                                  "propose_phases(animation_id, phases=..., constraints=...) again with the whole "
+                                  "timeline's phases and constraints")
         if reselect is not None:
             out["selection_change"] = (f"the animation now moves {selection_id} ({int(mask.sum())} Gaussians); "
                                        "earlier versions' diagnostics were for the old selection: set_field again")
@@ -599,6 +606,25 @@ class AnimationOps:
                  "hypotheses": list(a.hypotheses)}
                 for a, o in self.registry.animation_list() if o == owner]
 
+
+
+def _dropped(before, after) -> str:
+    """What a plan revision leaves out of the one before: "phases 'lift', 'flip' and constraints ends_at" or ''."""
+    titles = {p.title for p in after.phases}
+    phases = [p.title for p in before.phases if p.title not in titles]
+    kinds = [c.kind for c in after.constraints]
+    constraints = []
+    for c in before.constraints:
+        if c.kind in kinds:
+            kinds.remove(c.kind)
+        else:
+            constraints.append(c.kind)
+    parts = []
+    if phases:
+        parts.append("phase" + ("s " if len(phases) > 1 else " ") + ", ".join(repr(t) for t in phases))
+    if constraints:
+        parts.append("constraint" + ("s " if len(constraints) > 1 else " ") + ", ".join(constraints))
+    return " and ".join(parts)
 
 
 def _track_plan(plan, start: float, end: float):

@@ -8,7 +8,7 @@ from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SelectionEntry
-from pvfx_mcp.selection.completeness import completeness, removed_weight
+from pvfx_mcp.selection.completeness import share_text, completeness, removed_weight
 from pvfx_mcp.studio.facts import selection_facts
 
 LEFT_BEHIND_SHOWN = 0.02  # above this share of visible weight left behind, results show a preview of it
@@ -206,7 +206,8 @@ class SelectionOps:
         elif action == "drop_outliers":
             new = R.drop_outliers(cloud, mask)
         elif action == "complete":  # what would be left behind inside its volume (see left_behind)
-            new = mask | completeness(cloud, mask).inside
+            before = completeness(cloud, mask)
+            new = mask | before.inside
         elif action == "largest_part":
             new = R.keep_largest_part(cloud, mask)
         elif action in ("add_box", "remove_box"):
@@ -239,6 +240,18 @@ class SelectionOps:
                                  forward=sel.forward if name else None)
         info, images = self.selection_result(out, owner, size=size)
         info["changed"] = int((new != mask).sum())
+        if action == "complete" and "left_behind" in info and \
+                info["left_behind"]["inside"]["visible_weight_share"] >= before.inside_share > 0.02:
+            # the selection's volume fills up again as it grows: it is a piece of something larger (a card cut
+            # from a deck), and every further 'complete' would take in more of it (a user test looped on this)
+            after = info["left_behind"]["inside"]["visible_weight_share"]
+            info["warning"] = (f"complete took in {info['changed']} Gaussians, yet what its volume holds unselected "
+                               f"went from {share_text(before.inside_share)} to {share_text(after)}: this "
+                               "selection is a piece of something larger that fills it, and completing again "
+                               f"would take in more of that. To move only this piece, use {sel.id} (before this "
+                               "step) and accept what stays where it was cut, or cut it more tightly "
+                               "(select_gaussians with a box)")
+            info["left_behind"]["summary"] = info["left_behind"]["summary"].split("; refine_selection")[0]
         if (mask & ~new).any():  # a shrinking operation says what it took away, in what shows
             info["removed"] = removed_weight(cloud, mask, new)
             if info["removed"]["visible_weight_share"] > REMOVED_WARNING:

@@ -229,6 +229,28 @@ def test_the_dynamic_part_matches_the_whole_frame_in_either_track_order(studio, 
         assert not np.array_equal(part.means, tl.cloud.means[t.driven])  # both tracks have moved by t=3
 
 
+def test_phases_given_with_a_new_track_replace_the_plan_and_say_what_went(studio):
+    """A user test gave an emitter track its own phases: the card's phases and constraints left the plan without
+    a word. The plan is the whole timeline's, so it is replaced, and the result names what it no longer has."""
+    scene = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    ball = studio.select(scene, label="ball", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene, "the ball rises", phases=PHASES, selection_id=ball,
+                                 constraints=[{"kind": "visible_at_end"}])["animation_id"]
+    out = studio.propose_phases(None, "sparks around the ball", animation_id=anim, track="glow",
+                                track_kind="emitter", selection_id=ball,
+                                phases=[{"start": 0.0, "end": 3.0, "title": "sparks"}])
+    assert out["plan_revision"] == 2 and [p["title"] for p in out["plan"]["phases"]] == ["sparks"]
+    assert "phases 'rise', 'fade'" in out["plan_change"] and "constraint visible_at_end" in out["plan_change"]
+    assert "revision 1" in out["plan_change"]
+    assert len(studio.animation(anim).plans) == 2  # the earlier revision is kept
+    again = studio.propose_phases(None, "the ball rises, with sparks", animation_id=anim,
+                                  phases=PHASES, constraints=[{"kind": "visible_at_end"}])
+    assert "plan_change" in again and "'sparks'" in again["plan_change"]  # and so on: every drop is named
+    same = studio.propose_phases(None, "the ball rises, with sparks", animation_id=anim,
+                                 phases=PHASES, constraints=[{"kind": "visible_at_end"}])
+    assert "plan_change" not in same
+
+
 def test_a_kind_not_installed_is_refused_and_changes_nothing(studio, monkeypatch):
     from pvfx_mcp.animation import timeline as timeline_mod
 
