@@ -32,8 +32,31 @@ def _r(v, nd: int = 4):
     return round(float(a), nd) if a.ndim == 0 else [round(float(x), nd) for x in a.ravel()]
 
 
-def layout_facts(layout: SceneLayout, entities: list[Entity]) -> dict:
+def resting_contacts(layout: SceneLayout, entities: list[Entity]) -> dict:
+    """``{name: Contact}``: what each entity rests on. Two entities never rest on each other: a mat thinner than
+    the contact tolerance under a box read as standing 'in' the box it carries (a user test). Of such a pair
+    the support is the base (of two alike, the one reaching lower: a box sinks a little into its mat), and
+    its own contact is looked for without the other."""
     contacts = {e.name: resting_on(layout, entities, e.mask) for e in entities}
+    for e in entities:
+        other = contacts[e.name].surface
+        if other is None or other is e or contacts[other.name].surface is not e:
+            continue
+        pair = (e, other)
+        supports = [x for x in pair if x.kind == "support"]
+        lower = supports[0] if len(supports) == 1 else min(pair, key=lambda x: _bottom(layout, x))
+        upper = other if lower is e else e
+        contacts[lower.name] = resting_on(layout, [x for x in entities if x is not upper], lower.mask)
+    return contacts
+
+
+def _bottom(layout: SceneLayout, e: Entity) -> float:
+    z = layout.means[e.mask & layout.solid, 2]
+    return float(z.min()) if len(z) else float("inf")
+
+
+def layout_facts(layout: SceneLayout, entities: list[Entity]) -> dict:
+    contacts = resting_contacts(layout, entities)
     supports = [_support_facts(layout, e, contacts) for e in entities if e.kind == "support"]
     free = [f for e in entities if e.kind == "support" for f in [_free_space(layout, entities, e, contacts)] if f]
     objects = _object_facts(layout, entities, contacts)

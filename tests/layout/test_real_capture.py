@@ -23,6 +23,8 @@ def test_tarot_box_rests_on_its_mat_and_can_be_moved_on_it(scenes_dir):
     (box,) = facts["objects"]
     assert box["rests_on"]["name"] == mat["name"] and box["rests_on"]["relation"] == "on"
     assert abs(box["rests_on"]["gap"]) < 0.01
+    # and not the other way round: the thin mat did read as standing "in" the box it carries (a user test)
+    assert mat["stands_on"] is None and box["carries"] == []
     box_e = next(e for e in entities if e.kind == "object")
     mat_e = next(e for e in entities if e.kind == "support")
     p = place(layout, entities, box_e, "at_edge", mat_e, direction="front")
