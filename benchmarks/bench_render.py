@@ -1,6 +1,6 @@
 """Renderer speed against the CPU peer (../shared/tools/peer_render.py), measured in the same run.
 
-    python benchmarks/bench_render.py [--threads N] [--repeats R] [--skip-1m] [--peer-runs K]
+    python benchmarks/bench_render.py [--threads N] [--repeats R] [--skip-1m] [--peer-runs K] [--heap-keep-mb M]
 
 Scenes, both renderers on the same cameras, alternating:
   plant.ply 512x512 over the 8 named azimuth views (real capture, 113,648 Gaussians);

@@ -217,9 +217,18 @@ def recolour_sh(sh: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarray) -> np
     changed = delta > COLOR_CHANGED_EPS
     out[:, 0, :] = np.where(changed, (new_rgb - 0.5) / SH_C0, out[:, 0, :])
     if out.shape[1] > 1:
-        k = np.clip(1.0 - delta.mean(axis=1) / SH_DAMP_FULL_CHANGE, 0.0, 1.0).astype(np.float32)
-        out[:, 1:, :] *= k[:, None, None]
+        out[:, 1:, :] *= band_gain(delta)[:, None, None]
     return out
+
+
+def band_gain(delta: np.ndarray) -> np.ndarray:
+    """(M,) float32: how much of the view-dependent SH bands a recoloured Gaussian keeps, from its per-channel
+    colour change ``delta`` (M,3): 1 unchanged, 0 at a mean change of ``SH_DAMP_FULL_CHANGE`` or more."""
+    gain = np.add(delta[:, 0], delta[:, 1], dtype=np.float32)  # the channel mean, without a 3-wide reduction
+    gain += delta[:, 2]
+    gain *= np.float32(-1.0 / (3.0 * SH_DAMP_FULL_CHANGE))
+    gain += np.float32(1.0)
+    return np.clip(gain, 0.0, 1.0, out=gain)
 
 
 def _shared(a: np.ndarray) -> np.ndarray:
@@ -270,11 +279,7 @@ def render_colours(rest_dc: np.ndarray, rest_rgb: np.ndarray, new_rgb: np.ndarra
     np.abs(delta, out=delta)
     base = np.array(rest_dc, np.float32)
     np.copyto(base, new_rgb, where=delta > COLOR_CHANGED_EPS)
-    gain = delta[:, 0] + delta[:, 1]  # the mean over channels, without a reduction along a 3-wide axis
-    gain += delta[:, 2]
-    gain *= np.float32(-1.0 / (3.0 * SH_DAMP_FULL_CHANGE))
-    gain += np.float32(1.0)
-    return base, np.clip(gain, 0.0, 1.0, out=gain)
+    return base, band_gain(delta)
 
 
 def frame_cloud(rest_cloud: GaussianCloud, idx: np.ndarray, frame_fields: dict, J: np.ndarray | None,

@@ -29,6 +29,7 @@ from pvfx_mcp.selection.masks import as_mask
 VOXELS = 32  # voxels along the selection's largest extent
 SHELL_VOXELS = 2
 BOTTOM_Q = 1.0  # the support level: this percentile of the selection's heights
+COMPLETE_ADVICE = "; refine_selection(action='complete') includes those inside"  # ends a summary that needs it
 
 
 def visible_weight(cloud: GaussianCloud, idx=None) -> np.ndarray:
@@ -76,9 +77,9 @@ class Completeness:
                 f"({share_text(self.around_share)})")
         if self.inside_share > 1.0:
             text += ("; more than the selection itself weighs: it may be a piece of something larger (completing "
-                     "it takes that in); refine_selection(action='complete') includes those inside")
-        elif self.inside_share > 0.02:
-            text += "; refine_selection(action='complete') includes those inside"
+                     "it takes that in)")
+        if self.inside_share > 0.02:
+            text += COMPLETE_ADVICE
         return text
 
 

@@ -8,7 +8,7 @@ from pvfx_mcp.errors import InvalidArgument, NotFoundError
 from pvfx_mcp.scene import Scene
 from pvfx_mcp.studio import snapshots
 from pvfx_mcp.studio.entries import LOCAL_OWNER, ImageOut, SelectionEntry
-from pvfx_mcp.selection.completeness import share_text, completeness, removed_weight
+from pvfx_mcp.selection.completeness import COMPLETE_ADVICE, completeness, removed_weight, share_text
 from pvfx_mcp.studio.facts import selection_facts
 
 LEFT_BEHIND_SHOWN = 0.02  # above this share of visible weight left behind, results show a preview of it
@@ -251,7 +251,7 @@ class SelectionOps:
                                f"would take in more of that. To move only this piece, use {sel.id} (before this "
                                "step) and accept what stays where it was cut, or cut it more tightly "
                                "(select_gaussians with a box)")
-            info["left_behind"]["summary"] = info["left_behind"]["summary"].split("; refine_selection")[0]
+            info["left_behind"]["summary"] = info["left_behind"]["summary"].removesuffix(COMPLETE_ADVICE)
         if (mask & ~new).any():  # a shrinking operation says what it took away, in what shows
             info["removed"] = removed_weight(cloud, mask, new)
             if info["removed"]["visible_weight_share"] > REMOVED_WARNING:
