@@ -130,10 +130,20 @@ def _libc():
         return None
 
 
+HEAP_KEEP_MAX_MB = 2047  # mallopt takes a C int
+
+
 def heap_keep_bytes() -> int:
-    """``PVFX_HEAP_KEEP_MB`` (0: glibc's defaults) in bytes; default ``HEAP_KEEP_MB``."""
+    """``PVFX_HEAP_KEEP_MB`` (0: glibc's defaults, at most ``HEAP_KEEP_MAX_MB``) in bytes; default
+    ``HEAP_KEEP_MB``. A value that is not a whole number in range is named on stderr and the default used."""
     raw = os.environ.get("PVFX_HEAP_KEEP_MB", "").strip()
-    return (int(raw) if raw.isdigit() else HEAP_KEEP_MB) << 20
+    if not raw:
+        return HEAP_KEEP_MB << 20
+    if raw.isdigit() and int(raw) <= HEAP_KEEP_MAX_MB:
+        return int(raw) << 20
+    print(f"pvfx-mcp: PVFX_HEAP_KEEP_MB={raw!r} is not a whole number of MB from 0 to {HEAP_KEEP_MAX_MB}; "
+          f"using {HEAP_KEEP_MB}", file=sys.stderr)
+    return HEAP_KEEP_MB << 20
 
 
 def bound_native_memory(arenas: int = MALLOC_ARENAS, trim_every_s: float = TRIM_EVERY_S,

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or not os.confstr("CS_GNU_LIBC_VERSION"),
+_GLIBC = pytest.mark.skipif(not sys.platform.startswith("linux") or not os.confstr("CS_GNU_LIBC_VERSION"),
                                 reason="glibc only: elsewhere bound_native_memory is a no-op")
 
 # 40 rounds of a 40 MB and a 10 MB tensor, written in full, on a thread like a render's (a thread's heap holds
@@ -41,9 +41,21 @@ def _faults(keep_mb: str) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+@_GLIBC
 def test_large_temporaries_are_reused_from_the_heap():
     kept, default = _faults("64"), _faults("0")
     assert kept["applied"] and default["applied"]
     # 50 MB a round is ~12k pages: glibc's defaults fault them in every round, the server's settings once
     assert default["faults"] > 250_000, default
     assert kept["faults"] < default["faults"] / 4, (kept, default)
+
+
+@pytest.mark.parametrize("raw", ["5000", "abc", "-3", "1.5"])
+def test_a_bad_heap_setting_is_named_and_the_default_used(raw, monkeypatch, capsys):
+    from pvfx_mcp.commands.serve import HEAP_KEEP_MB, heap_keep_bytes
+
+    monkeypatch.setenv("PVFX_HEAP_KEEP_MB", raw)
+    assert heap_keep_bytes() == HEAP_KEEP_MB << 20  # never a value that wraps in mallopt's C int
+    assert f"PVFX_HEAP_KEEP_MB={raw!r}" in capsys.readouterr().err
+    monkeypatch.setenv("PVFX_HEAP_KEEP_MB", "0")
+    assert heap_keep_bytes() == 0
