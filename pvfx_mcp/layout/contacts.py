@@ -88,6 +88,38 @@ def resting_on(layout: SceneLayout, entities: list[Entity], mask: np.ndarray,
     return Contact(None, "nothing below", 0.0, 0.0)
 
 
+def entity_contact(layout: SceneLayout, entities: list[Entity], e: Entity, known: dict | None = None) -> Contact:
+    """What entity ``e`` rests on. Two entities never rest on each other: a mat thinner than the contact
+    tolerance under a box read as standing 'in' the box it carries (a user test). Of such a pair the support
+    is the base (of two alike, the one reaching lower: a box sinks a little into its mat), and its own contact
+    is looked for without the other. ``known``: {name: resting_on result} shared across calls."""
+    known = {} if known is None else known
+
+    def raw(x: Entity) -> Contact:
+        if x.name not in known:
+            known[x.name] = resting_on(layout, entities, x.mask)
+        return known[x.name]
+
+    c = raw(e)
+    other = c.surface
+    if other is None or other is e or raw(other).surface is not e:
+        return c
+    supports = [x for x in (e, other) if x.kind == "support"]
+    base = supports[0] if len(supports) == 1 else min((e, other), key=lambda x: _bottom(layout, x))
+    return resting_on(layout, [x for x in entities if x is not other], e.mask) if base is e else c
+
+
+def resting_contacts(layout: SceneLayout, entities: list[Entity]) -> dict:
+    """``{name: Contact}``: what each entity rests on (``entity_contact``)."""
+    known: dict = {}
+    return {e.name: entity_contact(layout, entities, e, known) for e in entities}
+
+
+def _bottom(layout: SceneLayout, e: Entity) -> float:
+    z = layout.means[e.mask & layout.solid, 2]
+    return float(z.min()) if len(z) else float("inf")
+
+
 def compass(offset_xy, forward: np.ndarray | None = None) -> str:
     """The direction of an xy offset in words: canonical (+x front, +y left) or relative to ``forward``."""
     x, y = float(offset_xy[0]), float(offset_xy[1])

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.ndimage import label as label_components
 from scipy.spatial import cKDTree
 
-from pvfx_mcp.layout.contacts import compass, contact_tolerance, resting_on
+from pvfx_mcp.layout.contacts import compass, contact_tolerance, resting_contacts
 from pvfx_mcp.layout.entities import Entity
 from pvfx_mcp.layout.obstacles import Obstacles
 from pvfx_mcp.layout.scene_layout import SceneLayout
@@ -30,29 +30,6 @@ GAP_SAMPLE = 3000  # points per object when measuring gaps
 def _r(v, nd: int = 4):
     a = np.asarray(v, np.float64)
     return round(float(a), nd) if a.ndim == 0 else [round(float(x), nd) for x in a.ravel()]
-
-
-def resting_contacts(layout: SceneLayout, entities: list[Entity]) -> dict:
-    """``{name: Contact}``: what each entity rests on. Two entities never rest on each other: a mat thinner than
-    the contact tolerance under a box read as standing 'in' the box it carries (a user test). Of such a pair
-    the support is the base (of two alike, the one reaching lower: a box sinks a little into its mat), and
-    its own contact is looked for without the other."""
-    contacts = {e.name: resting_on(layout, entities, e.mask) for e in entities}
-    for e in entities:
-        other = contacts[e.name].surface
-        if other is None or other is e or contacts[other.name].surface is not e:
-            continue
-        pair = (e, other)
-        supports = [x for x in pair if x.kind == "support"]
-        lower = supports[0] if len(supports) == 1 else min(pair, key=lambda x: _bottom(layout, x))
-        upper = other if lower is e else e
-        contacts[lower.name] = resting_on(layout, [x for x in entities if x is not upper], lower.mask)
-    return contacts
-
-
-def _bottom(layout: SceneLayout, e: Entity) -> float:
-    z = layout.means[e.mask & layout.solid, 2]
-    return float(z.min()) if len(z) else float("inf")
 
 
 def layout_facts(layout: SceneLayout, entities: list[Entity]) -> dict:

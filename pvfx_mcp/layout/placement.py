@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.layout.body import Body, Pose
 from pvfx_mcp.layout.checks import OVERLAP_SHARE
-from pvfx_mcp.layout.contacts import Contact, resting_on
+from pvfx_mcp.layout.contacts import Contact, entity_contact, resting_on
 from pvfx_mcp.layout.entities import Entity
 from pvfx_mcp.layout.grid import count_under, reduce_under
 from pvfx_mcp.layout.levels import Level, stand_map
@@ -132,10 +132,10 @@ def _edge_direction(direction: str | None, obj: Entity) -> tuple[np.ndarray, str
 def _ground_of(layout, entities, e: Entity) -> Contact:
     """What ``e``'s stack stands on: follow what it rests on down to a support."""
     seen = set()
-    c = resting_on(layout, entities, e.mask)
+    c = entity_contact(layout, entities, e)
     while c.surface is not None and c.surface.kind == "object" and c.surface.name not in seen:
         seen.add(c.surface.name)
-        c = resting_on(layout, entities, c.surface.mask)
+        c = entity_contact(layout, entities, c.surface)
     return c
 
 
@@ -182,7 +182,7 @@ def place(layout: SceneLayout, entities: list[Entity], obj: Entity, relation: st
     # point-level overlap check (and the no_overlap constraint) see no contact where there is none.
     gap_len = float(gap) if gap is not None else max(cell, 0.03 * size)
     g = max(1, int(np.ceil(gap_len / cell - 1e-9)))
-    now = resting_on(layout, entities, obj.mask)
+    now = entity_contact(layout, entities, obj)
     offset = float(np.clip(now.gap, -0.5 * cell, 0.5 * cell)) if now.relation in ("on", "in") else 0.0
     notes: list[str] = []
     frame_text = FRAME_CANONICAL
@@ -201,7 +201,7 @@ def place(layout: SceneLayout, entities: list[Entity], obj: Entity, relation: st
         if target.kind != "support":
             raise InvalidArgument(f"'under' needs a support with room below it (a table top); {target.name!r} is an "
                                   "object: use beside / in_front_of / ... or name the support")
-        below = resting_on(layout, entities, target.mask)
+        below = entity_contact(layout, entities, target)
         if below.surface is None or below.surface.kind != "support":
             raise InvalidArgument(f"nothing is found under {target.name!r} to rest on (no floor below it)")
         surface = below.surface
@@ -359,7 +359,7 @@ def _start_cell(grid, pivot) -> tuple[int, int]:
 
 
 def _rests_on_mask(layout, entities, e: Entity, mask: np.ndarray) -> bool:
-    c = resting_on(layout, entities, e.mask)
+    c = entity_contact(layout, entities, e)
     return c.surface is not None and c.relation in ("on", "in") and bool((c.surface.mask & mask).any())
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from pvfx_mcp.layout import build_entities, build_layout, layout_facts, place
 from pvfx_mcp.layout.body import Body
+from pvfx_mcp.layout.contacts import entity_contact
 from pvfx_mcp.scene import load_ply, load_scene_file
 
 
@@ -27,6 +28,9 @@ def test_tarot_box_rests_on_its_mat_and_can_be_moved_on_it(scenes_dir):
     assert mat["stands_on"] is None and box["carries"] == []
     box_e = next(e for e in entities if e.kind == "object")
     mat_e = next(e for e in entities if e.kind == "support")
+    # placement asks the same question one entity at a time and gets the same answer
+    assert entity_contact(layout, entities, mat_e).surface is None
+    assert entity_contact(layout, entities, box_e).surface is mat_e
     p = place(layout, entities, box_e, "at_edge", mat_e, direction="front")
     assert p.checks["ok"] and p.route.clear and p.surface == mat["name"]
     # The mat is rounded: its front edge depends on y. The box slides +x until a corner meets it.
