@@ -1,16 +1,16 @@
 """Tile binning: which splats touch which tile (4x4 or 8x8 pixels), depth-sorted per tile.
 
-Each splat's opacity-aware ellipse (q <= q_max) gives a pixel box. Boxes of at
-most 2x2 tiles (the common case) keep every tile of their box through a fixed
-4-wide slot expansion (a missed corner tile only costs the compositor a pair
-whose alpha is < 1/255 everywhere). Larger boxes are cut into rows of tiles and
-each row keeps exactly the tiles the ellipse reaches (``footprint.band_x_span``
-over the row's pixel-centre band), so no pair is generated only to be tested
-and dropped.
+Each splat's opacity-aware ellipse (q <= q_max) gives a pixel box, cut into
+rows of tiles. Boxes of at most 2x2 tiles (the common case) keep every tile of
+their rows (a missed corner tile only costs the compositor a pair whose alpha is
+< 1/255 everywhere: exact spans for them removed 1-6% of the pairs and gained
+nothing). Rows of larger boxes keep exactly the tiles the ellipse reaches
+(``footprint.band_x_span`` over the row's pixel-centre band), so no pair is
+generated only to be tested and dropped.
 
-Splats come front to back and each owns counts[g] consecutive pair slots in
-that order; one stable sort by tile id (int16 keys) then gives every tile's
-list front to back.
+Splats come front to back and own consecutive rows in that order, so the rows
+expand into pairs already in depth order (no scatter); one stable sort by tile
+id (int16 keys) then gives every tile's list front to back.
 """
 
 from __future__ import annotations
@@ -45,11 +45,6 @@ class Bins:
         return torch.repeat_interleave(torch.arange(self.n_tiles, device=counts.device), counts)
 
 
-# Fixed-width slots for small boxes (<= 2x2 tiles, ~80% of splats at 1M): slot s is tile (s % 2, s // 2).
-_SLOT_X = (0, 1, 0, 1)
-_SLOT_Y = (0, 0, 1, 1)
-
-
 def tile_grid(width: int, height: int, tile: int = TILE) -> tuple[int, int]:
     return (width + tile - 1) // tile, (height + tile - 1) // tile
 
@@ -69,27 +64,6 @@ def choose_tile(cov2d: torch.Tensor, q_max: torch.Tensor, sample: int = 65_536) 
     step = max(1, n // sample)
     box = 2.0 * torch.sqrt(q_max[::step, None] * cov2d[::step][:, [0, 2]]).amax(1)
     return 4 if float(box.median()) < SMALL_SPLAT_PX else 8
-
-
-def _large_rows(rows, tx0, tx1, ty0, th, mx, my, conic, cov2d, q_max, tiles_x: int, height: int, tile: int):
-    """Rows of tiles of the large boxes ``rows``: (splat position in ``rows``, first tile id, tile count)."""
-    n_rows = th.index_select(0, rows).long()
-    g = torch.repeat_interleave(torch.arange(rows.numel(), device=rows.device), n_rows)
-    first = torch.cumsum(n_rows, 0) - n_rows
-    local = torch.arange(g.numel(), device=rows.device) - first.index_select(0, g)
-    src = rows.index_select(0, g)
-    pick = lambda t: t.index_select(0, src)  # noqa: E731
-    ty = pick(ty0) + local.int()
-    gmx, gmy = pick(mx), pick(my)
-    band0 = (ty * tile).float() + 0.5 - gmy
-    band1 = torch.clamp((ty * tile).float() + (tile - 0.5), max=height - 0.5) - gmy
-    cg, sg = conic.index_select(0, src), cov2d.index_select(0, src)
-    lo, hi = band_x_span(cg[:, 0], cg[:, 1], cg[:, 2], pick(q_max), sg[:, 2], sg[:, 1], sg[:, 0], band0, band1)
-    # A tile's pixel centres span [T tx + 0.5, T tx + T - 0.5]: it meets [x_lo, x_hi] for these tx.
-    txs = torch.maximum(torch.ceil((gmx + lo - (tile - 0.5)) / tile).int(), pick(tx0))
-    txe = torch.minimum(torch.floor((gmx + hi - 0.5) / tile).int(), pick(tx1))
-    cnt = (txe - txs + 1).clamp_min(0)
-    return g, ty * tiles_x + txs, cnt
 
 
 def bin_gaussians(means2d, cov2d, conic, q_max, depth, width: int, height: int, presorted: bool = False,
@@ -114,62 +88,69 @@ def _bin_sorted(means2d, cov2d, conic, q_max, width: int, height: int, tile: int
     nv = means2d.shape[0]
     px0, px1, py0, py1 = pixel_box(means2d, cov2d, q_max, width, height)
     on = (px1 >= px0) & (py1 >= py0)
-    # Tile ranges in int32 over every row (pixel bounds of visible rows are non-negative integers, so
-    # truncation is floor; rows off screen get no slots). 1-D ops over all rows, no gathers.
+    # Tile ranges in int32 over every splat (pixel bounds of visible splats are non-negative integers, so
+    # truncation is floor; splats off screen get no rows).
     tx0 = px0.int() // tile
     ty0 = py0.int() // tile
     tx1 = px1.clamp_min(0).int() // tile
     tw = tx1 - tx0 + 1
-    th = py1.clamp_min(0).int() // tile - ty0 + 1
+    th = torch.where(on, py1.clamp_min(0).int() // tile - ty0 + 1, 0)
     small = on & (tw <= 2) & (th <= 2)
-    counts = torch.where(on, tw * th, 0).long()
-    large_rows = (on & ~small).nonzero().squeeze(1)
-    if large_rows.numel():
-        g_row, tile_row, cnt_row = _large_rows(large_rows, tx0, tx1, ty0, th, means2d[:, 0], means2d[:, 1], conic,
-                                               cov2d, q_max, tiles_x, height, tile)
-        cnt_large = torch.zeros(large_rows.numel(), dtype=torch.long, device=device)
-        cnt_large.index_add_(0, g_row, cnt_row.long())
-        counts.index_copy_(0, large_rows, cnt_large)
-    # Every splat owns counts[g] consecutive slots, front to back.
-    first = torch.cumsum(counts, 0) - counts
-    total = int(first[-1] + counts[-1]) if nv else 0
-    tile_buf = torch.empty(total + 1, dtype=torch.int32, device=device)  # last entry: dump for unused slots
-    # gauss_buf holds the splat row itself: the final lookup is then one gather.
-    gauss_buf = torch.empty(total + 1, dtype=torch.int32, device=device)
-
-    if bool(small.any()):
-        # Slot s of a small box is tile (s % 2, s // 2) from its corner: four 1-D passes over every row.
-        base = ty0 * tiles_x + tx0
-        rows32 = torch.arange(nv, dtype=torch.int32, device=device)
-        pos_parts, tile_parts = [], []
-        for sx, sy in zip(_SLOT_X, _SLOT_Y):
-            use = small & (tw > sx) & (th > sy)
-            pos_parts.append(torch.where(use, first + (sy * tw + sx), total))
-            tile_parts.append(base + (sy * tiles_x + sx))
-        pos = torch.cat(pos_parts)
-        tile_buf.index_copy_(0, pos, torch.cat(tile_parts))
-        gauss_buf.index_copy_(0, pos, rows32.repeat(4))
-    if large_rows.numel():
-        # Pair p of row r: tile tile_row[r] + k and slot slot_row[r] + k, k = p - (first pair of r).
-        pair_first = torch.cumsum(cnt_row.long(), 0) - cnt_row
-        splat_first = torch.cumsum(cnt_large, 0) - cnt_large  # first pair of each large splat
-        slot_row = first.index_select(0, large_rows).index_select(0, g_row) + pair_first \
-            - splat_first.index_select(0, g_row)
-        packed = torch.stack([pair_first, tile_row.long(), slot_row, large_rows.index_select(0, g_row)], 1)
-        r = torch.repeat_interleave(torch.arange(cnt_row.numel(), device=device), cnt_row.long())
-        pr = packed.index_select(0, r)
-        k = torch.arange(r.numel(), device=device) - pr[:, 0]
-        pos = pr[:, 2] + k
-        tile_buf.index_copy_(0, pos, (pr[:, 1] + k).int())
-        gauss_buf.index_copy_(0, pos, pr[:, 3].int())
-    # Slots are in depth order; a stable sort by tile id keeps that order within each tile.
-    tile_buf = tile_buf[:total]
+    # Splat g owns th[g] consecutive rows of tiles, front to back; each row is (first tile, tile count).
+    row_first = torch.cumsum(th, 0, dtype=torch.int32) - th
+    n_rows = int(row_first[-1] + th[-1]) if nv else 0
+    row_tile = torch.empty(n_rows + 1, dtype=torch.int32, device=device)  # last entry: dump for unused rows
+    row_cnt = torch.zeros(n_rows + 1, dtype=torch.int32, device=device)
+    base = ty0 * tiles_x + tx0
+    for sy in (0, 1):  # a small box keeps its whole row: two 1-D passes over every splat, no gathers
+        slot = torch.where(small & (th > sy), row_first + sy, n_rows).long()
+        row_tile.index_copy_(0, slot, base + sy * tiles_x)
+        row_cnt.index_copy_(0, slot, tw)
+    large = (on & ~small).nonzero().squeeze(1)
+    if large.numel():
+        _large_rows(large, row_first, row_tile, row_cnt, tx0, tx1, ty0, th, means2d, cov2d, conic, q_max,
+                    tiles_x, height, tile)
+    row_tile, row_cnt = row_tile[:n_rows], row_cnt[:n_rows]
+    # Pair p of a row is tile (row's first tile) + (p - row's first pair): rows in splat order give the
+    # pairs front to back, with no scatter.
+    row_splat = torch.repeat_interleave(torch.arange(nv, dtype=torch.int32, device=device), th.long())
+    pair_first = torch.cumsum(row_cnt, 0, dtype=torch.int32) - row_cnt
+    pair_row = torch.repeat_interleave(row_cnt.long())
+    total = pair_row.numel()
+    pair_tile = (row_tile - pair_first).index_select(0, pair_row) \
+        + torch.arange(total, dtype=torch.int32, device=device)
+    pair_splat = row_splat.index_select(0, pair_row)
+    # Pairs are in depth order; a stable sort by tile id keeps that order within each tile.
     key_dtype = torch.int16 if n_tiles < 2**15 - 1 else torch.int32
-    perm = torch.sort(tile_buf.to(key_dtype), stable=True).indices
-    tile_count = torch.bincount(tile_buf, minlength=n_tiles)[:n_tiles]
-    pair_gauss = gauss_buf.index_select(0, perm).long()
+    perm = torch.sort(pair_tile.to(key_dtype), stable=True).indices
+    tile_count = torch.bincount(pair_tile, minlength=n_tiles)[:n_tiles]
+    pair_gauss = pair_splat.index_select(0, perm).long()
     tile_end = torch.cumsum(tile_count, 0)
     return Bins(tiles_x, tiles_y, pair_gauss, tile_end - tile_count, tile_end, tile)
+
+
+def _large_rows(large, row_first, row_tile, row_cnt, tx0, tx1, ty0, th, means2d, cov2d, conic, q_max,
+                tiles_x: int, height: int, tile: int) -> None:
+    """Write the rows of the large boxes ``large`` (splat rows) into ``row_tile`` / ``row_cnt``: each row keeps
+    exactly the tiles the ellipse reaches over the row's band of pixel centres."""
+    device = large.device
+    n_r = th.index_select(0, large).long()
+    g = torch.repeat_interleave(n_r)  # position in ``large`` of every row
+    local = (torch.arange(g.numel(), device=device) - (torch.cumsum(n_r, 0) - n_r).index_select(0, g)).int()
+    src = large.index_select(0, g)
+    # One gather of packed fields, not one per field.
+    mx, my, a, b, c, sxx, sxy, syy, qm = torch.cat([means2d, conic, cov2d, q_max[:, None]], 1) \
+        .index_select(0, src).unbind(1)
+    ty = ty0.index_select(0, src) + local
+    band0 = (ty * tile).float() + 0.5 - my
+    band1 = torch.clamp((ty * tile).float() + (tile - 0.5), max=height - 0.5) - my
+    lo, hi = band_x_span(a, b, c, qm, syy, sxy, sxx, band0, band1)
+    # A tile's pixel centres span [T tx + 0.5, T tx + T - 0.5]: it meets [x_lo, x_hi] for these tx.
+    txs = torch.maximum(torch.ceil((mx + lo - (tile - 0.5)) / tile).int(), tx0.index_select(0, src))
+    txe = torch.minimum(torch.floor((mx + hi - 0.5) / tile).int(), tx1.index_select(0, src))
+    slot = row_first.index_select(0, src).long() + local
+    row_tile.index_copy_(0, slot, ty * tiles_x + txs)
+    row_cnt.index_copy_(0, slot, (txe - txs + 1).clamp_min(0))
 
 
 def bin_splats(splats, width: int, height: int, tile: int | None = None) -> Bins:

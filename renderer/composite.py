@@ -52,8 +52,8 @@ _LOG_ALPHA_FLOOR = -8.0
 def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list | None = None):
     """One chunk: coef (G,6,K), col5 (G,K,5) = rgb, depth, 1; t_in (G,P) (0 = pixel done); feats (P,6).
 
-    Returns (sums (G,P,5) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P) position in the chunk).
-    The weight sum (last column) gives the new transmittance t_in - sum. Layout (G,P,K): the scan and
+    Returns (sums (G,5,P) of weight * col5, stopped (G,P), wmax (G,P), warg (G,P) position in the chunk).
+    The weight sum (last row) gives the new transmittance t_in - sum. Layout (G,P,K): the scan and
     reductions run along the contiguous last axis, which is ~2x faster than along a middle one.
     """
     alpha = torch.matmul(feats, coef)  # (G, P, K) log alpha
@@ -65,7 +65,9 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list |
     stopped = t_after[:, :, -1] < T_EPS
     # T is non-increasing along the list, so "T_after >= 1e-4" keeps exactly the prefix Inria adds.
     w = F.threshold_(t_after, T_EPS, 0.0).mul_(odds)
-    sums = torch.bmm(w, col5)
+    # (G,5,K) @ (G,K,P): the product's long axis is the pixels; (G,P,K) @ (G,K,5) was 3-5x slower (MKL,
+    # 5 columns), a third of the compositing time at 1M Gaussians.
+    sums = torch.bmm(col5.transpose(1, 2), w.transpose(1, 2))
     if wsum is not None:
         # (G, K) each entry's weight over the tile's pixels (a product: a sum over the middle axis is slow)
         wsum.append(torch.bmm(w.new_ones(w.shape[0], 1, w.shape[1]), w).squeeze(1))
@@ -120,7 +122,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     feats = _pixel_features(device, tile).T.contiguous()  # (pix, 6)
     trans = torch.ones(n_tiles, pix, device=device)
     done = torch.zeros(n_tiles, pix, dtype=torch.bool, device=device)
-    acc = torch.zeros(n_tiles, pix, 5, device=device)  # rgb, depth, and an unused weight sum (contiguous adds)
+    acc = torch.zeros(n_tiles, 5, pix, device=device)  # rgb, depth, and an unused weight sum (contiguous adds)
     best_w = torch.zeros(n_tiles, pix, device=device)
     best_id = torch.full((n_tiles, pix), -1, dtype=torch.long, device=device)
 
@@ -190,7 +192,7 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
             # on 2-D views, where index_add_ takes a fast path (3-D ones fall back to a scatter).
             acc.view(n_tiles, pix * 5).index_add_(0, tiles, sums.reshape(n_g, pix * 5))
             # Done pixels had t_in = 0 and get no weight: their stored T is kept.
-            trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[..., 4]).clamp_min(0.0)))
+            trans.index_copy_(0, tiles, torch.where(d_old, tr_old, (t_in - sums[:, 4]).clamp_min(0.0)))
             done.index_copy_(0, tiles, d_old | stopped)
             if not need_top:
                 continue
@@ -209,5 +211,5 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
         x = x.reshape(bins.tiles_y, bins.tiles_x, tile, tile, *shape).transpose(1, 2)
         return x.reshape(bins.tiles_y * tile, bins.tiles_x * tile, *shape)[:height, :width]
 
-    acc_img = to_image(acc)
+    acc_img = to_image(acc.transpose(1, 2))
     return acc_img[..., :3], to_image(trans), acc_img[..., 3], to_image(best_id)
