@@ -69,8 +69,9 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list |
     # 5 columns), a third of the compositing time at 1M Gaussians.
     sums = torch.bmm(col5.transpose(1, 2), w.transpose(1, 2))
     if wsum is not None:
-        # (G, K) each entry's weight over the tile's pixels (a product: a sum over the middle axis is slow)
-        wsum.append(torch.bmm(w.new_ones(w.shape[0], 1, w.shape[1]), w).squeeze(1))
+        # (G, K) each entry's weight over the tile's pixels (torch 2.13: sum(1) is 2-8x faster than a product
+        # with ones)
+        wsum.append(w.sum(1))
     if not need_top:
         return sums, stopped, None, None
     # Argmax without max(dim) (10x slower than amax): non-negative floats order like their int32 bits,
