@@ -109,7 +109,7 @@ def _bin_sorted(means2d, cov2d, conic, q_max, width: int, height: int, tile: int
     large = (on & ~small).nonzero().squeeze(1)
     if large.numel():
         _large_rows(large, row_first, row_tile, row_cnt, tx0, tx1, ty0, th, means2d, cov2d, conic, q_max,
-                    tiles_x, height, tile)
+                    tiles_x, width, height, tile)
     row_tile, row_cnt = row_tile[:n_rows], row_cnt[:n_rows]
     # Pair p of a row is tile (row's first tile) + (p - row's first pair): rows in splat order give the
     # pairs front to back, with no scatter.
@@ -130,7 +130,7 @@ def _bin_sorted(means2d, cov2d, conic, q_max, width: int, height: int, tile: int
 
 
 def _large_rows(large, row_first, row_tile, row_cnt, tx0, tx1, ty0, th, means2d, cov2d, conic, q_max,
-                tiles_x: int, height: int, tile: int) -> None:
+                tiles_x: int, width: int, height: int, tile: int) -> None:
     """Write the rows of the large boxes ``large`` (splat rows) into ``row_tile`` / ``row_cnt``: each row keeps
     exactly the tiles the ellipse reaches over the row's band of pixel centres."""
     device = large.device
@@ -145,12 +145,18 @@ def _large_rows(large, row_first, row_tile, row_cnt, tx0, tx1, ty0, th, means2d,
     band0 = (ty * tile).float() + 0.5 - my
     band1 = torch.clamp((ty * tile).float() + (tile - 0.5), max=height - 0.5) - my
     lo, hi = band_x_span(a, b, c, qm, syy, sxy, sxx, band0, band1)
-    # A tile's pixel centres span [T tx + 0.5, T tx + T - 0.5]: it meets [x_lo, x_hi] for these tx.
-    txs = torch.maximum(torch.ceil((mx + lo - (tile - 0.5)) / tile).int(), tx0.index_select(0, src))
-    txe = torch.minimum(torch.floor((mx + hi - 0.5) / tile).int(), tx1.index_select(0, src))
+    # A tile's pixel centres span [T tx + 0.5, T tx + T - 0.5]: it meets [x_lo, x_hi] for these tx. The span is
+    # cut to the image's pixel centres first: past the edge a row could name a tile it only reaches outside.
+    x_lo = torch.clamp(mx + lo, min=0.5)
+    x_hi = torch.clamp(mx + hi, max=width - 0.5)
+    # (The box's own tiles bound it too: the spans' slack can reach one pixel centre past the box.)
+    txs = torch.maximum(torch.ceil((x_lo - (tile - 0.5)) / tile).int(), tx0.index_select(0, src))
+    txe = torch.minimum(torch.floor((x_hi - 0.5) / tile).int(), tx1.index_select(0, src))
     slot = row_first.index_select(0, src).long() + local
     row_tile.index_copy_(0, slot, ty * tiles_x + txs)
-    row_cnt.index_copy_(0, slot, (txe - txs + 1).clamp_min(0))
+    # (x_lo > x_hi: the band misses the ellipse, or meets it only outside the image; the tile formulas alone
+    # could still give one tile there)
+    row_cnt.index_copy_(0, slot, torch.where(x_lo <= x_hi, txe - txs + 1, 0).clamp_min(0))
 
 
 def bin_splats(splats, width: int, height: int, tile: int | None = None) -> Bins:
