@@ -5,7 +5,9 @@ still-active tile's list (K grows from round to round), in groups of tiles
 sized to stay cache-friendly. Inside a chunk, log-alpha for every
 (pixel, Gaussian) pair is ONE matrix product: the exponent of a 2D Gaussian
 is a quadratic polynomial in the pixel's tile-local coordinates, so
-``feats (P,6) @ coef (G,6,K)`` with feats = [u^2, uv, v^2, u, v, 1].
+``feats (P,6) @ coef (G,6,K)`` with feats = [u^2, uv, v^2, u, v, 1]. The
+coefficients are in base 2 (conic and log-opacity times log2 e, once per
+splat): torch's exp2 is ~3x faster than its exp on the CPU.
 Transmittance is a cumulative product along the chunk; a pixel stops (and the
 Gaussian that would take it below 1e-4 is not added, as in Inria's kernel)
 and a tile leaves the active set once all its pixels are done or its list is
@@ -30,6 +32,7 @@ from .binning import Bins
 T_EPS = 1e-4
 MIN_ALPHA = 1.0 / 255.0
 LOG_MAX_ALPHA = math.log(0.99)
+LOG2_E = 1.0 / math.log(2.0)
 # Target number of (Gaussian, pixel) evaluations per kernel call.
 _GROUP_EVALS = 1 << 20
 # Chunk length per round: short first (most tiles stop early), longer later.
@@ -47,6 +50,7 @@ _ID_BITS = 7  # low mantissa bits of a weight that carry its chunk position (K <
 _ID_MASK = (1 << _ID_BITS) - 1
 # exp() of very negative numbers hits a slow subnormal path (~20x); every power below this gives alpha < 1/255.
 _LOG_ALPHA_FLOOR = -8.0
+_LOG2_ALPHA_FLOOR, _LOG2_MAX_ALPHA = _LOG_ALPHA_FLOOR * LOG2_E, LOG_MAX_ALPHA * LOG2_E
 
 
 def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list | None = None):
@@ -56,8 +60,10 @@ def composite_chunk(coef, col5, t_in, feats, need_top: bool = True, wsum: list |
     The weight sum (last row) gives the new transmittance t_in - sum. Layout (G,P,K): the scan and
     reductions run along the contiguous last axis, which is ~2x faster than along a middle one.
     """
-    alpha = torch.matmul(feats, coef)  # (G, P, K) log alpha
-    alpha = F.threshold_(alpha.clamp_(_LOG_ALPHA_FLOOR, LOG_MAX_ALPHA).exp_(), MIN_ALPHA, 0.0)
+    # (G, P, K) log2 alpha. bmm over a stride-0 batch of feats: matmul's broadcast was 1.2-2.5x slower.
+    alpha = torch.bmm(feats.expand(coef.shape[0], -1, -1), coef)
+    # exp2, not exp: 2.2 against 0.75 ms per 1M values (torch 2.13, AVX512), alpha within 5e-7 relative.
+    alpha = F.threshold_(alpha.clamp_(_LOG2_ALPHA_FLOOR, _LOG2_MAX_ALPHA).exp2_(), MIN_ALPHA, 0.0)
     one_m = torch.rsub(alpha, 1.0)
     odds = alpha.div_(one_m)  # alpha / (1 - alpha): w = T_after * odds = alpha * T_before
     one_m[:, :, 0].mul_(t_in)  # the incoming T folded into the first factor: one (G,P) pass, not (G,P,K)
@@ -140,7 +146,8 @@ def composite(bins: Bins, means2d, conic, opacity, colors, depth, width: int, he
     pg = bins.pair_gauss
     m = pg.numel()
     col5_g = torch.cat([colors, depth[:, None], torch.ones_like(depth)[:, None]], 1)
-    geo_g = torch.cat([means2d, conic, torch.log(opacity)[:, None]], 1)  # (V, 6): mx, my, a, b, c, log o
+    # (V, 6): mx, my, then the conic a, b, c and log o in base 2 (the chunk's exponent is log2 alpha)
+    geo_g = torch.cat([means2d, conic * LOG2_E, torch.log2(opacity)[:, None]], 1)
     cursor = bins.tile_start.clone()
     active = ((bins.tile_end > bins.tile_start)).nonzero().squeeze(1)
     kernel = _kernel(use_compile)
