@@ -79,6 +79,7 @@ def _ranges(bucket: torch.Tensor, n_buckets: int):
 
 
 def _composite(splats: Splats, bucket, splat, width, height, need_top, tile: int, contribution=None):
+    """``contribution`` (splats.n,): each splat's weight summed over the pixels is added to it."""
     tiles_x, tiles_y = tile_grid(width, height, tile)
     start, end = _ranges(bucket, tiles_x * tiles_y)
     bins = Bins(tiles_x, tiles_y, splat.long(), start, end, tile)
@@ -166,10 +167,13 @@ def prepare_moving(sets, camera: Camera, sh_dir_transform=None) -> tuple[Splats,
 
 
 def render_over(static: StaticPass, moving, background=(0.0, 0.0, 0.0), sh_dir_transform=None,
-                need_top: bool = True) -> RenderOutput:
+                need_top: bool = True, added: list | None = None) -> RenderOutput:
     """The static pass with the ``moving`` sets (``MovingSet``s) merged in: the same image as rendering
     everything together. Ids in ``top_id`` come from the sets (give ids that do not clash with the
     static pass's). ``need_top`` needs a static pass made with ``need_top=True``.
+
+    ``added``: when given, ``(ids, weight, depth)`` of the moving splats drawn is appended: their ids,
+    each one's weight summed over the image's pixels (what it added to the picture) and its camera depth.
     """
     cam = static.camera
     W, H = cam.width, cam.height
@@ -181,14 +185,20 @@ def render_over(static: StaticPass, moving, background=(0.0, 0.0, 0.0), sh_dir_t
         if ms.n == 0:
             return _finish_static(static, background)
         if static.splats.n == 0:  # everything moves: a plain render of the moving splats
-            rgb, t_final, depth_sum, top = composite_splats(ms, W, H, need_top=need_top)
+            per = None if added is None else torch.zeros(ms.n, device=device)
+            rgb, t_final, depth_sum, top = composite_splats(ms, W, H, need_top=need_top, per_splat=per)
+            if added is not None:
+                added.append((m_ids, per, ms.depth))
             return finish(rgb, t_final, depth_sum, top, m_ids, background, device)
         m_bucket, m_splat, _ = _lists(ms, W, H, static.tile)
         if m_bucket.numel() == 0:
             return _finish_static(static, background)
         with stage("binning"):
             dirty, table, table_ids, bucket, splat = _merge(static, ms, m_ids, m_bucket, m_splat)
-        rgb, t_final, depth_sum, top = _composite(table, bucket, splat, W, H, need_top, static.tile)
+        per = None if added is None else torch.zeros(table.n, device=device)
+        rgb, t_final, depth_sum, top = _composite(table, bucket, splat, W, H, need_top, static.tile, per)
+        if added is not None:  # every moving splat is in a recomposited tile: its whole figure (the table's tail)
+            added.append((m_ids, per[table.n - ms.n:], ms.depth))
         mask = _dirty_pixels(dirty, W, H, static.tile)
         rgb = torch.where(mask[..., None], rgb, static.rgb)
         t_final = torch.where(mask, t_final, static.t_final)

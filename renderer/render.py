@@ -22,15 +22,17 @@ class RenderOutput:
 
 
 def composite_splats(splats: Splats, width: int, height: int, need_top: bool = True, use_compile: bool = False,
-                     contribution: torch.Tensor | None = None):
+                     contribution: torch.Tensor | None = None, per_splat: torch.Tensor | None = None):
     """-> (rgb premultiplied (H,W,3), T_final (H,W), depth_sum (H,W), top splat row (H,W) or -1).
 
-    ``contribution`` (N,): each input row's weight summed over the pixels is added to it.
+    ``contribution`` (N,): each input row's weight summed over the pixels is added to it; ``per_splat``
+    (splats.n,): the same by splat (rows as prepared).
     """
     with stage("binning"):
         bins = bin_splats(splats, width, height)
     with stage("compositing"):
-        per_splat = None if contribution is None else torch.zeros(splats.n, device=splats.depth.device)
+        if per_splat is None and contribution is not None:
+            per_splat = torch.zeros(splats.n, device=splats.depth.device)
         out = composite(bins, splats.means2d, splats.conic, splats.opacity, splats.colors, splats.depth, width,
                         height, use_compile=use_compile, need_top=need_top, contribution=per_splat)
         if contribution is not None:

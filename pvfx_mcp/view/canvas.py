@@ -110,30 +110,38 @@ class SceneView:
 
     # ---- plain renders -------------------------------------------------------------------------------------
     def render(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
-               need_top: bool = False, static: StaticPass | None = None, cache: bool = True) -> RenderOutput:
+               need_top: bool = False, static: StaticPass | None = None, cache: bool = True,
+               record_moved: bool = False) -> RenderOutput:
         """The scene (less what the layers replace) with the layers drawn in.
 
         ``static``: a pass from ``static_pass`` for this camera and these layers' hidden set (a caller
         drawing many frames through one camera may hold it); ``cache=False`` keeps a one-off camera's
         pass out of the shared cache. A large render drawn alone is split into bands of rows drawn side
-        by side (``bands.rows_for``).
+        by side (``bands.rows_for``). ``record_moved``: what the layers' scene Gaussians added to this
+        picture, where they were drawn, is recorded too (``seen``: level of detail's full renders of
+        moved frames, so a plan keeps what a motion uncovers).
         """
         hidden = self.hidden(layers) if layers and static is None else None  # (a held pass knows its own)
         drawn = 0 if static is not None else \
             self.cloud.n - (0 if hidden is None else len(hidden)) + sum(int(l.n) for l in layers)
         added: list[torch.Tensor] = []  # what each Gaussian added, from each band drawn here
+        moved: list | None = [] if record_moved and layers and self.seen is not None else None
 
         def draw(cam: Camera) -> RenderOutput:
-            return self._render_one(cam, layers, hidden, background, need_top, static, cache, added)
+            return self._render_one(cam, layers, hidden, background, need_top, static, cache, added, moved)
 
         out = bands.render_banded(draw, camera, self.cloud.means, drawn)
         if added:  # a Gaussian across two bands added to both: its figure for the image is the sum
             self._record(added[0] if len(added) == 1 else torch.stack(added).sum(0), camera)
+        if moved:  # (summed over the bands the same way)
+            self.seen.record_drawn(moved, camera)
         return out
 
     def _render_one(self, camera: Camera, layers: Sequence[Layer], hidden: np.ndarray | None, background,
-                    need_top: bool, static: StaticPass | None, cache: bool, added: list) -> RenderOutput:
-        """One render; what each Gaussian added (where this render measures it) goes into ``added``."""
+                    need_top: bool, static: StaticPass | None, cache: bool, added: list,
+                    moved: list | None = None) -> RenderOutput:
+        """One render; what each Gaussian added (where this render measures it) goes into ``added``, and
+        what the layers' Gaussians added into ``moved`` (``render_over``'s ``added``) when given."""
         if not layers:
             c = self.cloud
             px = self._contribution()
@@ -146,7 +154,7 @@ class SceneView:
         if static is None:
             static = self.static_pass(camera, hidden, need_top, cache=cache, added=added)
         return render_over(static, self._moving_sets(layers), background=background,
-                           sh_dir_transform=self.sh_dir_transform, need_top=need_top)
+                           sh_dir_transform=self.sh_dir_transform, need_top=need_top, added=moved)
 
     def image(self, camera: Camera, layers: Sequence[Layer] = (), background=BACKGROUND,
               static: StaticPass | None = None, cache: bool = True) -> np.ndarray:

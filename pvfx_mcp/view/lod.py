@@ -255,15 +255,55 @@ def _directions(cameras) -> tuple:
     return tuple(float(v) for c in cameras for v in np.round(np.asarray(c.viewmat)[:3, :3], 2).ravel())
 
 
-def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
+PROBE_SAMPLE = 4096  # centres of the selection that pick the frames a plan is checked on
+
+
+def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
+    """The frames of one hypothesis (``ev``: its ``TimelineLayers``) a plan is checked on: the one farthest
+    from rest, then (``both_sides``) the one farthest from that (a sway's two sides, a move's start and
+    end). Far: the sampled centres' mean distance, plus the mean opacity change times the selection's size
+    (a fade uncovers what was behind as a move does)."""
+    if n_times <= 1:
+        return list(range(n_times))
+    rest = ev.single_rest
+    rows = np.linspace(0, rest.n - 1, min(rest.n, PROBE_SAMPLE)).round().astype(np.int64)
+    samples = ev.selection_samples(rows)
+    at_rest = (rest.rest.means[rows].astype(np.float64), rest.rest.opacities[rows].astype(np.float64))
+    size = float(np.ptp(at_rest[0], axis=0).max()) if len(rows) else 0.0
+    size = size if size > 0 else 1.0
+
+    def far(a, b) -> float:
+        return float(np.linalg.norm(a[0] - b[0], axis=1).mean() + size * np.abs(a[1] - b[1]).mean())
+
+    first = max(range(n_times), key=lambda j: far(samples[j], at_rest))
+    if not both_sides:
+        return [first]
+    second = max(range(n_times), key=lambda j: far(samples[j], samples[first]))
+    return [first] if far(samples[second], samples[first]) == 0.0 else sorted({first, second})
+
+
+def _cached(key, motions: frozenset):
+    """A cached plan for ``key`` checked on at least ``motions`` (under ``_PLANS_LOCK``)."""
+    for (k, checked), plan in reversed(_PLANS.items()):
+        if k == key and motions <= checked:
+            _PLANS.move_to_end((k, checked))
+            return plan
+    return None
+
+
+def plan_for(sv: SceneView, rest, cameras, size: int, probes=None, motions: frozenset = frozenset(),
+             probe_names: Sequence[str] | None = None):
     """-> (plan, fulls). ``plan``: a checked ``PrunePlan`` or ``LodPlan`` for this sheet; ``Unsimplified``
     (with what was tried) when none keeps ``MIN_PSNR_DB`` in every view or simplifies enough; None for a
     small scene.
 
-    ``probes``: a callable giving moved layers (the first and last frames; called only when a check runs),
-    drawn in full and simplified through every camera (the error is the worst). ``fulls``: those full
-    renders, per probe and camera, when the check ran (None on a reused plan): they are cells of the sheet,
-    so the check costs only the simplified renders.
+    ``probes``: a callable giving moved layers (``probe_frames`` of every hypothesis; called only when a
+    check runs), drawn in full and simplified through every camera (the error is the worst);
+    ``probe_names`` says which they are in the report. The full renders record what the moved Gaussians
+    added (``seen``), so a plan keeps what these motions uncover. ``motions``: the hypotheses' motion keys; a
+    cached plan serves only motions it was checked on. ``fulls``: those full renders, per probe and camera,
+    when the check ran (None on a reused plan): they are cells of the sheet, so the check costs only the
+    simplified renders.
     """
     cloud = sv.cloud
     if cloud.n < visibility.MIN_GAUSSIANS or not cameras:
@@ -277,16 +317,20 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
     key = (id(cloud), cloud.n, hashlib.blake2b(rest.idx.tobytes(), digest_size=16).hexdigest(), q,
            _directions(cameras))
     with _PLANS_LOCK:
-        hit = _PLANS.get(key)
+        hit = _cached(key, motions)
         # a refusal stands until more of the scene has been seen
         if hit is not None and not (isinstance(hit, Unsimplified) and hit.generation != generation):
-            _PLANS.move_to_end(key)
             return hit, None
+    from pvfx_mcp.renderer import to_uint8
+
     from .layer import moved_layer
 
     probes = (list(probes()) if probes is not None else []) or [moved_layer(rest, {}, None)]
+    names = list(probe_names) if probe_names is not None and len(probe_names) == len(probes) else \
+        [f"frame {k + 1}" for k in range(len(probes))]
     jobs = [(cam, p) for p in probes for cam in cameras]
-    full = render_each(lambda job: sv.image(job[0], [job[1]]), jobs, gaussians=cloud.n)
+    full = render_each(lambda job: to_uint8(sv.render(job[0], [job[1]], record_moved=True).rgb), jobs,
+                       gaussians=cloud.n)
     fulls = [full[i * len(cameras):(i + 1) * len(cameras)] for i in range(len(probes))]
     chosen, tried = None, []
 
@@ -296,7 +340,10 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
             return min(_psnr(img, f) for img, f in zip(simple, full))
 
     candidates = []  # (kind, make), coarsest first within a kind
-    if seen is not None and seen.renders:
+    # Leaving out needs renders from before this check (the overview at load, scene sheets): the check's own
+    # full renders add what the motions uncover, but a plan built from them alone would only be checked
+    # on the frames it was made from.
+    if seen is not None and generation:
         px = seen.pixels(cloud.means, cameras)
         candidates += [("prune", lambda tau=tau: PrunePlan(sv, rest, px >= tau, tau, seen.renders))
                        for tau in PRUNE_PX]
@@ -317,14 +364,14 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes=None):
         if db >= MIN_PSNR_DB:
             plan.psnr_db, plan.tried = db, tried
             cam = cameras[0]
-            times = "first and last times" if len(probes) > 1 else "first time"
-            plan.measured_on = (f"{cam.width}x{cam.height} px, the sheet's {times} in each of its "
+            plan.measured_on = (f"{cam.width}x{cam.height} px, {', '.join(names)} in each of its "
                                 f"{len(cameras)} views (the worst)")
             chosen = plan
             break
-    result = chosen or Unsimplified(int(cloud.n), tried, generation)
+    # (a refusal is retried once more has been seen than now, its own full renders included)
+    result = chosen or Unsimplified(int(cloud.n), tried, seen.renders if seen is not None else 0)
     with _PLANS_LOCK:
-        _PLANS[key] = result
+        _PLANS[(key, frozenset(motions))] = result
         while len(_PLANS) > _PLANS_KEPT:
             _PLANS.popitem(last=False)
     return result, fulls

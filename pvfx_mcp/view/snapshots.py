@@ -269,19 +269,28 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         cameras = {v: view_camera(v, lo, hi, size, margin=margin) for v in views}
     sv = view_for(scene)
     frames = {(h, j): _Frame(ev, j) for h, (_, ev) in enumerate(evaluated) for j in range(len(times))}
-    plan, cells = None, {}
+    plan, cells, full_detail = None, {}, []  # full_detail: (hypothesis, time) of cells the check drew in full
     # Level of detail simplifies one moving selection over the static scene (one track: layer 0 of a frame
-    # is the selection, any others only add), checked on the first hypothesis's first and last frames.
+    # is the selection, any others only add), checked on every hypothesis that moves that selection.
     if lod and evaluated and evaluated[0][1].single_rest is not None:
-        first_label, first = evaluated[0]
-        # (Building the other hypotheses' motions beside the check's full renders, which go one at a time
-        # on a large scene, took 5 s off a 3M first sheet but raised its peak from 3.96 to 4.25 GB.)
-        probe_js = [0] if len(times) == 1 else [0, len(times) - 1]
-        plan, fulls = lod_mod.plan_for(sv, first.single_rest, [cameras[v] for v in views], size,
-                                       probes=lambda: [frames[(0, k)].get()[0] for k in probe_js])
-        for k, imgs in zip(probe_js, fulls or ()):
-            if len(frames[(0, k)].get()) == 1:  # the check's full renders are these very frames' cells
-                cells.update({(first_label, v, k): img for v, img in zip(views, imgs)})
+        rest0 = evaluated[0][1].single_rest
+        checked = [h for h, (_, ev) in enumerate(evaluated)
+                   if ev.single_rest is not None and np.array_equal(ev.single_rest.idx, rest0.idx)]
+        # Each hypothesis is checked where it is farthest from rest, one alone on both sides too: as many
+        # full renders as one hypothesis's two frames took (a 3M scene draws them one at a time). Hypothesis
+        # B of bench_scale's sway, unchecked, came to 28 dB where it tilts the floor's edge into view.
+        # (Building the other hypotheses' motions beside the check's full renders took 5 s off a 3M first
+        # sheet but raised its peak from 3.96 to 4.25 GB.)
+        probe_frames = [(h, j) for h in checked
+                        for j in lod_mod.probe_frames(evaluated[h][1], len(times), both_sides=len(checked) == 1)]
+        plan, fulls = lod_mod.plan_for(sv, rest0, [cameras[v] for v in views], size,
+                                       probes=lambda: [frames[hj].get()[0] for hj in probe_frames],
+                                       motions=frozenset(evaluated[h][1].motion_key for h in checked),
+                                       probe_names=[f"{evaluated[h][0]} t={times[j]:g}" for h, j in probe_frames])
+        for (h, j), imgs in zip(probe_frames, fulls or ()):
+            if len(frames[(h, j)].get()) == 1:  # the check's full renders are these very frames' cells
+                cells.update({(evaluated[h][0], v, j): img for v, img in zip(views, imgs)})
+                full_detail.append([evaluated[h][0], times[j]])
     jobs = []  # (cell key, camera, frame, simplified, hypothesis): rendered side by side below
     for h, (label, ev) in enumerate(evaluated):
         simplified = lod_mod.is_simplified(plan) and ev.single_rest is not None and \
@@ -314,6 +323,8 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
     facts["in_frame"] = in_frame_facts(evaluated, cameras)
     if plan is not None:
         facts["simplified"] = plan.report()
+        if full_detail and lod_mod.is_simplified(plan):
+            facts["simplified"]["full_detail"] = full_detail
     elif lod and scene.cloud.n >= visibility.MIN_GAUSSIANS and any(ev.single_rest is None for _, ev in evaluated):
         facts["simplified"] = {"what": "nothing simplified: level of detail covers one moving track",
                                "gaussians": int(scene.cloud.n)}

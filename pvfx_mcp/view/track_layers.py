@@ -7,6 +7,7 @@ in every frame (at rest before its window), so one hypothesis keeps one hidden s
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from collections.abc import Sequence
 
@@ -56,6 +57,20 @@ class TimelineLayers:
         # simplify that selection (layer 0); the added layers are drawn in full over it.
         one = len(self._selection) == 1 and not any(len(s.driven) for s, _ in self._other)
         self.single_rest = self._selection[0][0].rest if one else None
+        self.motion_key = _motion_key(self._selection[0][0]) if one else None
+
+    def selection_samples(self, rows: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per time, the single moving selection's ``rows`` (into its rest pose): (centres, opacities) as the
+        fields leave them (level of detail picks the frames to check from these)."""
+        src, motion, which, _ = self._selection[0]
+        r = src.rest.rest
+        out = []
+        for i in which:
+            f = motion.frames[i]
+            xyz = np.asarray(f["centers"])[rows] if "centers" in f else r.means[rows]
+            alpha = np.asarray(f["opacities"])[rows] if "opacities" in f else r.opacities[rows]
+            out.append((np.asarray(xyz, np.float64), np.clip(np.asarray(alpha, np.float64), 0.0, 1.0)))
+        return out
 
     def _selection_layer(self, src, motion, which, cache, j) -> Layer:
         i = which[j]
@@ -86,6 +101,19 @@ class TimelineLayers:
     def count(self, j: int) -> int:
         """Gaussians in frame j (the scene plus what the tracks add)."""
         return self._n + sum(f[j].added.n for _, f in self._other if f[j].added is not None)
+
+
+def _motion_key(src: SelectionTrack) -> str:
+    """What fixes a selection track's motion: its code, seed, window and the ctx fields it reads (other
+    tracks' paths): a level-of-detail plan checked on one motion is not taken for another."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update((src.program.sha256 if src.program is not None else "at rest").encode())
+    h.update(repr((src.seed, src.window, src.faithful, src.duration)).encode())
+    for k in sorted(src.ctx_extra):
+        v = src.ctx_extra[k]
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(v).tobytes() if isinstance(v, np.ndarray) else repr(v).encode())
+    return h.hexdigest()
 
 
 def timeline_layers(tl: Timeline, times: Sequence[float]) -> TimelineLayers:

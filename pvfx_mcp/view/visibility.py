@@ -40,7 +40,22 @@ class Seen:
     def record(self, means: torch.Tensor, px: torch.Tensor, camera: Camera) -> None:
         """``px``: every Gaussian's pixel contribution through ``camera`` (``means``: their centres)."""
         z = _depths(means, camera).clamp_min(1e-6)
-        world = px * (z / float(camera.fx)) ** 2
+        self.record_world(px * (z / float(camera.fx)) ** 2)
+
+    def record_drawn(self, drawn, camera: Camera) -> None:
+        """What moved Gaussians added to one image: ``drawn`` holds ``(ids, px, depth)`` per part of it
+        (``renderer.layers.render_over``'s ``added``: a band, a set), each splat at its depth where it was
+        drawn. Ids past the scene's (added Gaussians) are not the scene's and are skipped."""
+        world = torch.zeros_like(self.world)
+        n = world.shape[0]
+        for ids, px, depth in drawn:
+            keep = ids < n
+            z = depth.clamp_min(1e-6)
+            world.index_add_(0, ids[keep], (px * (z / float(camera.fx)) ** 2)[keep])
+        self.record_world(world)
+
+    def record_world(self, world: torch.Tensor) -> None:
+        """(n,) each Gaussian's figure for one image, in world area."""
         with self._lock:
             torch.maximum(self.world, world, out=self.world)
             self.renders += 1

@@ -90,14 +90,18 @@ def test_unseen_gaussians_are_left_out_within_the_bound_in_every_cell(playbot, e
     full = animation_frames(*args, lod=False)
     rep = simple.facts["simplified"]
     assert "left out" in rep["what"] and rep["drawn"] < lod.MIN_GAIN * rep["gaussians"], (kind, rep)
-    assert rep["psnr_db"] >= lod.MIN_PSNR_DB and "first and last times" in rep["measured_on"], rep
+    assert rep["psnr_db"] >= lod.MIN_PSNR_DB and "A v1 t=" in rep["measured_on"] and "B v1 t=" in rep["measured_on"], rep
     assert set(simple.cells) == set(full.cells)
+    times = args[4]
+    exact = {(label, times.index(t)) for label, t in rep["full_detail"]}
+    # every hypothesis is checked where it is farthest from rest
+    assert {label for label, _ in exact} == {"A v1", "B v1"} and len(exact) == 2, rep["full_detail"]
     for key, img in simple.cells.items():
-        if key[0] == "A v1" and key[2] in (0, 3):  # the check's own full renders are these cells
+        if (key[0], key[2]) in exact:  # the check's own full renders are these cells
             assert np.array_equal(img, full.cells[key]), key
             continue
         db = psnr(img / 255.0, full.cells[key] / 255.0)
-        # checked on two frames of the first hypothesis; the other frames and hypotheses stay near the bound
+        # the frames between those checked stay near the bound
         assert db >= lod.MIN_PSNR_DB - 2.0, (kind, key, db)
 
 

@@ -36,3 +36,33 @@ def test_figures_follow_the_camera_and_only_large_scenes_record(playbot, monkeyp
     assert torch.allclose(a.seen.world, torch.maximum(torch.as_tensor(a.seen.world), b.seen.world))
     # simplified copies drawn by level of detail record nothing
     assert SceneView(cloud, record_seen=False).seen is None
+
+
+def test_a_moved_frame_records_what_it_uncovers_where_it_was_drawn(playbot, monkeypatch):
+    monkeypatch.setattr(visibility, "MIN_GAUSSIANS", 0)
+    from pvfx_mcp.view.layer import cloud_layer
+
+    cloud = playbot.cloud
+    lo, hi = robust_bounds(cloud.means)
+    cam = view_camera("front", lo, hi, 160)
+    still, moved = SceneView(cloud), SceneView(cloud)
+    still.image(cam)
+    # the whole capture as a moving layer at rest, posed by the identity: the same figures as a plain render
+    layer = cloud_layer(cloud, replaces=True)
+    layer.pose = np.eye(4)
+    moved.render(cam, [layer], record_moved=True)
+    assert moved.seen.renders == 1
+    assert torch.allclose(moved.seen.world, still.seen.world, rtol=1e-3, atol=1e-9)
+    # turned half-way round, it shows its other side: what the still front view never saw is recorded
+    turn = np.eye(4)
+    c = (lo + hi) / 2
+    turn[:3, :3] = [[-1, 0, 0], [0, -1, 0], [0, 0, 1]]  # 180 degrees about the vertical through its centre
+    turn[:3, 3] = c - turn[:3, :3] @ c
+    layer.pose = turn
+    moved.render(cam, [layer], record_moved=True)
+    back = (moved.seen.world > 10 * still.seen.world.clamp_min(1e-12)) & (moved.seen.world > 0)
+    assert int(back.sum()) > 0.05 * cloud.n, int(back.sum())
+    # a render that does not ask records nothing of its layers
+    before = moved.seen.renders
+    moved.render(cam, [layer])
+    assert moved.seen.renders == before
