@@ -263,9 +263,9 @@ def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
     from rest, then (``both_sides``) the one farthest from that (a sway's two sides, a move's start and
     end). Far: the sampled centres' mean distance, plus the mean opacity change times the selection's size
     (a fade uncovers what was behind as a move does)."""
-    if n_times <= 1:
-        return list(range(n_times))
     rest = ev.single_rest
+    if n_times <= 1 or rest.n == 0:
+        return list(range(min(n_times, 1)))
     rows = np.linspace(0, rest.n - 1, min(rest.n, PROBE_SAMPLE)).round().astype(np.int64)
     samples = ev.selection_samples(rows)
     at_rest = (rest.rest.means[rows].astype(np.float64), rest.rest.opacities[rows].astype(np.float64))
@@ -284,11 +284,11 @@ def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
 
 def _cached(key, motions: frozenset):
     """A cached plan for ``key`` checked on at least ``motions`` (under ``_PLANS_LOCK``)."""
-    for (k, checked), plan in reversed(_PLANS.items()):
-        if k == key and motions <= checked:
-            _PLANS.move_to_end((k, checked))
-            return plan
-    return None
+    found = next((entry for entry in reversed(_PLANS) if entry[0] == key and motions <= entry[1]), None)
+    if found is None:
+        return None
+    _PLANS.move_to_end(found)
+    return _PLANS[found]
 
 
 def plan_for(sv: SceneView, rest, cameras, size: int, probes=None, motions: frozenset = frozenset(),

@@ -94,8 +94,10 @@ def test_unseen_gaussians_are_left_out_within_the_bound_in_every_cell(playbot, e
     assert set(simple.cells) == set(full.cells)
     times = args[4]
     exact = {(label, times.index(t)) for label, t in rep["full_detail"]}
-    # every hypothesis is checked where it is farthest from rest
-    assert {label for label, _ in exact} == {"A v1", "B v1"} and len(exact) == 2, rep["full_detail"]
+    # every hypothesis is checked where it is farthest from rest: the turn's largest |sin 2t| (t=0.6), the
+    # bend's last time (it grows with t)
+    farthest = 1 if "rigid" in kind else 3
+    assert exact == {("A v1", farthest), ("B v1", farthest)}, rep["full_detail"]
     for key, img in simple.cells.items():
         if (key[0], key[2]) in exact:  # the check's own full renders are these cells
             assert np.array_equal(img, full.cells[key]), key
