@@ -49,6 +49,7 @@ class Seen:
         world = torch.zeros_like(self.world)
         n = world.shape[0]
         for ids, px, depth in drawn:
+            ids, px, depth = ids.cpu(), px.cpu(), depth.cpu()  # (the figures are kept on the CPU)
             keep = ids < n
             z = depth.clamp_min(1e-6)
             world.index_add_(0, ids[keep], (px * (z / float(camera.fx)) ** 2)[keep])
