@@ -356,7 +356,8 @@ def plan_for(sv: SceneView, rest, cameras, size: int, probes=None, motions: froz
         entry = {"left_out_px": plan.tau_px} if kind == "prune" else {"cell_px": plan.level}
         entry["drawn"] = plan.drawn()
         if plan.drawn() > MIN_GAIN * cloud.n:
-            tried.append({**entry, "psnr_db": None})
+            tried.append({**entry, "psnr_db": None,
+                          "not_checked": f"would draw over {MIN_GAIN:.0%} of the Gaussians: not worth it"})
             too_little.add(kind)  # finer candidates of this kind keep even more; the other kind may not
             continue
         db = check(plan)
@@ -390,5 +391,8 @@ class Unsimplified:
     generation: int = 0  # of the scene's seen figures when refused
 
     def report(self) -> dict:
-        return {"gaussians": self.gaussians, "drawn": self.gaussians, "what": "nothing simplified",
-                "tried": self.tried, "threshold_db": MIN_PSNR_DB}
+        return {"gaussians": self.gaussians, "drawn": self.gaussians,
+                "what": "nothing simplified: every Gaussian drawn. Each try (leaving out those that added under "
+                        "left_out_px pixels to every image so far, or merging those under cell_px pixels per "
+                        f"cell) came under {MIN_PSNR_DB:g} dB against the full render, or would have left out "
+                        "too little", "tried": self.tried, "threshold_db": MIN_PSNR_DB}
