@@ -76,7 +76,8 @@ def player_extension() -> Apps:
         version: Annotated[int | None, Field(ge=1, description="default: the hypothesis' current version")] = None,
         fps: Annotated[int, Field(ge=1, le=30, description="frames per second streamed")] = DEFAULT_FPS,
         max_gaussians: Annotated[int, Field(ge=10_000, le=2_000_000, description=
-            "level of detail: a larger scene streams its most visible Gaussians up to this count")] =
+            "level of detail in the player: a larger scene streams its most visible Gaussians up to this "
+            "count (a contact sheet, in clients without the player, has its own)")] =
             DEFAULT_MAX_GAUSSIANS,
         view: ViewName = "front",
     ) -> CallToolResult:
@@ -90,8 +91,10 @@ def player_extension() -> Apps:
                                           max_gaussians, view)
             return CallToolResult(content=[TextContent(type="text", text=to_json_text(_summary(manifest)))],
                                   structured_content=manifest)
+        # As in the player: the best-scored hypothesis unless one is named (all of them while none is scored).
+        shown = hypothesis or (await run_blocking(ctx, studio.ranking, animation_id, owner=owner_of(ctx)))["best"]
         info, images = await run_blocking(
-            ctx, studio.render_snapshots, animation_id=animation_id, hypotheses=[hypothesis] if hypothesis else None,
+            ctx, studio.render_snapshots, animation_id=animation_id, hypotheses=[shown] if shown else None,
             version=version, views=[view], size=256, owner=owner_of(ctx), progress=None)
         info["player"] = "this client does not show MCP Apps: here are the frames as a contact sheet"
         return CallToolResult(content=content_blocks(info, images))

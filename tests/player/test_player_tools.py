@@ -92,6 +92,14 @@ async def test_clients_without_apps_get_images_and_text(make_server):
         assert "contact sheet" in info["player"] and info["hypotheses"] == ["A v1"]
         image = next(b for b in r.content if b.type == "image")
         assert image.mime_type == "image/jpeg" and len(base64.b64decode(image.data)) > 10_000
+        # with two hypotheses, the best-scored one, as the description says (a user test saw both)
+        await c.call_tool("set_field", {"animation_id": anim, "code": SPIN.replace("2.0 * np.pi", "np.pi"),
+                                        "hypothesis": "B"})
+        assert result_json(await c.call_tool("play_animation", {"animation_id": anim}))["hypotheses"] == \
+            ["A v1", "B v1"]  # none scored yet: both
+        await c.call_tool("score", {"animation_id": anim, "hypothesis": "B", "score": 80})
+        await c.call_tool("score", {"animation_id": anim, "hypothesis": "A", "score": 40})
+        assert result_json(await c.call_tool("play_animation", {"animation_id": anim}))["hypotheses"] == ["B v1"]
 
 
 @pytest.mark.anyio
