@@ -343,8 +343,10 @@ def build_server(studio_factory) -> MCPServer:
         """Render an animation (hypotheses side by side) at given times from given views, as one labelled contact
         sheet (JPEG, rows = hypothesis x view, columns = time). Each view frames where the object goes over the
         whole clip, the same for every cell of a row; `in_frame` says, per hypothesis, the worst share of what
-        moves that is inside the cells (under 1: part of it leaves the frame). Look at it, then score each
-        hypothesis."""
+        moves that is inside the cells (under 1: part of it leaves the frame); `shape_maps` how the moved
+        Gaussians' shapes followed the motion (rest: unchanged, affine: one map for all, per-gaussian: each its
+        own); `simplified` (large scenes) what level of detail left out and its measured error. Look at it,
+        then score each hypothesis."""
         info, images = await run_blocking(
             ctx, studio_of(ctx).render_snapshots, animation_id=animation_id, scene_id=scene_id,
             hypotheses=hypotheses, times=times, views=views, size=size, version=version, selection_id=selection_id,
