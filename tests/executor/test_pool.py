@@ -256,25 +256,27 @@ def test_a_slow_field_yields_the_cpu_and_a_quick_one_runs_at_the_server_priority
 
 
 def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(monkeypatch):
-    """A yielded sample that gets a tenth of a core (as beside other sessions' renders) runs past the 4x
+    """A yielded sample that gets a twelfth of a core (as beside other sessions' renders) runs past the 4x
     wall-clock backstop and finishes; the backstop is for workers that make no progress at all."""
     monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.001")
     with FieldExecutor(timeout_s=20.0, workers=1) as ex:
         n, per_sample = N, _per_sample_s(ex, SLOW)
-        for _ in range(4):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
+        for _ in range(6):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
             # costs more than in proportion: at most twice as many at a step)
             n = max(N, int(n * min(2.0, 0.5 / per_sample)))
             xyz, rgb, alpha = synthetic_points(n)
             per_sample = _per_sample_s(ex, SLOW, xyz, rgb, alpha)
-    assert 0.3 < per_sample < 0.8, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
+    # (0.38 s a sample at a tenth of a core came to 3.8 s, short of the backstop: hence the narrower range
+    # and the smaller share below)
+    assert 0.4 < per_sample < 0.7, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
     with FieldExecutor(timeout_s=1.0, workers=1) as ex:
         ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
         t, got, pid = _slow_sample_on_a_thread(ex, (xyz, rgb, alpha), "trickle")
         try:
-            while t.is_alive():  # runs 20 ms in 200: about 5 s for the sample
+            while t.is_alive():  # runs 20 ms in 250: 5-9 s for the sample (the hard stop is at 16 s)
                 time.sleep(0.02)
                 os.kill(pid, signal.SIGSTOP)
-                time.sleep(0.18)
+                time.sleep(0.23)
                 os.kill(pid, signal.SIGCONT)
         except ProcessLookupError:  # killed: the assertions below say why
             pass
