@@ -226,7 +226,9 @@ def test_a_slow_field_yields_the_cpu_and_a_quick_one_runs_at_the_server_priority
     xyz, rgb, alpha = _points()
 
     def slow_call_on_a_thread(ex):
-        t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5], 4.0, 7, owner="slow"))
+        # four samples: two (0.2 s on a fast machine) ended before the poll below saw the worker yield, in CI
+        t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5, 1.0, 1.5], 4.0, 7,
+                                                        owner="slow"))
         t.start()
         return t, _busy(ex)[0]
 
