@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 from pvfx_mcp.animation.apply import quats_scales_of
+from pvfx_mcp.animation.sampling import subsample_index
 from pvfx_mcp.renderer.timing import stage
 from pvfx_mcp.scene.model import GaussianCloud
 
@@ -266,10 +267,10 @@ def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
     rest = ev.single_rest
     if n_times <= 1 or rest.n == 0:
         return list(range(min(n_times, 1)))
-    rows = np.linspace(0, rest.n - 1, min(rest.n, PROBE_SAMPLE)).round().astype(np.int64)
+    rows = subsample_index(rest.n, PROBE_SAMPLE)
     samples = ev.selection_samples(rows)
     at_rest = (rest.rest.means[rows].astype(np.float64), rest.rest.opacities[rows].astype(np.float64))
-    size = float(np.ptp(at_rest[0], axis=0).max()) if len(rows) else 0.0
+    size = float(np.ptp(at_rest[0], axis=0).max())
     size = size if size > 0 else 1.0
 
     def far(a, b) -> float:
