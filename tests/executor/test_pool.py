@@ -223,10 +223,11 @@ def test_a_slow_field_yields_the_cpu_and_a_quick_one_runs_at_the_server_priority
     monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.05")
     server_nice = os.getpriority(os.PRIO_PROCESS, 0)
     lowered = min(19, server_nice + pool_mod.YIELD_NICE)
-    xyz, rgb, alpha = _points()
+    # four times the usual points: a SLOW sample on N takes 0.06 s on a fast machine, and the system counts CPU
+    # time in 10 ms ticks, so all four samples of a call could end before their clock read past 0.05
+    xyz, rgb, alpha = synthetic_points(4 * N)
 
     def slow_call_on_a_thread(ex):
-        # four samples: two (0.2 s on a fast machine) ended before the poll below saw the worker yield, in CI
         t = threading.Thread(target=lambda: ex.evaluate(SLOW, xyz, rgb, alpha, [0.0, 0.5, 1.0, 1.5], 4.0, 7,
                                                         owner="slow"))
         t.start()
