@@ -49,6 +49,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
+import torch
 from scipy.spatial.transform import Rotation
 
 from pvfx_mcp.scene.model import SH_C0, GaussianCloud, column_bounds
@@ -103,10 +104,17 @@ def fd_step(rest_xyz: np.ndarray) -> float:
     return FD_STEP_REL * (size if size > 0 else 1.0)
 
 
-def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray], h: float) -> np.ndarray:
-    """(N,3,3) J[:, :, k] = (f(x + h e_k) - f(x)) / h."""
-    cols = [(np.asarray(d, np.float64) - base) / h for d in displaced]
-    return np.stack(cols, axis=2)
+def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray], h: float,
+                               basis: np.ndarray | None = None) -> np.ndarray:
+    """(N,3,3) float64 J[:, :, k] = (f(x + h b_k) - f(x)) / h, with b_k the columns of ``basis`` (default:
+    the axes), turned back to the axes (J @ basis^T for an orthonormal basis)."""
+    # torch: one multithreaded pass per array, where numpy's stacked (3x3) products ran on one core
+    # (a 500k bend frame: 0.10 -> 0.03 s)
+    b = torch.from_numpy(np.asarray(base, np.float64))
+    J = torch.stack([torch.from_numpy(np.asarray(d, np.float64)).sub(b) for d in displaced], 2).div_(h)
+    if basis is not None:
+        J = J @ torch.from_numpy(np.ascontiguousarray(np.asarray(basis, np.float64).T))
+    return J.numpy()
 
 
 def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarray | None:
@@ -121,34 +129,52 @@ def rest_neighbours(rest_xyz: np.ndarray, k: int = TEAR_NEIGHBOURS) -> np.ndarra
 
 def _offsets(xyz: np.ndarray, nbr: np.ndarray) -> list[np.ndarray]:
     """Neighbour offsets per axis: three (M, k) float32 arrays."""
-    return [xyz[:, a][nbr] - xyz[:, a, None] for a in range(3)]
+    x = torch.from_numpy(np.ascontiguousarray(np.asarray(xyz, np.float32).T))
+    nb = torch.from_numpy(np.asarray(nbr))
+    flat = nb.reshape(-1).long()  # index_select on int64: 30% faster than indexing with the (M, k) int32
+    return [(x[a].index_select(0, flat).view(nb.shape) - x[a][:, None]).numpy() for a in range(3)]
+
+
+# Batcher's odd-even merge network for 8 values: the middle two of each row in 19 elementwise min/max
+# steps, 4x faster than sorting the rows (TEAR_NEIGHBOURS = 8)
+_SORT8 = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (1, 2), (5, 6), (0, 4), (1, 5), (2, 6),
+          (3, 7), (2, 4), (3, 5), (1, 2), (3, 4), (5, 6))
+
+
+def _row_medians(a: torch.Tensor) -> torch.Tensor:
+    """(M,) the median of each row of (M, k) (the mean of the middle two where k is even)."""
+    k = a.shape[1]
+    if k == 8:
+        c = list(a.unbind(1))
+        for i, j in _SORT8:
+            c[i], c[j] = torch.minimum(c[i], c[j]), torch.maximum(c[i], c[j])
+        return 0.5 * (c[3] + c[4])
+    srt = a.sort(dim=1).values
+    return srt[:, k // 2] if k % 2 else 0.5 * (srt[:, k // 2 - 1] + srt[:, k // 2])
 
 
 def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray, nbr: np.ndarray,
                       rest_offsets: list[np.ndarray] | None = None) -> np.ndarray:
     """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears.
 
-    Per axis on (M, k) arrays (a weight needs no float64; einsum and norms over small trailing axes
-    are several times slower). ``rest_offsets``: ``_offsets(rest, nbr)``, shared by every frame.
+    Per axis on (M, k) float32 arrays, in torch (a weight needs no float64; einsum and norms over small
+    trailing axes are several times slower, and numpy's run on one core: a 500k frame 0.23 -> 0.12 s).
+    ``rest_offsets``: ``_offsets(rest, nbr)``, shared by every frame.
     """
-    d_rest = rest_offsets or _offsets(rest_xyz.astype(np.float32), nbr)
-    d_new = _offsets(np.asarray(moved_xyz, np.float32), nbr)
-    J = J.astype(np.float32)
-    err2 = np.zeros_like(d_rest[0])
-    pred2 = np.zeros_like(d_rest[0])
+    d_rest = [torch.from_numpy(d) for d in (rest_offsets or _offsets(rest_xyz, nbr))]
+    d_new = [torch.from_numpy(d) for d in _offsets(moved_xyz, nbr)]
+    Jt = torch.from_numpy(np.asarray(J, np.float32))
+    err2 = torch.zeros_like(d_rest[0])
+    pred2 = torch.zeros_like(d_rest[0])
     for i in range(3):
-        pred = J[:, i, 0, None] * d_rest[0] + J[:, i, 1, None] * d_rest[1] + J[:, i, 2, None] * d_rest[2]
-        err2 += (d_new[i] - pred) ** 2
-        pred2 += pred * pred
-    rest_len = np.sqrt(d_rest[0] ** 2 + d_rest[1] ** 2 + d_rest[2] ** 2)
-    ratio = np.sqrt(err2) / (np.sqrt(pred2) + rest_len + 1e-12)
-    k = ratio.shape[1]
-    if k % 2:
-        med = np.partition(ratio, k // 2, axis=1)[:, k // 2]
-    else:
-        part = np.partition(ratio, [k // 2 - 1, k // 2], axis=1)
-        med = 0.5 * (part[:, k // 2 - 1] + part[:, k // 2])
-    return np.clip((TEAR_RATIO_HIGH - med) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW), 0.0, 1.0)
+        pred = (Jt[:, i, 0, None] * d_rest[0]).addcmul_(Jt[:, i, 1, None], d_rest[1]).addcmul_(Jt[:, i, 2, None],
+                                                                                            d_rest[2])
+        err2 += (d_new[i] - pred).square_()
+        pred2.addcmul_(pred, pred)
+    rest_len = (d_rest[0].square() + d_rest[1].square() + d_rest[2].square()).sqrt_()
+    ratio = err2.sqrt_().div_(pred2.sqrt_().add_(rest_len).add_(1e-12))
+    med = _row_medians(ratio)
+    return ((TEAR_RATIO_HIGH - med) / (TEAR_RATIO_HIGH - TEAR_RATIO_LOW)).clamp_(0.0, 1.0).numpy()
 
 
 def blend_to_identity(J: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -262,7 +288,8 @@ def changed_shapes(J: np.ndarray) -> np.ndarray | bool:
     finite-difference noise) keep the rest shape bit for bit. (M,) for per-Gaussian maps, a bool for one map."""
     if J.ndim == 2:
         return bool(np.abs(J - np.eye(3)).max() > J_IDENTITY_TOL)
-    return np.abs(J - np.eye(3)).max(axis=(1, 2)) > J_IDENTITY_TOL
+    off = torch.from_numpy(np.asarray(J)) - torch.eye(3, dtype=torch.float64 if J.dtype == np.float64 else torch.float32)
+    return off.abs_().amax(dim=(1, 2)).gt(J_IDENTITY_TOL).numpy()  # torch: 0.05 -> 0.01 s at 500k
 
 
 def dc_colours(sh: np.ndarray) -> np.ndarray:

@@ -258,7 +258,8 @@ class Motion:
             for k, i in enumerate(general):
                 base = np.asarray(self.frames[i]["centers"], np.float64)
                 # the derivatives along the basis, in float64: J @ basis = them
-                J = jacobians_from_differences(base, (shifted_u[i], shifted_v[k], shifted_w[k]), self.rest.h) @ _BASIS.T
+                J = jacobians_from_differences(base, (shifted_u[i], shifted_v[k], shifted_w[k]), self.rest.h,
+                                               basis=_BASIS)
                 if nbr is not None:
                     J = blend_to_identity(J, coherence_weights(J, self.rest.xyz, base, nbr,
                                                                self.rest.neighbour_offsets))

@@ -11,6 +11,8 @@ a gain on the view-dependent bands (the colour rule of
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,10 +60,28 @@ def _rest_factors(quats: np.ndarray, scales: np.ndarray) -> torch.Tensor:
     return rot * torch.from_numpy(np.ascontiguousarray(scales, np.float32))[:, None, :]
 
 
-def mapped_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray) -> torch.Tensor:
-    """(M,3,3) J R S S R^T J^T for one (3,3) map or per-Gaussian (M,3,3) maps, float32."""
-    L = _rest_factors(quats, scales)
-    Jt = torch.from_numpy(np.asarray(J, np.float32))
+# A rest pose's factors, shared by every frame of its motions (a RestPose lives for one sheet or export)
+_FACTORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_FACTORS_LOCK = threading.Lock()
+
+
+def _factors_of(rest) -> torch.Tensor:
+    """``_rest_factors`` of a ``motion.RestPose``'s Gaussians, made once per rest pose."""
+    with _FACTORS_LOCK:
+        L = _FACTORS.get(rest)
+    if L is None:
+        L = _rest_factors(rest.rest.quats, rest.rest.scales)
+        with _FACTORS_LOCK:
+            L = _FACTORS.setdefault(rest, L)
+    return L
+
+
+def mapped_covariances(quats: np.ndarray, scales: np.ndarray, J: np.ndarray | torch.Tensor,
+                       factors: torch.Tensor | None = None) -> torch.Tensor:
+    """(M,3,3) J R S S R^T J^T for one (3,3) map or per-Gaussian (M,3,3) maps, float32; ``factors``: the
+    Gaussians' ``_rest_factors`` where the caller has them."""
+    L = _rest_factors(quats, scales) if factors is None else factors
+    Jt = J.to(torch.float32) if isinstance(J, torch.Tensor) else torch.from_numpy(np.asarray(J, np.float32))
     if Jt.dim() == 2:
         # One map: (J L) for every Gaussian is one (3 x 3) @ (3 x 3M) product.
         JL = (Jt @ L.permute(1, 0, 2).reshape(3, -1)).reshape(3, -1, 3).permute(1, 0, 2)
@@ -99,10 +119,14 @@ def moved_layer(rest, fields: dict, J: np.ndarray | None, fit=None) -> Layer:
                      band_gain=gain, pose=pose)
     means = np.asarray(fields["centers"], np.float32) if "centers" in fields else r.means
     layer = Layer(rest.idx.astype(np.int64, copy=False), means, opac, r.sh, base_rgb=base, band_gain=gain)
-    if J is not None and np.any(changed_shapes(J)):
+    changed = changed_shapes(J) if J is not None else False
+    if np.any(changed):
         if J.ndim == 3:  # near-identity maps keep the rest shape exactly, as in apply.frame_cloud
-            J = np.where(changed_shapes(J)[:, None, None], J, np.eye(3))
-        layer.covars = mapped_covariances(r.quats, r.scales, J)
+            J = torch.from_numpy(np.array(J, np.float32))  # a copy: J is the motion's cached map
+            kept = torch.from_numpy(~changed)
+            if bool(kept.any()):
+                J[kept] = torch.eye(3)
+        layer.covars = mapped_covariances(r.quats, r.scales, J, factors=_factors_of(rest))
     else:
         layer.quats, layer.scales = r.quats, r.scales
     return layer
