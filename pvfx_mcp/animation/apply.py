@@ -108,7 +108,7 @@ def jacobians_from_differences(base: np.ndarray, displaced: Sequence[np.ndarray]
                                basis: np.ndarray | None = None) -> np.ndarray:
     """(N,3,3) float64 J[:, :, k] = (f(x + h b_k) - f(x)) / h, with b_k the columns of ``basis`` (default:
     the axes), turned back to the axes (J @ basis^T for an orthonormal basis)."""
-    # torch: one multithreaded pass per array, where numpy's stacked (3x3) products ran on one core
+    # torch: the basis change is one (3N x 3) @ (3 x 3) product, where numpy loops over stacked (3x3) products
     # (a 500k bend frame: 0.10 -> 0.03 s)
     b = torch.from_numpy(np.asarray(base, np.float64))
     J = torch.stack([torch.from_numpy(np.asarray(d, np.float64)).sub(b) for d in displaced], 2).div_(h)
@@ -158,7 +158,7 @@ def coherence_weights(J: np.ndarray, rest_xyz: np.ndarray, moved_xyz: np.ndarray
     """(M,) 1 where J predicts where the neighbours went (solid motion), 0 where the field tears.
 
     Per axis on (M, k) float32 arrays, in torch (a weight needs no float64; einsum and norms over small
-    trailing axes are several times slower, and numpy's run on one core: a 500k frame 0.23 -> 0.12 s).
+    trailing axes are several times slower; torch's fused in-place ops took a 500k frame from 0.23 to 0.12 s).
     ``rest_offsets``: ``_offsets(rest, nbr)``, shared by every frame.
     """
     d_rest = [torch.from_numpy(d) for d in (rest_offsets or _offsets(rest_xyz, nbr))]
