@@ -259,16 +259,21 @@ def _directions(cameras) -> tuple:
 PROBE_SAMPLE = 4096  # centres of the selection that pick the frames a plan is checked on
 
 
-def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
-    """The frames of one hypothesis (``ev``: its ``TimelineLayers``) a plan is checked on: the one farthest
-    from rest, then (``both_sides``) the one farthest from that (a sway's two sides, a move's start and
-    end). Far: the sampled centres' mean distance, plus the mean opacity change times the selection's size
-    (a fade uncovers what was behind as a move does)."""
-    rest = ev.single_rest
-    if n_times <= 1 or rest.n == 0:
-        return list(range(min(n_times, 1)))
+def probe_frames(evs: Sequence, n_times: int) -> list[tuple[int, int]]:
+    """(hypothesis, frame) pairs a plan is checked on (``evs``: the hypotheses' ``TimelineLayers``, one moving
+    selection): one frame per hypothesis, two for one alone, each the frame farthest from rest and from every
+    frame picked before it (farthest-point sampling). So the checks spread over a sway's two sides however
+    the hypotheses share them: two sways about one base, checked each where it is farthest from rest, both
+    showed the same side, and the other side's floor edge came to 34.3 dB unchecked. Far: the sampled
+    centres' mean distance, plus the mean opacity change times the selection's size (a fade uncovers what was
+    behind as a move does)."""
+    rest = evs[0].single_rest if evs else None
+    if rest is None or n_times < 1:
+        return []
+    if n_times == 1 or rest.n == 0:
+        return [(h, 0) for h in range(len(evs))]
     rows = subsample_index(rest.n, PROBE_SAMPLE)
-    samples = ev.selection_samples(rows)
+    samples = [ev.selection_samples(rows) for ev in evs]
     at_rest = (rest.rest.means[rows].astype(np.float64), rest.rest.opacities[rows].astype(np.float64))
     size = float(np.ptp(at_rest[0], axis=0).max())
     size = size if size > 0 else 1.0
@@ -276,11 +281,21 @@ def probe_frames(ev, n_times: int, both_sides: bool = True) -> list[int]:
     def far(a, b) -> float:
         return float(np.linalg.norm(a[0] - b[0], axis=1).mean() + size * np.abs(a[1] - b[1]).mean())
 
-    first = max(range(n_times), key=lambda j: far(samples[j], at_rest))
-    if not both_sides:
-        return [first]
-    second = max(range(n_times), key=lambda j: far(samples[j], samples[first]))
-    return [first] if far(samples[second], samples[first]) == 0.0 else sorted({first, second})
+    picked: list[tuple[int, int]] = []
+    seen = [at_rest]
+
+    def farthest(h: int) -> tuple[int, float]:
+        gaps = [min(far(samples[h][j], o) for o in seen) for j in range(n_times)]
+        j = int(np.argmax(gaps))
+        return j, gaps[j]
+
+    for h in list(range(len(evs))) if len(evs) > 1 else [0, 0]:  # one alone: two frames
+        j, gap = farthest(h)
+        if picked and gap == 0.0 and h == picked[-1][0]:  # one alone that never moves: one frame says it all
+            break
+        picked.append((h, j))
+        seen.append(samples[h][j])
+    return picked
 
 
 def _cached(key, motions: frozenset):

@@ -276,13 +276,13 @@ def timeline_frames(scene: Scene, timelines: Sequence[tuple[str, object]], times
         rest0 = evaluated[0][1].single_rest
         checked = [h for h, (_, ev) in enumerate(evaluated)
                    if ev.single_rest is not None and np.array_equal(ev.single_rest.idx, rest0.idx)]
-        # Each hypothesis is checked where it is farthest from rest, one alone on both sides too: as many
-        # full renders as one hypothesis's two frames took (a 3M scene draws them one at a time). Hypothesis
-        # B of bench_scale's sway, unchecked, came to 28 dB where it tilts the floor's edge into view.
+        # Each hypothesis is checked at one frame, one alone at two, spread by ``probe_frames``: as many full
+        # renders as one hypothesis's two frames took (a 3M scene draws them one at a time). Hypothesis B of
+        # bench_scale's sway, unchecked, came to 28 dB where it tilts the floor's edge into view.
         # (Building the other hypotheses' motions beside the check's full renders took 5 s off a 3M first
         # sheet but raised its peak from 3.96 to 4.25 GB.)
-        probe_frames = [(h, j) for h in checked
-                        for j in lod_mod.probe_frames(evaluated[h][1], len(times), both_sides=len(checked) == 1)]
+        probe_frames = [(checked[k], j) for k, j in lod_mod.probe_frames([evaluated[h][1] for h in checked],
+                                                                          len(times))]
         plan, fulls = lod_mod.plan_for(sv, rest0, [cameras[v] for v in views], size,
                                        probes=lambda: [frames[hj].get()[0] for hj in probe_frames],
                                        motions=frozenset(evaluated[h][1].motion_key for h in checked),

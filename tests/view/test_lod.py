@@ -60,12 +60,17 @@ def test_simplified_cells_hold_the_bound_against_the_full_render(playbot, execut
     rep = simple.facts["simplified"]
     assert rep["drawn"] < 0.8 * rep["gaussians"], (kind, rep)  # it did simplify (else this test means nothing)
     assert rep["psnr_db"] >= lod.MIN_PSNR_DB and "each of its 2 views" in rep["measured_on"], rep
+    times = args[4]
+    exact = {(label, times.index(t)) for label, t in rep["full_detail"]}
+    # one hypothesis alone is checked at two frames: where it is farthest from rest, then where it is
+    # farthest from rest and from that (never the rest pose itself)
+    assert len(exact) == 2 and ("A v1", 0) not in exact, rep["full_detail"]
     for key, img in simple.cells.items():
-        if key[2] == 0:  # the check's own full renders are the first cells
+        if (key[0], key[2]) in exact:  # the check's own full renders are these cells
             assert np.array_equal(img, full.cells[key]), key
             continue
         db = psnr(img / 255.0, full.cells[key] / 255.0)
-        # checked on the first frame of every view; later frames of the same views stay near the bound
+        # the frames between those checked stay near the bound
         assert db >= lod.MIN_PSNR_DB - 2.0, (kind, key, db)
     assert "merged" in rep["what"] and rep["threshold_db"] == lod.MIN_PSNR_DB
 
