@@ -203,8 +203,12 @@ class SceneView:
         if len(hidden):
             include = np.ones(c.n, dtype=bool)
             include[hidden] = False
-        g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
-                            cov6=cov6_of(c.quats, c.scales))
+        if include is not None and not include.any():  # everything moves: no static Gaussian to project
+            # (each band of a 3M full render projected all 3M only to cull them: 1 s of a first sheet)
+            g = gaussian_inputs(c.means[:0], c.quats[:0], c.scales[:0], c.opacities[:0], c.sh[:0])
+        else:
+            g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, include=include,
+                                cov6=cov6_of(c.quats, c.scales))
         px = self._contribution()
         sp = static_pass(g, camera, self.sh_dir_transform, need_top=need_top, contribution=px)
         if added is None:
