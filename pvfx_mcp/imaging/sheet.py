@@ -119,14 +119,16 @@ def sheet_layout(
     font_size: int | None = None,
     gap: int = 4,
     header_w: int | None = None,
+    caption_lines: int = 1,
 ) -> SheetLayout:
+    """``caption_lines``: lines of text each cell's caption holds."""
     if n_cells < 1:
         raise ValueError("a contact sheet needs at least one cell")
     columns = columns or math.ceil(math.sqrt(n_cells))
     columns = max(1, min(columns, n_cells))
     rows = math.ceil(n_cells / columns)
     fs = font_size or default_font_size(cell_w)
-    caption_h = int(fs * 1.6)
+    caption_h = int(fs * (1.6 + LINE_SPACING * (max(1, caption_lines) - 1)))
     title_h = int(fs * 2.0) if title else 0
     col_h = caption_h if col_headers else 0
     row_w = (header_w or max(4 * fs, cell_w // 4)) if row_headers else 0
@@ -151,6 +153,17 @@ def sheet_layout(
     ) if row_headers else ()
     return SheetLayout(width, height, rows, columns, cell_w, cell_h, caption_h,
                        title_box, col_boxes, row_boxes, tuple(images), tuple(captions))
+
+
+LINE_SPACING = 1.2  # a caption's further lines, in font sizes
+CAPTION_LINES_MAX = 2  # a label too long for one line at the cell's width wraps to this many
+
+
+def _caption_lines(labels: Sequence[str], size: int, max_w: int) -> int:
+    """Lines the longest label needs at ``max_w`` (at most ``CAPTION_LINES_MAX``): a small cell's caption
+    wraps rather than cut the time off ("A v1 · front · …" at 96 px)."""
+    wrapped = [_wrap_lines(printable(t), size, max_w, CAPTION_LINES_MAX) for t in labels if t]
+    return max([len(w) for w in wrapped] or [1])
 
 
 def _as_cell(item: Cell | tuple[np.ndarray, str] | np.ndarray) -> Cell:
@@ -223,15 +236,16 @@ def laid_out_sheet(
     if columns is None and col_headers:
         columns = len(col_headers)
     fs = font_size or default_font_size(cell_w)
+    pad = max(2, fs // 3)
+    lines = _caption_lines([it.label for it in items], fs, cell_w - 2 * pad)
     layout = sheet_layout(
         len(items), cell_w, cell_h, columns,
         title=bool(title), row_headers=bool(row_headers), col_headers=bool(col_headers),
-        font_size=fs, gap=gap,
+        font_size=fs, gap=gap, caption_lines=lines,
     )
     sheet = Image.new("RGB", (layout.width, layout.height), BACKGROUND)
     draw = ImageDraw.Draw(sheet)
     f = font(fs)
-    pad = max(2, fs // 3)
     placed = []
     for it, ib, cb in zip(items, layout.image_boxes, layout.caption_boxes):
         h, w = it.image.shape[:2]
@@ -239,8 +253,9 @@ def laid_out_sheet(
         sheet.paste(Image.fromarray(it.image), (placed[-1].x, placed[-1].y))
         draw.rectangle([cb.x, cb.y, cb.x + cb.w - 1, cb.y + cb.h - 1], fill=CAPTION_BG)
         if it.label:
-            text = fit_text(it.label, fs, cb.w - 2 * pad)
-            draw.text((cb.x + pad, cb.y + cb.h // 2), text, font=f, fill=TEXT, anchor="lm")
+            text = "\n".join(_wrap_lines(printable(it.label), fs, cb.w - 2 * pad, lines))
+            draw.multiline_text((cb.x + pad, cb.y + cb.h // 2), text, font=f, fill=TEXT, anchor="lm",
+                                spacing=int(fs * (LINE_SPACING - 1.0)))
     if layout.title_box and title:
         tb = layout.title_box
         tf = font(int(fs * 1.25))

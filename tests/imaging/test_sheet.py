@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pvfx_mcp.imaging import Cell, contact_sheet, sheet_layout, tint
-from pvfx_mcp.imaging.sheet import CAPTION_BG, fit_text, printable
+from pvfx_mcp.imaging.sheet import CAPTION_BG, default_font_size, fit_text, laid_out_sheet, printable
 
 from .conftest import photo_like
 
@@ -14,7 +14,7 @@ def _cells(n, h=90, w=120):
 def test_layout_geometry_and_cell_pixels():
     cells = _cells(5)
     sheet = contact_sheet(cells, columns=3)
-    lay = sheet_layout(5, 120, 90, 3)
+    lay = sheet_layout(5, 120, 90, 3, caption_lines=2)  # the labels wrap at 120 px (below)
     assert sheet.shape == (lay.height, lay.width, 3)
     assert (lay.rows, lay.columns) == (2, 3)
     for cell, b in zip(cells, lay.image_boxes):
@@ -48,7 +48,7 @@ def test_headers_and_title_add_space_and_ink():
     full = contact_sheet(cells, title="melt · 2 hypotheses", row_headers=["hyp A", "hyp B"],
                          col_headers=["t=0s", "t=1s", "t=2s"])
     lay = sheet_layout(6, 120, 90, 3, title=True, row_headers=True, col_headers=True,
-                       font_size=None)
+                       font_size=None, caption_lines=2)
     assert full.shape == (lay.height, lay.width, 3)
     assert full.shape[0] > plain.shape[0] and full.shape[1] > plain.shape[1]
     for b in (lay.title_box, *lay.col_header_boxes, *lay.row_header_boxes):
@@ -56,6 +56,22 @@ def test_headers_and_title_add_space_and_ink():
         assert (region.max(axis=2) > 150).sum() > 20, b
     # col headers fix the column count
     assert (lay.rows, lay.columns) == (2, 3)
+
+
+def test_a_label_too_long_for_a_small_cell_wraps_instead_of_losing_its_end():
+    """At 120 px "hyp A · front · t=0.0s" does not fit one line: the caption grows to two, and the time is
+    drawn on the second (a user test could not tell a 96-px sheet's cells apart: "A v1 · front · ...")."""
+    label = "hyp A · front · t=0.0s"
+    _, small, _ = laid_out_sheet([Cell(photo_like(90, 120), label)])
+    _, wide, _ = laid_out_sheet([Cell(photo_like(90, 400), label)])
+    fs = default_font_size(120)
+    assert small.caption_h == int(fs * 2.8) and wide.caption_h == int(default_font_size(400) * 1.6)
+    sheet = contact_sheet([Cell(photo_like(90, 120), label)])
+    cb = small.caption_boxes[0]
+    lower = sheet[cb.y + cb.h // 2 : cb.y + cb.h, cb.x : cb.x + cb.w].astype(int)
+    assert ((np.abs(lower - np.array(CAPTION_BG)).sum(axis=2) > 150).sum()) > 30  # the second line's ink
+    one_line = contact_sheet([Cell(photo_like(90, 120), "hyp A")])
+    assert one_line.shape[0] == sheet.shape[0] - (small.caption_h - int(fs * 1.6))  # short labels: one line
 
 
 def test_mixed_sizes_are_centred_and_long_labels_fit():
