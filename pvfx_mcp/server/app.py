@@ -304,7 +304,9 @@ def build_server(studio_factory) -> MCPServer:
                                    "colors(t, rgb, ctx) and/or opacities(t, alpha, ctx)")],
         hypothesis: Annotated[str, Field(max_length=32, description="variant name, e.g. 'A', 'B'")] = "A",
         parent_version: Annotated[int | None, Field(ge=1, description="the version this refines")] = None,
-        feedback: Annotated[str | None, Field(max_length=4000, description="the user's feedback it answers")] = None,
+        feedback: Annotated[str | None, Field(max_length=4000, description="the user's own words it answers "
+                                              "(recorded as origin 'feedback'); leave it out when the "
+                                              "rewrite follows your own critique or score")] = None,
         track: Annotated[str | None, Field(max_length=32, description="the track this code drives (default: "
                                            "the first); other tracks keep their code")] = None,
     ) -> dict[str, Any]:
@@ -370,8 +372,9 @@ def build_server(studio_factory) -> MCPServer:
     async def refine(
         ctx: Context, animation_id: str,
         hypothesis: Annotated[str | None, Field(description="default: the best-scored")] = None,
-        feedback: Annotated[str | None, Field(max_length=4000, description="the user's words, for "
-                                                                           "conversational refinement")] = None,
+        feedback: Annotated[str | None, Field(max_length=4000, description="the user's own words, for "
+                                              "conversational refinement; leave it out for the automatic "
+                                              "loop (your critique goes to score)")] = None,
         views: Annotated[list[ViewName] | None, Field(max_length=4)] = None,
         zoom: Annotated[float | None, Field(ge=0.1, le=10, description="> 1 closer, < 1 farther")] = None,
     ) -> ImageResult:
