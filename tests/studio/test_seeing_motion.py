@@ -82,7 +82,7 @@ def test_difference_overlay_marks_only_what_moved(studio):
     info, [diff] = studio.render_snapshots(anim, times=[0.0, 0.5], size=160, overlay="difference")
     assert info["overlay"].startswith("magenta")
     a, b = _decode(img), _decode(diff)
-    assert a.shape == b.shape
+    assert a.shape[1] == b.shape[1]  # the same cells side by side (the overlay's longer captions may wrap)
     magenta = (b[..., 0] > 180) & (b[..., 1] < 120) & (b[..., 2] > 150)
     half = a.shape[1] // 2  # two cells side by side: t = 0 (rest, nothing tinted) and t = 0.5 (swung)
     assert magenta[:, half:].sum() > 100
