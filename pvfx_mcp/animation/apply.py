@@ -288,8 +288,8 @@ def changed_shapes(J: np.ndarray) -> np.ndarray | bool:
     finite-difference noise) keep the rest shape bit for bit. (M,) for per-Gaussian maps, a bool for one map."""
     if J.ndim == 2:
         return bool(np.abs(J - np.eye(3)).max() > J_IDENTITY_TOL)
-    off = torch.from_numpy(np.asarray(J)) - torch.eye(3, dtype=torch.float64 if J.dtype == np.float64 else torch.float32)
-    return off.abs_().amax(dim=(1, 2)).gt(J_IDENTITY_TOL).numpy()  # torch: 0.05 -> 0.01 s at 500k
+    Jt = torch.from_numpy(np.asarray(J))  # torch: 0.05 -> 0.01 s at 500k
+    return (Jt - torch.eye(3, dtype=Jt.dtype)).abs_().amax(dim=(1, 2)).gt(J_IDENTITY_TOL).numpy()
 
 
 def dc_colours(sh: np.ndarray) -> np.ndarray:

@@ -257,7 +257,7 @@ class Motion:
             nbr = self.rest.neighbours
             for k, i in enumerate(general):
                 base = np.asarray(self.frames[i]["centers"], np.float64)
-                # the derivatives along the basis, in float64: J @ basis = them
+                # the derivatives along the basis, in float64, turned back to the axes
                 J = jacobians_from_differences(base, (shifted_u[i], shifted_v[k], shifted_w[k]), self.rest.h,
                                                basis=_BASIS)
                 if nbr is not None:

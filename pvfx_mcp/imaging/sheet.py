@@ -20,6 +20,8 @@ BACKGROUND = (24, 24, 28)
 CAPTION_BG = (46, 46, 54)  # lighter than the usual black render background
 TEXT = (240, 240, 240)
 HEADER_TEXT = (255, 214, 102)
+LINE_SPACING = 1.2  # a caption's further lines, in font sizes
+CAPTION_LINES_MAX = 2  # a label too long for one line at the cell's width wraps to this many
 
 
 @dataclass(frozen=True)
@@ -155,17 +157,6 @@ def sheet_layout(
                        title_box, col_boxes, row_boxes, tuple(images), tuple(captions))
 
 
-LINE_SPACING = 1.2  # a caption's further lines, in font sizes
-CAPTION_LINES_MAX = 2  # a label too long for one line at the cell's width wraps to this many
-
-
-def _caption_lines(labels: Sequence[str], size: int, max_w: int) -> int:
-    """Lines the longest label needs at ``max_w`` (at most ``CAPTION_LINES_MAX``): a small cell's caption
-    wraps rather than cut the time off ("A v1 · front · …" at 96 px)."""
-    wrapped = [_wrap_lines(printable(t), size, max_w, CAPTION_LINES_MAX) for t in labels if t]
-    return max([len(w) for w in wrapped] or [1])
-
-
 def _as_cell(item: Cell | tuple[np.ndarray, str] | np.ndarray) -> Cell:
     if isinstance(item, Cell):
         return item
@@ -237,7 +228,11 @@ def laid_out_sheet(
         columns = len(col_headers)
     fs = font_size or default_font_size(cell_w)
     pad = max(2, fs // 3)
-    lines = _caption_lines([it.label for it in items], fs, cell_w - 2 * pad)
+    # A label too long for one line wraps (up to CAPTION_LINES_MAX) rather than cut its end off ("A v1 ·
+    # front · …" at 96 px); every caption is as tall as the longest needs.
+    captions = [_wrap_lines(printable(it.label), fs, cell_w - 2 * pad, CAPTION_LINES_MAX) if it.label else []
+                for it in items]
+    lines = max([len(c) for c in captions] + [1])
     layout = sheet_layout(
         len(items), cell_w, cell_h, columns,
         title=bool(title), row_headers=bool(row_headers), col_headers=bool(col_headers),
@@ -247,14 +242,13 @@ def laid_out_sheet(
     draw = ImageDraw.Draw(sheet)
     f = font(fs)
     placed = []
-    for it, ib, cb in zip(items, layout.image_boxes, layout.caption_boxes):
+    for it, caption, ib, cb in zip(items, captions, layout.image_boxes, layout.caption_boxes):
         h, w = it.image.shape[:2]
         placed.append(Box(ib.x + (ib.w - w) // 2, ib.y + (ib.h - h) // 2, w, h))
         sheet.paste(Image.fromarray(it.image), (placed[-1].x, placed[-1].y))
         draw.rectangle([cb.x, cb.y, cb.x + cb.w - 1, cb.y + cb.h - 1], fill=CAPTION_BG)
-        if it.label:
-            text = "\n".join(_wrap_lines(printable(it.label), fs, cb.w - 2 * pad, lines))
-            draw.multiline_text((cb.x + pad, cb.y + cb.h // 2), text, font=f, fill=TEXT, anchor="lm",
+        if caption:
+            draw.multiline_text((cb.x + pad, cb.y + cb.h // 2), "\n".join(caption), font=f, fill=TEXT, anchor="lm",
                                 spacing=int(fs * (LINE_SPACING - 1.0)))
     if layout.title_box and title:
         tb = layout.title_box

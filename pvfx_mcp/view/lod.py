@@ -283,15 +283,10 @@ def probe_frames(evs: Sequence, n_times: int) -> list[tuple[int, int]]:
 
     picked: list[tuple[int, int]] = []
     seen = [at_rest]
-
-    def farthest(h: int) -> tuple[int, float]:
+    for h in range(len(evs)) if len(evs) > 1 else (0, 0):  # one alone: two frames
         gaps = [min(far(samples[h][j], o) for o in seen) for j in range(n_times)]
         j = int(np.argmax(gaps))
-        return j, gaps[j]
-
-    for h in list(range(len(evs))) if len(evs) > 1 else [0, 0]:  # one alone: two frames
-        j, gap = farthest(h)
-        if picked and gap == 0.0 and h == picked[-1][0]:  # one alone that never moves: one frame says it all
+        if picked and len(evs) == 1 and gaps[j] == 0.0:  # one alone that never moves: one frame says it all
             break
         picked.append((h, j))
         seen.append(samples[h][j])
