@@ -390,7 +390,15 @@ def lerp(a, b, w):
             raise TypeError("lerp: b must be numbers")
     if isinstance(a, (list, tuple)):
         a = np.asarray(a, dtype=np.float32)
-    return a + (b - a) * w
+    d = b - a
+    if isinstance(d, np.ndarray) and np.result_type(d, w) == d.dtype and \
+            np.broadcast_shapes(d.shape, np.shape(w)) == d.shape:
+        # The same sums in place: one new array, not three (a 3M-colour fade spent a third of its
+        # sample's time in lerp, most of it making and filling the temporaries).
+        d *= w
+        d += a
+        return d
+    return a + d * w
 
 
 def ease_in_out(x):

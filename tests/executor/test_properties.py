@@ -111,3 +111,33 @@ def test_mutations_never_break_the_parent(executor, src):
             assert arr.shape == ((N,) if name == "opacities" else (N, 3))
             if name != "centers":
                 assert arr.min() >= 0.0 and arr.max() <= 1.0
+
+
+def _lerp_by_the_formula(a, b, w):
+    if isinstance(b, (list, tuple)):
+        b = np.asarray(b, dtype=np.float32)
+    if isinstance(a, (list, tuple)):
+        a = np.asarray(a, dtype=np.float32)
+    return a + (b - a) * w
+
+
+@pytest.mark.parametrize("a, b, w", [
+    (RGB, [1.0, 0.8, 0.2], 0.3),  # a fade to a constant colour: done in place
+    (RGB, XYZ, 0.7),
+    (RGB, XYZ, np.float64(0.7)),  # a float64 weight makes float64 results, as the formula does
+    (RGB, XYZ, ALPHA[:, None]),
+    (RGB, XYZ, ALPHA[:, None].astype(np.float64)),
+    (RGB[0], XYZ, 0.5),
+    ([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], ALPHA[:, None]),  # the weight widens the result
+    (RGB, XYZ, np.stack([ALPHA, ALPHA])[:, :, None]),
+    (0.0, 1.0, 0.25),
+])
+def test_lerp_gives_the_formulas_result_and_leaves_its_inputs_alone(a, b, w):
+    from pvfx_mcp.executor.namespace import lerp
+
+    before = [np.array(v, copy=True) for v in (a, b, w)]
+    got, want = lerp(a, b, w), _lerp_by_the_formula(a, b, w)
+    assert np.shape(got) == np.shape(want) and np.asarray(got).dtype == np.asarray(want).dtype
+    np.testing.assert_array_equal(got, want)
+    for v, old in zip((a, b, w), before):
+        np.testing.assert_array_equal(np.asarray(v), old)
