@@ -391,8 +391,9 @@ def lerp(a, b, w):
     if isinstance(a, (list, tuple)):
         a = np.asarray(a, dtype=np.float32)
     d = b - a
-    if isinstance(d, np.ndarray) and np.result_type(d, w) == d.dtype and \
-            np.broadcast_shapes(d.shape, np.shape(w)) == d.shape:
+    # (a weight given as a list, or anything else numpy converts itself, takes the formula)
+    if isinstance(d, np.ndarray) and isinstance(w, (int, float, np.generic, np.ndarray)) and \
+            np.result_type(d, w) == d.dtype and np.broadcast_shapes(d.shape, np.shape(w)) == d.shape:
         # The same sums in place: one new array, not three (a 3M-colour fade spent a third of its
         # sample's time in lerp, most of it making and filling the temporaries).
         d *= w

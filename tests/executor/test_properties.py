@@ -131,6 +131,8 @@ def _lerp_by_the_formula(a, b, w):
     ([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], ALPHA[:, None]),  # the weight widens the result
     (RGB, XYZ, np.stack([ALPHA, ALPHA])[:, :, None]),
     (0.0, 1.0, 0.25),
+    (RGB, XYZ, [0.25, 0.5, 0.75]),  # weights as a list or a tuple: numpy converts them, as in the formula
+    (RGB, XYZ, (0.5,)),
 ])
 def test_lerp_gives_the_formulas_result_and_leaves_its_inputs_alone(a, b, w):
     from pvfx_mcp.executor.namespace import lerp
