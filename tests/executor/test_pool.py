@@ -264,8 +264,12 @@ def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(m
     monkeypatch.setenv("PVFX_FIELD_YIELD_AFTER_S", "0.001")
     with FieldExecutor(timeout_s=20.0, workers=1) as ex:
         n, per_sample = N, _per_sample_s(ex, SLOW)
-        for _ in range(6):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
-            # costs more than in proportion: at most twice as many at a step)
+        xyz, rgb, alpha = synthetic_points(n)
+        for _ in range(10):  # points for about 0.5 s of CPU a sample (sin over more points than the cache holds
+            # costs more than in proportion: at most twice as many at a step); steps until a measure is in
+            # range (a fixed six steps once ended at 0.34 s on a busy machine)
+            if 0.4 < per_sample < 0.7:
+                break
             n = max(N, int(n * min(2.0, 0.5 / per_sample)))
             xyz, rgb, alpha = synthetic_points(n)
             per_sample = _per_sample_s(ex, SLOW, xyz, rgb, alpha)
