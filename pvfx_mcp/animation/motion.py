@@ -11,11 +11,13 @@ Work shared by every view and frame of a render:
   * no ``centers`` field, or a translation: no map (rest shapes);
   * one affine map x -> A x + b for the whole selection (a spin, a sway about a
     pivot, a squash, a shear): solved on a spread sample of the centres, every
-    centre follows it to float32 rounding and one
-    more round trip, the derivative along a generic direction u, agrees with A u
-    at every Gaussian (a field that reads ``ctx.xyz`` instead of ``xyz`` has a
-    derivative of 0 and fails this, as it should). Then J = A for everyone: no
-    per-Gaussian Jacobian, no tear test (an affine motion tears nothing);
+    centre follows it to float32 rounding and the derivative along a generic
+    direction u agrees with A u (a field that reads ``ctx.xyz`` instead of
+    ``xyz`` has a derivative of 0 and fails this, as it should). The derivative
+    is checked on the fit's sample alone, ctx reporting the whole selection's
+    bounds: a 65k-point round trip instead of a second whole one (3M: 0.5 s).
+    Then J = A for everyone: no per-Gaussian Jacobian, no tear test (an affine
+    motion tears nothing);
   * otherwise the full Jacobian from two more directional derivatives (all
     three in one round trip each, for all times), the guards and the tear
     blend (``apply.stabilise_jacobians``, ``apply.coherence_weights``).
@@ -36,6 +38,10 @@ from functools import cached_property
 import numpy as np
 import torch
 
+from pvfx_mcp.errors import InvalidArgument
+from pvfx_mcp.executor.budget import FieldBudgetExceeded
+from pvfx_mcp.executor.namespace import context_bounds
+from pvfx_mcp.executor.outcomes import FieldFailure
 from pvfx_mcp.scene.model import GaussianCloud
 
 from .apply import (
@@ -117,6 +123,12 @@ class RestPose:
         nbr = self.neighbours
         return None if nbr is None else _offsets(self.xyz, nbr)
 
+    @cached_property
+    def sample(self) -> "RestSample | None":
+        """The fit's spread sample of the selection as field inputs (None: the fit uses every centre)."""
+        pick = self.centred.pick
+        return None if pick is None else RestSample.of(self, pick)
+
     def displaced(self, direction: np.ndarray) -> np.ndarray:
         """The rest centres moved by h along ``direction`` (read-only: the executor may reuse it), made once
         per direction for every hypothesis of the pose."""
@@ -128,6 +140,38 @@ class RestPose:
                 out.setflags(write=False)
                 self._displaced[key] = out
             return out
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+@dataclass
+class RestSample:
+    """Some of a selection's rest centres as the fields' inputs, ctx reporting the whole selection's bounds:
+    a field that reads only its own point's values gives there what it gives on the whole selection."""
+
+    pick: np.ndarray
+    xyz: np.ndarray  # read-only float32, like the rest pose's (the executor reuses its input segment)
+    rgb: np.ndarray
+    alpha: np.ndarray
+    bounds: dict  # the whole selection's ctx bounds
+    h: float  # the whole selection's step
+    _displaced: dict
+
+    @staticmethod
+    def of(rest: "RestPose", pick: np.ndarray) -> "RestSample":
+        return RestSample(pick, _read_only(rest.xyz[pick]), _read_only(rest.rgb[pick]),
+                          _read_only(rest.alpha[pick]), context_bounds(rest.xyz), rest.h, {})
+
+    def displaced(self, direction: np.ndarray) -> np.ndarray:
+        key = tuple(float(v) for v in direction)
+        out = self._displaced.get(key)  # a race makes it twice, the same
+        if out is None:
+            out = self._displaced[key] = _read_only(
+                (self.xyz.astype(np.float64) + self.h * direction).astype(np.float32))
+        return out
 
 
 @dataclass
@@ -162,9 +206,12 @@ class CentredRest:
         return CentredRest(pick, cx, xc, cov, xmax, bool(usable))
 
 
-def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | None = None) -> AffineFit:
+def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | None = None,
+               scratch: np.ndarray | None = None) -> AffineFit:
     """Least-squares x -> A x + b from the rest centres to ``moved``, and whether it is exact (to rounding).
-    ``centred``: ``CentredRest.of(rest_xyz)``, shared by every frame of a motion.
+    ``centred``: ``CentredRest.of(rest_xyz)``, shared by every frame of a motion; ``scratch``: a float32
+    array shaped like ``rest_xyz`` the check may overwrite (one for all frames: a fresh 36 MB array per
+    frame at 3M costs more in page faults than the sums).
 
     The map is solved on a spread sample of the centres (all of them up to ``FIT_SAMPLE``) and then checked
     at every centre: an affine motion is fixed by any four points off a plane, and one that is not affine
@@ -179,12 +226,13 @@ def fit_affine(rest_xyz: np.ndarray, moved: np.ndarray, centred: CentredRest | N
     b = cy - A @ c.cx
     # the check, in float32 over every centre: float32 rounding of x A^T + b is a few ulps of the
     # coordinates, far inside the tolerance (the product in numpy: the rest centres are read-only)
-    y = np.asarray(moved, np.float32)
-    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(max(y.max(), -y.min())), c.xmax, 1e-30)
-    residual = torch.from_numpy(np.asarray(rest_xyz, np.float32) @ A.T.astype(np.float32))
-    residual.add_(torch.from_numpy(b.astype(np.float32))).sub_(torch.from_numpy(np.ascontiguousarray(y)))
-    err = float(residual.abs_().max())
-    return AffineFit(A, b, bool(err <= tol))
+    y = torch.from_numpy(np.ascontiguousarray(moved, np.float32))
+    y_lo, y_hi = torch.aminmax(y)
+    tol = AFFINE_ULPS * np.finfo(np.float32).eps * max(float(y_hi), -float(y_lo), c.xmax, 1e-30)
+    residual = torch.from_numpy(np.matmul(np.asarray(rest_xyz, np.float32), A.T.astype(np.float32), out=scratch))
+    residual.add_(torch.from_numpy(b.astype(np.float32))).sub_(y)
+    r_lo, r_hi = torch.aminmax(residual)  # max |r| in one pass, no |r| written
+    return AffineFit(A, b, bool(max(float(r_hi), -float(r_lo)) <= tol))
 
 
 class Motion:
@@ -217,14 +265,45 @@ class Motion:
                                      ctx_extra=self.ctx_extra)
         return [f.get("centers", self.frames[i]["centers"]) for i, f in zip(frames, out)]
 
-    def _follows(self, shifted: np.ndarray, i: int, expected: np.ndarray) -> bool:
-        """Whether frame i's derivative along the shifted direction is ``expected`` (A d) at every Gaussian.
-        In float32 torch: both centres are float32, so their difference is exact where they are close (as
-        they are, h apart) and the one rounding of the division is far below the tolerance; no float64
-        copies of millions of centres."""
-        d = torch.from_numpy(np.asarray(shifted)).sub(torch.from_numpy(np.asarray(self.frames[i]["centers"])))
+    def _shifted_sample(self, direction: np.ndarray, frames: list[int]) -> list[np.ndarray] | None:
+        """f(x + h d) on the rest sample for the given frames (one small round trip); None where the field
+        does not run on a sample (it makes arrays of the selection's size, say): the caller checks every centre."""
+        sample = self.rest.sample
+        try:
+            out = self.executor.evaluate(self.program, sample.displaced(direction), sample.rgb, sample.alpha,
+                                         [self.times[i] for i in frames], self.duration, self.seed,
+                                         functions=["centers"], ctx_xyz=sample.xyz, ctx_extra=self.ctx_extra,
+                                         ctx_bounds=sample.bounds)
+        except FieldBudgetExceeded:
+            raise
+        except (FieldFailure, InvalidArgument):
+            return None
+        if any("centers" not in f for f in out):
+            return None
+        return [f["centers"] for f in out]
+
+    def _follows(self, shifted: np.ndarray, i: int, expected: np.ndarray, pick: np.ndarray | None = None) -> bool:
+        """Whether frame i's derivative along the shifted direction is ``expected`` (A d) at every Gaussian
+        (at ``pick``'s, for a shifted sample). In float32 torch: both centres are float32, so their difference
+        is exact where they are close (as they are, h apart) and the one rounding of the division is far
+        below the tolerance; no float64 copies of millions of centres."""
+        base = np.asarray(self.frames[i]["centers"])
+        d = torch.from_numpy(np.asarray(shifted)).sub(torch.from_numpy(base if pick is None else base[pick]))
         d = d.div_(self.rest.h).sub_(torch.from_numpy(np.asarray(expected, np.float32)))
         return bool(d.abs_().max() <= AFFINE_DERIVATIVE_TOL)
+
+    def _affine_frames(self, candidates: list[int], fits: dict) -> tuple[set[int], dict]:
+        """Which candidate frames (their centres fit an affine map) have the map's derivative along u, and
+        f(x + h u) at every centre for the frames where it was computed on the way (no sample)."""
+        u = _BASIS[:, 0]
+        sample = self.rest.sample
+        if candidates and sample is not None:
+            shifted = self._shifted_sample(u, candidates)
+            if shifted is not None:
+                return {i for i, s in zip(candidates, shifted)
+                        if self._follows(s, i, fits[i].A @ u, sample.pick)}, {}
+        full = dict(zip(candidates, self._shifted(u, candidates))) if candidates else {}
+        return {i for i in candidates if self._follows(full[i], i, fits[i].A @ u)}, full
 
     def covariance_maps(self) -> list[np.ndarray | None]:
         """Per frame: None (rest shapes), a (3,3) map for every Gaussian, or (M,3,3) per Gaussian,
@@ -239,19 +318,20 @@ class Motion:
             self._maps, self.kinds = maps, kinds
             return maps
         centred = self.rest.centred
-        fits = {i: fit_affine(self.rest.xyz, self.frames[i]["centers"], centred) for i in moving}
-        shifted_u = dict(zip(moving, self._shifted(_BASIS[:, 0], moving)))
-        general = []
-        for i in moving:
-            fit = fits[i]
-            if fit.fits and self._follows(shifted_u[i], i, fit.A @ _BASIS[:, 0]):
-                A = stabilise_jacobians(fit.A[None])[0]
-                if np.abs(A - np.eye(3)).max() > IDENTITY_TOL:
-                    maps[i], kinds[i] = A, "affine"
-                    self.fits[i] = fit
-            else:
-                general.append(i)
+        scratch = np.empty((self.rest.n, 3), np.float32)
+        fits = {i: fit_affine(self.rest.xyz, self.frames[i]["centers"], centred, scratch) for i in moving}
+        del scratch
+        affine, shifted_u = self._affine_frames([i for i in moving if fits[i].fits], fits)
+        for i in sorted(affine):
+            A = stabilise_jacobians(fits[i].A[None])[0]
+            if np.abs(A - np.eye(3)).max() > IDENTITY_TOL:
+                maps[i], kinds[i] = A, "affine"
+                self.fits[i] = fits[i]
+        general = [i for i in moving if i not in affine]
         if general:
+            missing = [i for i in general if i not in shifted_u]
+            if missing:
+                shifted_u.update(zip(missing, self._shifted(_BASIS[:, 0], missing)))
             shifted_v = self._shifted(_BASIS[:, 1], general)
             shifted_w = self._shifted(_BASIS[:, 2], general)
             nbr = self.rest.neighbours

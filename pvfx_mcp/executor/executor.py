@@ -129,6 +129,22 @@ def _as_f32(name: str, a, n_cols: int | None) -> np.ndarray:
     return arr
 
 
+_BOUND_NAMES = ("bbox_min", "bbox_max", "center", "extent")
+
+
+def _checked_bounds(bounds: Mapping) -> dict:
+    """evaluate()'s ``ctx_bounds`` as the workers take them: the four names, three finite floats each."""
+    if not isinstance(bounds, Mapping) or set(bounds) != set(_BOUND_NAMES):
+        raise InvalidArgument(f"ctx_bounds must map exactly {', '.join(_BOUND_NAMES)} to 3 numbers each")
+    out = {}
+    for k in _BOUND_NAMES:
+        v = np.asarray(bounds[k], np.float64)
+        if v.shape != (3,) or not np.isfinite(v).all():
+            raise InvalidArgument(f"ctx_bounds: {k} must be 3 finite numbers")
+        out[k] = [float(x) for x in v.astype(np.float32)]
+    return out
+
+
 def check_ctx_extra(ctx_extra: Mapping | None, n: int) -> tuple[dict, dict]:
     """Checks ``ctx_extra`` against the registry: (scalars {name: float|int}, arrays {name: ndarray})."""
     scalars, arrays = {}, {}
@@ -328,12 +344,14 @@ class FieldExecutor:
     def evaluate(self, program: FieldProgram, xyz, rgb, alpha, times: Sequence[float] | float,
                  duration: float, seed: int, functions: Iterable[str] | None = None,
                  ctx_xyz=None, ctx_extra: Mapping | None = None, owner: str | None = None,
-                 budget: FieldBudget | None = None) -> list[dict]:
+                 budget: FieldBudget | None = None, ctx_bounds: Mapping | None = None) -> list[dict]:
         """One dict per t with keys among centers (N,3), colors (N,3), opacities (N,), float32, and for an
         emitter (``program.particles`` = K) particle_centers (K,3), particle_colors (K,3), particle_opacities
         (K,), particle_sizes (K,). ``functions`` picks some (None: all the program defines).
 
         ``ctx_extra``: values of the registry's extra ctx fields (contract.CTX_REGISTRY, e.g. unit_m).
+        ``ctx_bounds``: the bounds ctx reports (bbox_min, bbox_max, center, extent), for inputs that are a
+        sample of a larger rest pose (default: those of ``ctx_xyz``).
         ``owner``/``budget``: default to the enclosing ``scope``'s (else the calling thread, no budget).
         Raises FieldRefused / FieldFailure (FieldBudgetExceeded when the budget runs out)."""
         if not isinstance(program, FieldProgram):
@@ -363,6 +381,7 @@ class FieldExecutor:
         if scope is not None and scope.ctx_extra:
             ctx_extra = {**scope.ctx_extra, **(ctx_extra or {})}
         scalars, arrays = check_ctx_extra(ctx_extra, n)
+        bounds = None if ctx_bounds is None else _checked_bounds(ctx_bounds)
         if owner is None:
             owner = scope.owner if scope is not None else f"thread:{threading.get_ident()}"
         if budget is None and scope is not None:
@@ -372,7 +391,7 @@ class FieldExecutor:
             budget.mark_exhausted()
             raise FieldBudgetExceeded(budget, [], times, [], t=times[0])
         job = _Job(program, xyz, rgb, alpha, ctx, ctx_xyz is None, times, float(duration), int(seed), run,
-                   scalars, arrays, budget)
+                   scalars, arrays, budget, bounds)
         frames: list[dict] = []
         while len(frames) < len(times):
             budget.waited(self._scheduler.acquire(owner))
@@ -439,7 +458,7 @@ class FieldExecutor:
             rest = seg_in.view(refs["ctx_xyz"]["offset"], (n, 3))
             bounds = {k: [float(x) for x in v] for k, v in context_bounds(rest).items()}
             w.__dict__["pvfx_last_inputs"] = (job.key, bounds, seg_in.gen, [a for _, a, _, _ in job.layout])
-        return refs, bounds
+        return refs, bounds if job.bounds is None else job.bounds
 
     def _slice_size(self, job: "_Job", left: int, per_chunk: int) -> int:
         with self._est_lock:
@@ -698,9 +717,10 @@ class _Job:
     """One evaluate() call's inputs, laid out for the workers' input segments."""
 
     def __init__(self, program, xyz, rgb, alpha, ctx, ctx_is_xyz, times, duration, seed, run, scalars, arrays,
-                 budget):
+                 budget, bounds=None):
         self.program, self.times, self.duration, self.seed, self.run = program, times, duration, seed, run
         self.ctx_is_xyz, self.scalars, self.arrays, self.budget = ctx_is_xyz, scalars, arrays, budget
+        self.bounds = bounds  # the ctx bounds given to evaluate(), else None (those of the ctx centres)
         self.n = n = xyz.shape[0]
         # only the inputs the requested functions read, plus the rest centres ctx is built from, plus ctx arrays
         layout = []

@@ -120,6 +120,44 @@ def test_one_round_trip_per_pass(plant, executor, monkeypatch):
     assert calls == [4, 4, 4, 4]  # plus the two other directions, each once for all times
 
 
+@pytest.mark.shared_data
+def test_the_derivative_check_runs_on_the_fit_sample(plant, executor, monkeypatch):
+    """Past FIT_SAMPLE centres the affine shortcut's derivative check evaluates the field on the fit's sample
+    alone (a small round trip), ctx reporting the whole selection's bounds: the same kinds and maps as the
+    reference; a field that reads ctx.xyz still fails it; one that cannot run on a sample is checked on
+    every centre instead."""
+    from pvfx_mcp.animation import motion
+
+    monkeypatch.setattr(motion, "FIT_SAMPLE", 500)
+    sub = plant.subset(np.arange(0, plant.n, 20))
+    rest = RestPose(sub, np.ones(sub.n, bool))
+    assert rest.sample is not None and len(rest.sample.xyz) == 500
+    calls = []
+    real = executor.evaluate
+
+    def counting(*a, **k):
+        calls.append((len(a[4]), len(a[1])))
+        return real(*a, **k)
+
+    monkeypatch.setattr(executor, "evaluate", counting)
+    times = [0.0, 1.5, 3.0]
+    # SPIN turns about ctx.center: with the sample's own bounds its derivative would be off and every frame
+    # would take the per-Gaussian path
+    sized = SPIN.replace("    return out", f"    return out + np.zeros(({sub.n}, 3), dtype=np.float32)")
+    for src, kinds, trips in ((SPIN, ["rest", "affine", "affine"], [(3, sub.n), (3, 500)]),
+                              (CTX_ONLY, ["per-gaussian"] * 3, [(3, sub.n), (3, 500)] + [(3, sub.n)] * 3),
+                              (sized, ["rest", "affine", "affine"], [(3, sub.n), (3, 500), (3, sub.n)])):
+        calls.clear()
+        prog = compile_field(src)
+        m = Motion(rest, prog, executor, times, 4.0, 7)
+        maps = m.covariance_maps()
+        assert m.kinds == kinds and calls == trips, (src, m.kinds, calls)
+        for t, J, kind in zip(times, maps, kinds):
+            if kind == "affine":
+                ref = _axis_fd(rest, prog, executor, t)
+                np.testing.assert_allclose(np.broadcast_to(J, ref.shape), ref, atol=2e-3)
+
+
 def _coherence_reference(J, rest_xyz, moved_xyz, nbr):
     """The tear test written out plainly: per Gaussian, the median over its neighbours of
     |d_new - J d_rest| / (|J d_rest| + |d_rest|), mapped to a weight."""

@@ -50,6 +50,29 @@ def test_ctx_stays_the_rest_pose_with_ctx_xyz(executor):
     np.testing.assert_allclose(fr["centers"], shifted + center, rtol=0, atol=1e-6)
 
 
+def test_ctx_bounds_are_what_ctx_reports_for_a_sample_of_a_larger_rest_pose(executor):
+    """A sample of the points, ctx reporting the whole set's bounds: a field about ctx.center gives on the
+    sample what it gives those points on the whole set. Bad bounds are refused, naming what is wrong."""
+    from pvfx_mcp.errors import InvalidArgument
+    from pvfx_mcp.executor.namespace import context_bounds
+
+    xyz, rgb, alpha = synthetic_points(N)
+    prog = compile_field("def centers(t, xyz, ctx):\n    return (xyz - ctx.center) * 2.0 + ctx.bbox_min * t\n")
+    whole = executor.evaluate(prog, xyz, rgb, alpha, [1.5], 4.0, 7)[0]["centers"]
+    pick = np.arange(0, N, 7)
+    bounds = context_bounds(xyz)
+    sample = [np.ascontiguousarray(a[pick]) for a in (xyz, rgb, alpha)]
+    [fr] = executor.evaluate(prog, *sample, [1.5], 4.0, 7, ctx_bounds=bounds)
+    np.testing.assert_array_equal(fr["centers"], whole[pick])
+    [own] = executor.evaluate(prog, *sample, [1.5], 4.0, 7)  # without: the sample's own, smaller box
+    assert np.abs(own["centers"] - whole[pick]).max() > 1e-3
+    for bad, says in (({**bounds, "center": [0.0, np.nan, 0.0]}, "center must be 3 finite numbers"),
+                      ({k: v for k, v in bounds.items() if k != "extent"}, "must map exactly"),
+                      ({**bounds, "bbox_min": [0.0, 1.0]}, "bbox_min must be 3 finite numbers")):
+        with pytest.raises(InvalidArgument, match=says):
+            executor.evaluate(prog, *sample, [1.5], 4.0, 7, ctx_bounds=bad)
+
+
 def test_paper_style_phase_chaining_and_opacity_shape(executor):
     xyz, rgb, alpha = synthetic_points(N)
     src = textwrap.dedent("""
