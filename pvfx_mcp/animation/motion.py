@@ -32,7 +32,7 @@ import threading
 import weakref
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -136,15 +136,18 @@ class RestPose:
         with self._displaced_lock:
             out = self._displaced.get(key)
             if out is None:
-                out = (self.xyz.astype(np.float64) + self.h * direction).astype(np.float32)
-                out.setflags(write=False)
-                self._displaced[key] = out
+                out = self._displaced[key] = _displace(self.xyz, self.h, direction)
             return out
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+def _displace(xyz: np.ndarray, h: float, direction: np.ndarray) -> np.ndarray:
+    """``xyz`` moved by h along ``direction`` (summed in float64), read-only float32."""
+    return _read_only((xyz.astype(np.float64) + h * direction).astype(np.float32))
 
 
 @dataclass
@@ -158,19 +161,18 @@ class RestSample:
     alpha: np.ndarray
     bounds: dict  # the whole selection's ctx bounds
     h: float  # the whole selection's step
-    _displaced: dict
+    _displaced: dict = field(default_factory=dict)
 
     @staticmethod
     def of(rest: "RestPose", pick: np.ndarray) -> "RestSample":
         return RestSample(pick, _read_only(rest.xyz[pick]), _read_only(rest.rgb[pick]),
-                          _read_only(rest.alpha[pick]), context_bounds(rest.xyz), rest.h, {})
+                          _read_only(rest.alpha[pick]), context_bounds(rest.xyz), rest.h)
 
     def displaced(self, direction: np.ndarray) -> np.ndarray:
         key = tuple(float(v) for v in direction)
         out = self._displaced.get(key)  # a race makes it twice, the same
         if out is None:
-            out = self._displaced[key] = _read_only(
-                (self.xyz.astype(np.float64) + self.h * direction).astype(np.float32))
+            out = self._displaced[key] = _displace(self.xyz, self.h, direction)
         return out
 
 
@@ -277,8 +279,6 @@ class Motion:
         except FieldBudgetExceeded:
             raise
         except (FieldFailure, InvalidArgument):
-            return None
-        if any("centers" not in f for f in out):
             return None
         return [f["centers"] for f in out]
 
