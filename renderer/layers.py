@@ -146,16 +146,21 @@ def posed_camera(camera: Camera, pose: np.ndarray | None) -> Camera:
     return replace(camera, viewmat=camera.viewmat @ pose)  # (a band keeps its clamps)
 
 
+def set_view(m: MovingSet, camera: Camera, sh_dir_transform=None) -> tuple[Camera, object]:
+    """The camera and the SH direction transform a moving set is projected with (a posed set: its own
+    coordinates through a moved camera)."""
+    sh = sh_dir_transform
+    if m.pose is not None:  # view directions come out in the set's frame: turn them into the world's
+        rot = np.asarray(m.pose, np.float64)[:3, :3]
+        sh = rot if sh_dir_transform is None else np.asarray(sh_dir_transform, np.float64) @ rot
+    return posed_camera(camera, m.pose), sh
+
+
 def prepare_moving(sets, camera: Camera, sh_dir_transform=None) -> tuple[Splats, torch.Tensor]:
     """The sets' splats for ``camera``, merged front to back, and their ids."""
     parts, ids = [], []
     for m in sets:
-        cam = posed_camera(camera, m.pose)
-        sh = sh_dir_transform
-        if m.pose is not None:  # view directions come out in the set's frame: turn them into the world's
-            rot = np.asarray(m.pose, np.float64)[:3, :3]
-            sh = rot if sh_dir_transform is None else np.asarray(sh_dir_transform, np.float64) @ rot
-        sp = prepare(m.inputs, cam, sh)
+        sp = prepare(m.inputs, *set_view(m, camera, sh_dir_transform))
         parts.append(sp)
         own = m.ids if m.ids is not None else torch.arange(m.inputs.n)
         ids.append(own.to(sp.index.device).index_select(0, sp.index))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -118,6 +118,11 @@ class GaussianInputs:
     def n(self) -> int:
         return int(self.means.shape[0])
 
+    def rows(self, a: int, b: int) -> "GaussianInputs":
+        """Rows ``a`` to ``b`` (exclusive): views, no copies."""
+        return GaussianInputs(*(None if t is None else t[a:b] for t in
+                                (getattr(self, f.name) for f in fields(self))))
+
 
 def gaussian_inputs(means, quats, scales, opacities, sh, covars=None, device=None, base_rgb=None,
                     band_gain=None, include=None, cov6=None) -> GaussianInputs:
@@ -163,25 +168,42 @@ def camera_tensors(camera: Camera, device):
 
 def prepare(g: GaussianInputs, camera: Camera, sh_dir_transform=None) -> Splats:
     """Project, colour and depth-sort ``g`` for ``camera``."""
-    device = g.means.device
     if g.n == 0:
-        return Splats.empty(device)
-    viewmat, K = camera_tensors(camera, device)
+        return Splats.empty(g.means.device)
+    p, colors = project_and_colour(g, camera, sh_dir_transform)
+    with stage("projection"):
+        # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
+        order = torch.sort(p.depth.view(torch.int32)).indices
+        # One gather of packed rows instead of one per field.
+        return unpack(p.index.index_select(0, order), pack(p, colors).index_select(0, order))
+
+
+def project_and_colour(g: GaussianInputs, camera: Camera, sh_dir_transform=None):
+    """-> (``projection.Projected``, (V, 3) colours) of ``g`` for ``camera``, in input order (not sorted)."""
+    viewmat, K = camera_tensors(camera, g.means.device)
     with stage("projection"):
         p = project(g.means, g.opacities, viewmat, K, camera.width, camera.height, quats=g.quats, scales=g.scales,
                     covars=g.covars, include=g.include, cov6=g.cov6, limits=camera.jacobian_limits)
     with stage("sh colour"):
         # In input order (p.index increases): the SH rows are read front to back, not at random.
         colors = _colours(g, camera, p.index, sh_dir_transform)
-    with stage("projection"):
-        # Positive float32 depths order like their int32 bits: an integer sort (radix), ~10x a float sort.
-        order = torch.sort(p.depth.view(torch.int32)).indices
-        # One gather of packed rows instead of one per field.
-        packed = torch.cat([p.means2d, p.cov2d, p.conic, p.q_max[:, None], p.depth[:, None], p.opacity[:, None],
-                            colors], 1).index_select(0, order)
-        m2, cov, con, qm, dep, op, col = packed.split([2, 3, 3, 1, 1, 1, 3], 1)
-        return Splats(p.index.index_select(0, order), m2, cov, con, qm.squeeze(1), dep.squeeze(1), op.squeeze(1),
-                      col)
+    return p, colors
+
+
+PACKED_WIDTHS = (2, 3, 3, 1, 1, 1, 3)  # a packed splat row: means2d, cov2d, conic, q_max, depth, opacity, colors
+PACKED_DEPTH = 9  # the depth's column in a packed row
+
+
+def pack(p, colors: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """(V, 14) packed rows of a projection and its colours (``PACKED_WIDTHS``), into ``out`` when given."""
+    parts = [p.means2d, p.cov2d, p.conic, p.q_max[:, None], p.depth[:, None], p.opacity[:, None], colors]
+    return torch.cat(parts, 1) if out is None else torch.cat(parts, 1, out=out)
+
+
+def unpack(index: torch.Tensor, packed: torch.Tensor) -> Splats:
+    """``Splats`` over packed rows (views into ``packed``) and their input rows ``index``."""
+    m2, cov, con, qm, dep, op, col = packed.split(PACKED_WIDTHS, 1)
+    return Splats(index, m2, cov, con, qm.squeeze(1), dep.squeeze(1), op.squeeze(1), col)
 
 
 _COLOUR_ROWS = 1 << 18  # rows coloured at a time: their SH rows and basis stay small (28 MB at SH 2)

@@ -20,6 +20,7 @@ import torch
 
 from pvfx_mcp.renderer import Camera, RenderOutput
 from pvfx_mcp.renderer.binning import TILES
+from pvfx_mcp.renderer.split import render_split, stitch
 
 from .parallel import on_render_thread, render_each, render_threads
 
@@ -71,14 +72,19 @@ def render_bands(draw: Callable[[int], RenderOutput], count: int) -> list[Render
 
 def render_banded(draw: Callable[[Camera], RenderOutput], camera: Camera, means, drawn: int) -> RenderOutput:
     """``draw(camera)``, or ``draw`` of each band stitched, where ``rows_for`` says so."""
-    rows = rows_for(camera, means, drawn)
+    return draw_in_bands(draw, camera, rows_for(camera, means, drawn))
+
+
+def draw_in_bands(draw: Callable[[Camera], RenderOutput], camera: Camera, rows) -> RenderOutput:
+    """``draw(camera)`` (``rows`` None), or ``draw`` of each band of ``rows`` stitched."""
     if rows is None:
         return draw(camera)
     cams = [camera.band(a, b) for a, b in rows]
     return stitch(render_bands(lambda k: draw(cams[k]), len(cams)))
 
 
-def stitch(outs: list[RenderOutput]) -> RenderOutput:
-    """The bands' renders, top to bottom, as one."""
-    return RenderOutput(*(torch.cat([getattr(o, f) for o in outs], 0).contiguous()
-                          for f in ("rgb", "alpha", "depth", "top_id")))
+def render_split_bands(sources, camera: Camera, rows, background, need_top: bool = False, weights: bool = False):
+    """``renderer.split.render_split`` on the render threads: projected once in slices, composited in
+    the bands ``rows`` (every step's tasks side by side)."""
+    return render_split(sources, camera, rows, lambda fn, items: render_bands(fn, len(items)),
+                        background=background, need_top=need_top, weights=weights)

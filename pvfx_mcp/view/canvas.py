@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from pvfx_mcp.renderer import Camera, RenderOutput, render, to_uint8
-from pvfx_mcp.renderer.layers import MovingSet, StaticPass, render_over, static_pass
+from pvfx_mcp.renderer.layers import MovingSet, StaticPass, render_over, set_view, static_pass
+from pvfx_mcp.renderer.split import Source
 from pvfx_mcp.renderer.projection import covariance6
 from pvfx_mcp.renderer.splats import GaussianInputs, gaussian_inputs
 from pvfx_mcp.scene import GaussianCloud, Scene
@@ -130,11 +131,38 @@ class SceneView:
         def draw(cam: Camera) -> RenderOutput:
             return self._render_one(cam, layers, hidden, background, need_top, static, cache, added, moved)
 
-        out = bands.render_banded(draw, camera, self.cloud.means, drawn)
+        rows = bands.rows_for(camera, self.cloud.means, drawn)
+        # No static part (a plain render, or every Gaussian moving): projected once, composited in bands
+        if rows is not None and static is None and (not layers or len(hidden) == self.cloud.n):
+            return self._render_split(camera, layers, rows, background, need_top, moved is not None)
+        out = bands.draw_in_bands(draw, camera, rows)
         if added:  # a Gaussian across two bands added to both: its figure for the image is the sum
             self._record(added[0] if len(added) == 1 else torch.stack(added).sum(0), camera)
         if moved:  # (summed over the bands the same way)
             self.seen.record_drawn(moved, camera)
+        return out
+
+    def _render_split(self, camera: Camera, layers: Sequence[Layer], rows, background, need_top: bool,
+                      record_moved: bool) -> RenderOutput:
+        """A frame with nothing static (``bands.render_split_bands``), what it drew recorded as a banded
+        render records it."""
+        if layers:
+            sources = [Source(m.inputs, *set_view(m, camera, self.sh_dir_transform), ids=m.ids)
+                       for m in self._moving_sets(layers)]
+            weights = record_moved
+        else:
+            c = self.cloud
+            g = gaussian_inputs(c.means, c.quats, c.scales, c.opacities, c.sh, cov6=cov6_of(c.quats, c.scales))
+            sources = [Source(g, camera, self.sh_dir_transform)]
+            weights = self.seen is not None
+        out, drawn = bands.render_split_bands(sources, camera, rows, background, need_top, weights)
+        if layers and record_moved:
+            self.seen.record_drawn([(d.ids, d.weight, d.depth) for d in drawn], camera)
+        elif drawn:
+            px = torch.zeros(self.cloud.n)
+            for d in drawn:  # a Gaussian across two bands added to both: its figure is the sum
+                px.index_add_(0, d.ids, d.weight)
+            self._record(px, camera)
         return out
 
     def _render_one(self, camera: Camera, layers: Sequence[Layer], hidden: np.ndarray | None, background,

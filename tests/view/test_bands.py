@@ -87,7 +87,7 @@ def test_a_scene_render_in_bands_is_the_whole_render_and_records_what_each_gauss
     cam = _camera(playbot, "front-left", 192)
     split = SceneView(playbot.cloud, sh_transform(playbot))
     out = split.render(cam, need_top=True)
-    assert banded == [2]
+    assert banded == [1, 2, 2]  # one slice projected, two bands gathered, two composited
     ref = _render(playbot, cam)
     same_image(out, ref)
     assert float((out.top_id == ref.top_id).float().mean()) > 0.999
@@ -107,7 +107,7 @@ def test_a_frame_with_every_gaussian_moving_in_bands_is_the_whole_render(plant, 
     shifted = cloud.means + np.float32(0.02)
     sv = SceneView(cloud, sh_transform(plant))
     out = sv.render(cam, [Layer(every, shifted, cloud.opacities, cloud.sh, cloud.quats, cloud.scales)])
-    assert banded == [2]
+    assert banded == [1, 2, 2]
     moved = cloud.copy()
     moved.means[:] = shifted
     ref = render(moved.means, moved.quats, moved.scales, moved.opacities, moved.sh, cam, background=(1.0, 1.0, 1.0),
@@ -161,3 +161,44 @@ def test_a_plain_render_of_arrays_in_bands_is_the_whole_render(plant, banded):
     ref = render(c.means, c.quats, c.scales, c.opacities, c.sh, cam, background=(1.0, 1.0, 1.0), need_top=True)
     same_image(out, ref)
     assert float((out.top_id == ref.top_id).float().mean()) > 0.999
+
+
+def _turn(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+    pose[:3, 3] = [0.01, 0.0, -0.02]
+    return pose
+
+
+def test_a_frame_split_in_slices_and_bands_is_the_whole_render_and_records_what_moved(plant, banded, monkeypatch):
+    """Nothing static, several slices (one set turned by a pose, one moved plainly) and two bands: the same
+    image as the whole render, and what the moved Gaussians added recorded as the whole render records it."""
+    from pvfx_mcp.renderer import split
+
+    monkeypatch.setattr(split, "MIN_SLICE", 20_000)
+    monkeypatch.setattr(visibility, "MIN_GAUSSIANS", 0)
+    cloud = plant.cloud
+    cam = _camera(plant, "front", 160)
+    half = cloud.n // 2
+    a, b = np.arange(half), np.arange(half, cloud.n)
+    pose = _turn(20.0)
+    layers = [Layer(a, cloud.means[a], cloud.opacities[a], cloud.sh[a], cloud.quats[a], cloud.scales[a], pose=pose),
+              Layer(b, cloud.means[b] + np.float32(0.02), cloud.opacities[b], cloud.sh[b], cloud.quats[b],
+                    cloud.scales[b])]
+    sv = SceneView(cloud, sh_transform(plant))
+    out = sv.render(cam, layers, need_top=True, record_moved=True)
+    assert banded == [4, 2, 2]  # each set in two slices
+    _whole(monkeypatch)
+    ref_view = SceneView(cloud, sh_transform(plant))
+    ref = ref_view.render(cam, layers, need_top=True, record_moved=True)
+    same_image(out, ref)
+    assert float((out.top_id == ref.top_id).float().mean()) > 0.999
+    assert sv.seen.renders == ref_view.seen.renders == 1
+    np.testing.assert_allclose(sv.seen.world.numpy(), ref_view.seen.world.numpy(), rtol=1e-3, atol=1e-9)
+    assert float((ref_view.seen.world[:half] > 0).float().mean()) > 0.05  # the posed set was seen too
+    # the turned set really is turned: drawn unposed, the picture differs
+    plain = SceneView(cloud, sh_transform(plant)).render(
+        cam, [Layer(a, cloud.means[a], cloud.opacities[a], cloud.sh[a], cloud.quats[a], cloud.scales[a]), layers[1]])
+    assert psnr(plain.rgb.numpy(), out.rgb.numpy()) < 30.0
+
