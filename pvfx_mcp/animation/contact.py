@@ -17,13 +17,18 @@ def support_series(centers: np.ndarray, rest_xyz: np.ndarray, smap, tolerance: f
 
     The reference height is where the point last was on or above its support (its rest height at
     first): a point that went through the table top stays "under the table top" until it comes back
-    above it, and one that slid under the table along the floor is on the floor."""
+    above it, and one that slid under the table along the floor is on the floor. A point back where it
+    rests (within ``tolerance``) is never under its support: a capture's base pokes a little into what
+    it stands on, and an object that lifts off and lands back in place is where the capture had it."""
     centers = np.asarray(centers, np.float64)
     out = np.empty(centers.shape[:2])
-    ref = np.asarray(rest_xyz, np.float64)[:, 2].copy()
+    rest = np.asarray(rest_xyz, np.float64)
+    ref = rest[:, 2].copy()
     for i in range(centers.shape[0]):
         z = centers[i, :, 2]
         out[i] = smap.height_under(centers[i], np.maximum(ref, z) if i == 0 else ref)
+        at_rest = np.abs(centers[i] - rest).max(axis=1) <= tolerance
+        out[i] = np.where(at_rest, np.minimum(out[i], z), out[i])
         above = z >= out[i] - tolerance
         ref = np.where(above, z, ref)
     return out

@@ -10,6 +10,7 @@ from pvfx_mcp import prompts
 from pvfx_mcp.animation import Animation, compute_diagnostics, parse_plan, version_diff
 from pvfx_mcp.animation import key_times as key_times_mod
 from pvfx_mcp.animation.apply import frozen_inputs
+from pvfx_mcp.animation.contact import contact_line
 from pvfx_mcp.errors import InvalidArgument
 from pvfx_mcp.executor import compile_field
 from pvfx_mcp.selection.completeness import completeness
@@ -716,9 +717,14 @@ def _field_time(diagnostics: dict) -> dict:
 
 
 def _checks(diagnostics: dict) -> dict:
-    """The pass/fail part of the diagnostics, compact (the summary text carries the numbers)."""
-    return {"ok": diagnostics.get("ok"), "complete": not diagnostics.get("partial"),
-            "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
-                            for c in diagnostics.get("constraints", [])],
-            "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}
+    """The pass/fail part of the diagnostics, compact (the summary text carries the numbers). An emitter's
+    verdict is its particles' contact with the supports: that is said here too, so ``ok`` has its reason."""
+    out = {"ok": diagnostics.get("ok"), "complete": not diagnostics.get("partial"),
+           "constraints": [{"kind": c["kind"], "passed": c["passed"], "message": c["message"]}
+                           for c in diagnostics.get("constraints", [])],
+           "flicker": {k: v["flagged"] for k, v in (diagnostics.get("flicker") or {}).items()}}
+    contact = diagnostics.get("contact") or {}
+    if diagnostics.get("kind") == "emitter" and contact.get("checked"):
+        out["contact"] = {"passed": contact.get("below_share_max", 0.0) == 0.0, "message": contact_line(contact)}
+    return out
 

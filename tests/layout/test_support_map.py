@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pvfx_mcp.layout.support_map import support_map_of, uses_supports
 
@@ -30,3 +31,24 @@ def test_only_code_that_lands_reads_the_maps():
     assert uses_supports("h = support_height(ctx, p)")
     assert not uses_supports("def centers(t, xyz, ctx):\n    return xyz.copy()\n")
     assert not uses_supports("")
+
+
+def test_a_point_that_lands_back_where_it_rests_is_not_under_its_support(tabletop_layout):
+    """A capture's base pokes into the table top. Lifted, turned and set back down in place, those points
+    are where the capture had them, not through the table (a user test's lift-spin-drop failed its floor
+    constraint at the landing, not at t=0, which is the same pose); set down elsewhere as deep, they are."""
+    from pvfx_mcp.animation.contact import contact_report, support_series
+
+    smap = support_map_of(tabletop_layout)
+    top = float(smap.height_under(np.array([[0.0, 0.0, 0.9]]))[0])
+    rest = np.array([[0.0, 0.0, top - 0.02], [0.05, 0.0, top + 0.01]])  # one poking 0.02 into the top
+    up = rest + [0.0, 0.0, 0.3]
+    elsewhere = rest + [0.1, 0.05, 0.0]  # the same depth, moved along the table
+    frames = np.stack([rest, up, rest, up, elsewhere])
+    h = support_series(frames, rest, smap, tolerance=0.005)
+    depth = h - frames[:, :, 2]
+    assert depth[0, 0] <= 0.005 and depth[2, 0] <= 0.005  # at rest, before and after the lift
+    assert depth[4, 0] == pytest.approx(0.02, abs=2e-3)  # set down elsewhere: 0.02 into the table top
+    assert (depth[:, 1] <= 0.005).all()  # the one above the top never is
+    report = contact_report(np.arange(5.0), frames[:3], rest, smap, 0.005)
+    assert report["below_share_max"] == 0.0

@@ -122,6 +122,32 @@ def test_a_sinking_object_is_reported_below_the_support(studio):
     assert diag["contact"]["below_share_end"] > 0.9  # still inside the table at the end
 
 
+
+def test_an_emitter_whose_particles_fall_through_the_table_says_why_it_is_not_ok(studio):
+    """An emitter's verdict is its particles' contact: the checks say so, not a bare ``ok: false`` (a user
+    test's sparks came back with ``ok: false`` and no constraint, flicker or reason beside it)."""
+    scene_id = studio.load_scene("tabletop", overview=False)[0]["scene_id"]
+    sel = studio.select(scene_id, label="mug", preview=False)[0]["selection_id"]
+    anim = studio.propose_phases(scene_id, "sparks", phases=PHASES, selection_id=sel, duration=4.0)["animation_id"]
+    studio.propose_phases(None, "sparks", animation_id=anim, track="sparks", track_kind="emitter", selection_id=sel)
+    sinking = ("PARTICLES = 500\n"
+               "def particle_centers(t, ctx):\n"
+               "    src = ctx.xyz[ctx.pid % ctx.n]\n"
+               "    return src - np.array([0.0, 0.0, 0.2]) * t\n"
+               "def particle_colors(t, ctx):\n"
+               "    return np.full((ctx.k, 3), 0.9)\n"
+               "def particle_opacities(t, ctx):\n"
+               "    return np.full(ctx.k, 0.8)\n")
+    out = studio.set_field(anim, sinking, track="sparks")
+    checks = out["checks"]
+    assert checks["ok"] is False and checks["constraints"] == []
+    assert checks["contact"]["passed"] is False
+    assert "below the support under them" in checks["contact"]["message"], checks
+    rising = sinking.replace("src - np.array", "src + np.array")
+    ok = studio.set_field(anim, rising, track="sparks")["checks"]
+    assert ok["ok"] is True and ok["contact"] == {"passed": True, "message": ok["contact"]["message"]}
+    assert "nothing passes through a support" in ok["contact"]["message"]
+
 @pytest.mark.shared_data
 def test_powder_keg_on_a_real_capture(make_studio, scenes_dir, tmp_path):
     from pvfx_mcp.studio import Studio
