@@ -38,7 +38,8 @@ def layout_facts(layout: SceneLayout, entities: list[Entity]) -> dict:
     free = [f for e in entities if e.kind == "support" for f in [_free_space(layout, entities, e, contacts)] if f]
     objects = _object_facts(layout, entities, contacts)
     return {
-        "frame": "canonical: +z up, +x front, +y left; scene units",
+        "frame": "canonical: +z up, +x front (toward the front camera), +y left (on the right of the front view); "
+                 "scene units",
         "grid_cell": _r(layout.grid.cell),
         "supports": supports,
         "free_space": free,

@@ -35,7 +35,8 @@ describe_scene(layout=true) and place_object -> propose_phases without phases (g
 object's facts) -> propose_phases with timed phases -> set_field with Python field code (hypothesis 'A', then
 a variant 'B') -> render_snapshots (look at the frames) -> score each hypothesis -> refine (automatic or with the
 user's feedback) -> export_animation (MP4/GIF/PLY frames, runs as a job; poll job_status).
-Frame: +z up, +x forward, +y left. Field code is restricted Python (no imports; `np` is a curated numpy).
+Frame: +z up, +x forward (toward the front camera), +y left (on the right of the front view).
+Field code is restricted Python (no imports; `np` is a curated numpy).
 Errors say what to fix; a failed call changes nothing."""
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3, description="[x, y, z] in the canonical frame")]

@@ -36,7 +36,8 @@ class AnimationOps:
         facts = selection_facts(scene.cloud, mask, unit_m)
         facts["unit_m"] = unit_m  # metres per scene unit (None: real size not stated)
         facts["up_axis_in_file"] = scene.frame.up_axis
-        facts["frame"] = "+z up, +x forward, +y left; scene units"
+        facts["frame"] = ("+z up, +x forward (toward the front camera), +y the object's left (on the right of the "
+                          "front view); scene units")
         facts["views"] = list(snapshots.VIEW_NAMES)
         return facts
 
@@ -79,6 +80,7 @@ class AnimationOps:
         animation its first (default ``main``); on an existing one it adds or edits that track (selection,
         kind, timing: ``start`` seconds, ``after`` another track, ``track_duration``) before the plan."""
         if animation_id is not None and track is not None:
+            before = next((x for x in self.animation(animation_id, owner).tracks if x.id == track), None)
             self.put_track(animation_id, track, selection_id=selection_id, kind=track_kind, start=start,
                            after=after, duration=track_duration, reads=reads, owner=owner)
             anim = self.animation(animation_id, owner)
@@ -88,6 +90,10 @@ class AnimationOps:
                 out.update({"animation_id": anim.id, "track": self.track_info(anim, t.id),
                             "next": f"write this track's fields: set_field(animation_id, code, track='{t.id}'); "
                                     "or call propose_phases again with `phases` for the whole timeline"})
+                if before is not None and before.selection_id != t.selection_id:
+                    out["selection_change"] = _swapped(before, t)
+                if background is not None:  # a setting: no new plan needed
+                    out["background"] = self.set_background(animation_id, background, owner)
                 if t.kind == "emitter":  # what an emitter's code looks like, with worked examples
                     out["particles"] = prompts.load("particles")
                     out["next"] = (f"write this emitter's code (PARTICLES = K and particle_centers/colors/opacities"
@@ -714,6 +720,15 @@ def _field_time(diagnostics: dict) -> dict:
                              "skipped": diagnostics.get("skipped_times", []),
                              "flicker_checked": diagnostics.get("flicker_checked", False)}
     return ft
+
+
+def _swapped(before, after) -> str:
+    """What changing a track's selection did, and what it did not redo."""
+    return (f"track {after.id!r} now moves {after.selection_id} ({after.selection_count:,} Gaussians; it moved "
+            f"{before.selection_id}, {before.selection_count:,}). Every hypothesis's code for it runs on the new "
+            "selection from the next render; the checks, diagnostics and background completion of its versions "
+            "were made on the old one and stand until set_field runs again: call set_field with the current code "
+            "(or a new version) to check it on this selection")
 
 
 def _checks(diagnostics: dict) -> dict:

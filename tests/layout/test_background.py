@@ -68,3 +68,32 @@ def test_background_off_without_phases_turns_the_track_off(tmp_path):
         assert not next(t for t in st.animation(anim).tracks if t.kind == "generated").params["enabled"]
     finally:
         st.close()
+
+
+def test_a_track_named_with_background_or_a_new_selection_says_what_changed(tmp_path):
+    """propose_phases(animation_id, track=..., background=...) applies the setting (a user test's
+    background='off' beside track='card' was dropped without a word), and a track given another selection
+    says that its versions' checks were made on the old one."""
+    from pvfx_mcp.studio import Studio
+    from pvfx_mcp.workspace import AllowedRoots, Workspace
+
+    st = Studio(Workspace(tmp_path / "ws"), policy=AllowedRoots.of([tmp_path]))
+    try:
+        scene_id = st.load_scene("tabletop", overview=False)[0]["scene_id"]
+        ball = st.select(scene_id, label="ball", preview=False)[0]["selection_id"]
+        mug = st.select(scene_id, label="mug", preview=False)[0]["selection_id"]
+        anim = st.propose_phases(scene_id, "it leaves", duration=4.0, selection_id=ball,
+                                 phases=[{"title": "away", "start": 0.0, "end": 4.0}])["animation_id"]
+        st.set_field(anim, "def centers(t, xyz, ctx):\n    out = xyz.copy()\n    out[:, 2] += 0.3 * t\n"
+                           "    return out\n")
+        first = st.animation(anim).tracks[0].id
+        out = st.propose_phases(None, "it leaves", animation_id=anim, track=first, background="off")
+        assert out["background"] == "background completion off" and "selection_change" not in out
+        assert not next(t for t in st.animation(anim).tracks if t.kind == "generated").params["enabled"]
+        out = st.propose_phases(None, "it leaves", animation_id=anim, track=first, selection_id=mug)
+        assert "background" not in out
+        change = out["selection_change"]
+        assert f"now moves {mug}" in change and f"it moved {ball}" in change and "set_field" in change, change
+        assert st.animation(anim).track(first).selection_id == mug
+    finally:
+        st.close()
