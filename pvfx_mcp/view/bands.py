@@ -2,13 +2,17 @@
 
 A render of millions of Gaussians goes alone (``parallel.side_by_side``: its
 temporaries fill the memory budget), on one thread, so the other cores idle
-through a 3M load's overview and a sheet's full-detail checks. A band of rows
-is a camera of its own (``Camera.band``: the same projection and clamps, so
-its pixels are the whole render's rows); it draws only the Gaussians that
-reach it, so k bands together hold about what the one render held. Rows are
-cut where as many Gaussian centres fall on either side (a sample's), on a
-multiple of the largest tile edge, so the tiles of a band are the tiles of
-the whole image.
+through a 3M load's overview and a sheet's full-detail checks. So it is drawn
+in bands of rows, one per render thread. Rows are cut where as many Gaussian
+centres fall on either side (a sample's), on a multiple of the largest tile
+edge, so the tiles of a band are the tiles of the whole image.
+
+Two ways: with nothing static (a plain render, or every Gaussian moving),
+``render_split_bands`` projects the frame once in slices and each band
+composites the splats that reach it (``renderer.split``); a frame over a
+static part draws each band as a camera of its own (``draw_in_bands``,
+``Camera.band``: the same projection and clamps, so its pixels are the whole
+render's rows), each with its cached static pass.
 """
 
 from __future__ import annotations
@@ -68,11 +72,6 @@ def _balanced_cuts(camera: Camera, means: np.ndarray, k: int) -> list[int]:
 def render_bands(draw: Callable[[int], RenderOutput], count: int) -> list[RenderOutput]:
     """``[draw(k) for k in range(count)]`` on the render threads."""
     return render_each(draw, list(range(count)), what="bands")
-
-
-def render_banded(draw: Callable[[Camera], RenderOutput], camera: Camera, means, drawn: int) -> RenderOutput:
-    """``draw(camera)``, or ``draw`` of each band stitched, where ``rows_for`` says so."""
-    return draw_in_bands(draw, camera, rows_for(camera, means, drawn))
 
 
 def draw_in_bands(draw: Callable[[Camera], RenderOutput], camera: Camera, rows) -> RenderOutput:

@@ -45,11 +45,14 @@ def sh_transform(scene: Scene) -> np.ndarray | None:
 
 def render_gaussians(means, quats, scales, opacities, sh, camera: Camera, background=BACKGROUND,
                      sh_dir_transform=None, need_top: bool = False) -> RenderOutput:
-    """One plain render of arrays (tinted or faded copies of a scene, file-frame clouds); a large one in
-    bands of rows side by side (``bands``)."""
-    return bands.render_banded(lambda cam: render(means, quats, scales, opacities, sh, cam, background=background,
-                                                  sh_dir_transform=sh_dir_transform, need_top=need_top),
-                               camera, means, len(means))
+    """One plain render of arrays (tinted or faded copies of a scene, file-frame clouds); a large one
+    projected once and composited in bands of rows side by side (``bands``)."""
+    rows = bands.rows_for(camera, means, len(means))
+    if rows is None:
+        return render(means, quats, scales, opacities, sh, camera, background=background,
+                      sh_dir_transform=sh_dir_transform, need_top=need_top)
+    g = gaussian_inputs(means, quats, scales, opacities, sh)
+    return bands.render_split_bands([Source(g, camera, sh_dir_transform)], camera, rows, background, need_top)[0]
 
 
 def cloud_image(cloud: GaussianCloud, camera: Camera, sh=None, sh_dir_transform=None,

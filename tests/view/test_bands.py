@@ -157,7 +157,7 @@ def test_a_plain_render_of_arrays_in_bands_is_the_whole_render(plant, banded):
     c = plant.cloud
     cam = _camera(plant, "front-left", 200)
     out = render_gaussians(c.means, c.quats, c.scales, c.opacities, c.sh, cam, need_top=True)
-    assert banded == [2]
+    assert banded == [1, 2, 2]  # projected once, composited in two bands
     ref = render(c.means, c.quats, c.scales, c.opacities, c.sh, cam, background=(1.0, 1.0, 1.0), need_top=True)
     same_image(out, ref)
     assert float((out.top_id == ref.top_id).float().mean()) > 0.999
