@@ -276,20 +276,27 @@ def test_a_yielded_worker_that_still_progresses_is_not_stopped_on_the_backstop(m
     # (0.38 s a sample at a tenth of a core came to 3.8 s, short of the backstop: hence the narrower range
     # and the smaller share below)
     assert 0.4 < per_sample < 0.7, f"SLOW takes {per_sample:.2f} s a sample on {n} points"
+    run_s = 0.02
     with FieldExecutor(timeout_s=1.0, workers=1) as ex:
         ex.evaluate(FAST, xyz, rgb, alpha, [0.0], 4.0, 7, owner="warm")
-        t, got, pid = _slow_sample_on_a_thread(ex, (xyz, rgb, alpha), "trickle")
-        try:
-            while t.is_alive():  # runs 20 ms in 250: 5-9 s for the sample (the hard stop is at 16 s)
-                time.sleep(0.02)
-                os.kill(pid, signal.SIGSTOP)
-                time.sleep(0.23)
-                os.kill(pid, signal.SIGCONT)
-        except ProcessLookupError:  # killed: the assertions below say why
-            pass
-        t.join()
-        assert "error" not in got, got.get("error")
-        np.testing.assert_allclose(got["frames"][0]["centers"], xyz + np.float32(0.25), rtol=1e-6)
+        for _ in range(3):
+            t, got, pid = _slow_sample_on_a_thread(ex, (xyz, rgb, alpha), "trickle")
+            try:
+                while t.is_alive():  # runs 20 ms in 250: 5-9 s for the sample (the hard stop is at 16 s)
+                    time.sleep(run_s)
+                    os.kill(pid, signal.SIGSTOP)
+                    time.sleep(0.25 - run_s)
+                    os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:  # killed: the assertions below say why
+                pass
+            t.join()
+            assert "error" not in got, got.get("error")
+            np.testing.assert_allclose(got["frames"][0]["centers"], xyz + np.float32(0.25), rtol=1e-6)
+            if got["wall"] > 4.0:
+                break
+            # Done before the backstop, so nothing was shown: the machine sped up since the measure (this
+            # one's speed moves 2-3x within minutes; once 2.3 s). Again, on half the share.
+            run_s /= 2
         assert got["wall"] > 4.0, got["wall"]  # it did run past the backstop
 
 
