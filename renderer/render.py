@@ -40,6 +40,12 @@ def composite_splats(splats: Splats, width: int, height: int, need_top: bool = T
         return out
 
 
+def nothing_drawn(width: int, height: int, device):
+    """``composite_splats``' result where no splat is drawn: (rgb 0, T_final 1, depth_sum 0, top -1)."""
+    zeros = torch.zeros(height, width, device=device)
+    return torch.zeros(height, width, 3, device=device), zeros + 1.0, zeros, zeros.long() - 1
+
+
 def finish(rgb, t_final, depth_sum, top, index, background, device, top_is_id: bool = False) -> RenderOutput:
     """Blend the background, normalise depth, map the dominant splat row to the input index
     (``top_is_id``: ``top`` already holds ids)."""
@@ -76,9 +82,7 @@ def render(means, quats, scales, opacities, sh, camera: Camera, background=(0.0,
         splats = prepare(g, camera, sh_dir_transform)
         H, W = camera.height, camera.width
         if splats.n == 0:
-            zeros = torch.zeros(H, W, device=g.means.device)
-            rgb, t_final, top = torch.zeros(H, W, 3, device=g.means.device), zeros + 1.0, zeros.long() - 1
-            return finish(rgb, t_final, zeros, top, splats.index, background, g.means.device)
+            return finish(*nothing_drawn(W, H, g.means.device), splats.index, background, g.means.device)
         rgb, t_final, depth_sum, top = composite_splats(splats, W, H, need_top=need_top,
                                                         use_compile=compile_enabled(compile), contribution=contribution)
         return finish(rgb, t_final, depth_sum, top, splats.index, background, g.means.device)
@@ -91,4 +95,4 @@ def to_uint8(rgb) -> np.ndarray:
     return (np.clip(np.asarray(rgb, dtype=np.float32), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-__all__ = ["RenderOutput", "render", "to_uint8", "composite_splats", "finish", "float_tensor"]
+__all__ = ["RenderOutput", "render", "to_uint8", "composite_splats", "finish", "float_tensor", "nothing_drawn"]

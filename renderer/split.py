@@ -23,7 +23,7 @@ import torch
 
 from .camera import Camera
 from .footprint import pixel_box
-from .render import RenderOutput, composite_splats, finish
+from .render import RenderOutput, composite_splats, finish, nothing_drawn
 from .splats import PACKED_DEPTH, PACKED_WIDTHS, GaussianInputs, Splats, pack, project_and_colour, unpack
 from .timing import stage
 
@@ -108,12 +108,9 @@ def render_split(sources: Sequence[Source], camera: Camera, rows: Sequence[tuple
         sp = banded[j]
         r0, r1 = rows[j]
         per = torch.zeros(sp.n, device=device) if weights else None
-        if sp.n:
-            rgb, t_final, depth_sum, top = composite_splats(sp, W, r1 - r0, need_top=need_top, per_splat=per)
-        else:  # nothing reaches this band
-            t_final = torch.ones(r1 - r0, W, device=device)
-            rgb, depth_sum, top = torch.zeros(r1 - r0, W, 3, device=device), t_final * 0, t_final.long() * 0 - 1
-        out = finish(rgb, t_final, depth_sum, top, sp.index, background, device)
+        drawn = composite_splats(sp, W, r1 - r0, need_top=need_top, per_splat=per) if sp.n else \
+            nothing_drawn(W, r1 - r0, device)  # nothing reaches this band
+        out = finish(*drawn, sp.index, background, device)
         return out, (Drawn(sp.index, per, sp.depth) if weights else None)
 
     done = each(draw, range(len(rows)))
